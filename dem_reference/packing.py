@@ -1,0 +1,54 @@
+"""The in-memory form of a static DEM packing: grains, grain-grain contacts, wall contacts, box."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Packing:
+    """A packing read from LIGGGHTS output (see :func:`dem_reference.load`).
+
+    Grain arrays are indexed by row; ``ids`` maps rows to LIGGGHTS atom ids.
+    Contact arrays: ``pairs[c] = (id_i, id_j)`` (LIGGGHTS ids), ``force[c]`` is the force on grain
+    ``id_i`` exerted by ``id_j`` (so ``-force[c]`` acts on ``id_j``), split into ``force_normal`` and
+    ``force_tangential``; ``contact_point[c]`` is the contact point. Wall contacts: ``wall_index[w]``
+    (0..5 = xlo xhi ylo yhi zlo zhi), ``wall_grain[w]`` (atom id) and ``wall_force[w]`` (force on the
+    grain). ``box[a] = (lo, hi)`` is the wall position along axis a. ``meta`` holds provenance
+    (pressure, LIGGGHTS version, deck parameters, time step, ...).
+    """
+
+    ids: np.ndarray
+    positions: np.ndarray
+    radii: np.ndarray
+    pairs: np.ndarray
+    force: np.ndarray
+    force_normal: np.ndarray
+    force_tangential: np.ndarray
+    contact_point: np.ndarray
+    wall_index: np.ndarray
+    wall_grain: np.ndarray
+    wall_force: np.ndarray
+    box: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n_grains(self) -> int:
+        return int(self.ids.shape[0])
+
+    @property
+    def n_contacts(self) -> int:
+        return int(self.pairs.shape[0])
+
+    def rows(self, ids) -> np.ndarray:
+        """Row indices of the given LIGGGHTS atom ids."""
+        order = np.argsort(self.ids)
+        pos = np.searchsorted(self.ids, ids, sorter=order)
+        return order[pos]
+
+    @property
+    def branch_vectors(self) -> np.ndarray:
+        """Vector from the centre of grain i to the centre of grain j, per contact (M, 3)."""
+        r = self.rows(self.pairs.ravel()).reshape(-1, 2)
+        return self.positions[r[:, 1]] - self.positions[r[:, 0]]

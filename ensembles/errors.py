@@ -1,0 +1,38 @@
+"""Typed exceptions of the toolkit.
+
+Every bad input raises one of these with a message that says what is wrong and what to do.
+All derive from :class:`EnsembleError`; the input-validation ones also derive from
+:class:`ValueError`, so ``except ValueError`` keeps working for callers that expect it.
+"""
+
+
+class EnsembleError(Exception):
+    """Base class of all errors raised by ``ensembles`` and ``dem_reference``."""
+
+
+class InvalidInputError(EnsembleError, ValueError):
+    """An argument has the wrong shape, type or value (NaN, inf, out of range)."""
+
+
+class ContactGeometryError(InvalidInputError):
+    """Contact normals that do not define a valid grain (zero, duplicate, too few)."""
+
+
+class InfeasibleContactsError(EnsembleError):
+    """The contact set admits no strictly compressive force balance.
+
+    ``t_star`` is the optimum of the interior-point problem (max t with f_j >= t, sum f = 1,
+    force and torque balance); t_star <= tolerance means no interior.
+    """
+
+    def __init__(self, message, t_star=None):
+        super().__init__(message)
+        self.t_star = t_star
+
+
+class FitError(EnsembleError, ValueError):
+    """A distribution fit cannot be made from the data given (too few values, location above data)."""
+
+
+class SamplerError(EnsembleError):
+    """The sampler could not proceed (numerical breakdown); the message says why."""

@@ -1,0 +1,185 @@
+"""Numba kernels of hit-and-run on force cones: chord ends, the exact step along a chord, chains.
+
+Pure functions on arrays. Layout of a point x (length m): normal magnitudes f_0..f_{z-1}, then,
+when mu > 0, tangential coordinates tau_j (d-1 each). Units are scaled so that alpha = 1: the
+density along a chord x + s u is exp(-s (c . u)), c the pressure vector (ones on the f part).
+
+The same kernel serves the cone (density exp(-p)), the capped cone (f_j <= fmax) and the slice
+{p = 1} (directions with c . u = 0, so the step is uniform on the chord): one set of chord and
+step functions for every variant, and for the cluster sampler later.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+INF = np.inf
+
+
+@njit(cache=True)
+def seed_kernel_rng(seed):
+    """Seed numba's own generator (per thread); chains are then bitwise reproducible."""
+    np.random.seed(seed)
+
+
+@njit(cache=True, inline="always")
+def _halfspace(value, rate, lo, hi):
+    """Keep value + s * rate >= 0."""
+    if rate > 0.0:
+        b = -value / rate
+        if b > lo:
+            lo = b
+    elif rate < 0.0:
+        b = -value / rate
+        if b < hi:
+            hi = b
+    return lo, hi
+
+
+@njit(cache=True)
+def soc_chord(f, b, tau, dtau, mu, lo, hi):
+    """Intersect [lo, hi] with {s : |tau + s dtau| <= mu (f + s b)} (the forward nappe).
+
+    g(s) = a s^2 + 2 h s + c >= 0 with a = mu^2 b^2 - |dtau|^2, h = mu^2 f b - tau . dtau and
+    c = mu^2 f^2 - |tau|^2 >= 0 at the current point; roots from the cancellation-free formula.
+    """
+    mu2 = mu * mu
+    a = mu2 * b * b
+    h = mu2 * f * b
+    c = mu2 * f * f
+    for i in range(tau.shape[0]):
+        a -= dtau[i] * dtau[i]
+        h -= tau[i] * dtau[i]
+        c -= tau[i] * tau[i]
+    if c < 0.0:
+        c = 0.0                      # round-off at the boundary: the current point is on it
+    disc = h * h - a * c
+    if a < 0.0:                      # concave: one bounded interval around 0
+        sq = np.sqrt(disc)
+        q = -(h + sq) if h >= 0.0 else -(h - sq)
+        if q == 0.0:
+            return 0.0, 0.0
+        r1 = q / a
+        r2 = c / q
+        s_lo = min(r1, r2)
+        s_hi = max(r1, r2)
+        if s_lo > lo:
+            lo = s_lo
+        if s_hi < hi:
+            hi = s_hi
+        return lo, hi
+    if a > 0.0 and disc > 0.0:       # direction inside the double cone: a half-line
+        sq = np.sqrt(disc)
+        q = -(h + sq) if h >= 0.0 else -(h - sq)
+        r1 = q / a
+        r2 = c / q if q != 0.0 else 0.0
+        if b > 0.0:
+            r = max(r1, r2)
+            if r > lo:
+                lo = r
+        else:
+            r = min(r1, r2)
+            if r < hi:
+                hi = r
+        return lo, hi
+    if a == 0.0 and h != 0.0:        # g linear
+        lo, hi = _halfspace(c, 2.0 * h, lo, hi)
+    return _halfspace(f, b, lo, hi)  # only the nappe condition f + s b >= 0 binds
+
+
+@njit(cache=True)
+def chord(x, u, z, dm1, mu, fmax):
+    """Interval [lo, hi] (lo <= 0 <= hi) of s with x + s u in the cone (capped at fmax if finite)."""
+    lo = -INF
+    hi = INF
+    if mu > 0.0:
+        for j in range(z):
+            k0 = z + j * dm1
+            lo, hi = soc_chord(x[j], u[j], x[k0:k0 + dm1], u[k0:k0 + dm1], mu, lo, hi)
+    else:
+        for j in range(z):
+            lo, hi = _halfspace(x[j], u[j], lo, hi)
+    if fmax < INF:
+        for j in range(z):
+            lo, hi = _halfspace(fmax - x[j], -u[j], lo, hi)
+    if lo > 0.0:
+        lo = 0.0
+    if hi < 0.0:
+        hi = 0.0
+    return lo, hi
+
+
+@njit(cache=True)
+def chord_step(lo, hi, rate, uniform):
+    """Exact draw from exp(-rate s) on [lo, hi] (a truncated exponential; uniform if rate ~ 0)."""
+    width = hi - lo
+    if rate == 0.0 or (width < INF and abs(rate) * width < 1e-12):
+        return lo + uniform * width
+    if rate > 0.0:
+        # lo is finite on a pointed cone when rate > 0
+        return lo - np.log1p(uniform * np.expm1(-rate * width)) / rate
+    return hi + np.log1p(uniform * np.expm1(rate * width)) / (-rate)
+
+
+@njit(cache=True)
+def run_chain(x, directions, rates, z, dm1, mu, fmax, n_keep, thin, coordinate, project,
+              renormalise, out):
+    """Hit-and-run: ``n_keep`` stored points, ``thin`` steps apart, written to ``out`` (n_keep, m).
+
+    directions (q, m): rows span the move space (null space, rounded coordinates); rates (q,) their
+    pressure slopes c . u. ``coordinate``: move along one row chosen at random, else along a
+    Gaussian combination. ``project`` (m, k), orthonormal basis of the balance null space:
+    every 1024 steps x is projected back onto it (and, if ``renormalise``, onto p = 1) to stop
+    round-off drift. Returns the number of steps whose chord had zero length.
+    """
+    q, m = directions.shape
+    u = np.empty(m)
+    stuck = 0
+    steps = 0
+    for it in range(n_keep):
+        for _ in range(thin):
+            if coordinate:
+                i = np.random.randint(q)
+                for a in range(m):
+                    u[a] = directions[i, a]
+                rate = rates[i]
+            else:
+                u[:] = 0.0
+                rate = 0.0
+                for i in range(q):
+                    g = np.random.standard_normal()
+                    rate += g * rates[i]
+                    for a in range(m):
+                        u[a] += g * directions[i, a]
+            lo, hi = chord(x, u, z, dm1, mu, fmax)
+            if hi - lo <= 0.0:
+                stuck += 1
+            s = chord_step(lo, hi, rate, np.random.random())
+            for a in range(m):
+                x[a] += s * u[a]
+            steps += 1
+            if steps & 1023 == 0:
+                _reproject(x, project, renormalise, z)
+        for a in range(m):
+            out[it, a] = x[a]
+    return stuck
+
+
+@njit(cache=True)
+def _reproject(x, basis, renormalise, z):
+    m, k = basis.shape
+    y = np.zeros(k)
+    for a in range(m):
+        for b in range(k):
+            y[b] += basis[a, b] * x[a]
+    for a in range(m):
+        acc = 0.0
+        for b in range(k):
+            acc += basis[a, b] * y[b]
+        x[a] = acc
+    if renormalise:
+        p = 0.0
+        for j in range(z):
+            p += x[j]
+        for a in range(m):
+            x[a] /= p
