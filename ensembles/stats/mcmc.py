@@ -1,0 +1,105 @@
+"""MCMC diagnostics (numpy only): autocorrelation time, ESS, MCSE, split R-hat, thinning.
+
+Chains are given as ``(n,)`` or ``(chains, n)``. Autocovariances come from a zero-padded FFT;
+the multi-chain autocorrelation is the combined estimator of Stan / BDA3,
+rho_t = 1 - (W - mean_chain_autocov_t) / var_plus, truncated by Geyer's initial monotone
+sequence: Gamma_j = rho_2j + rho_2j+1 summed while positive and made non-increasing,
+tau = -1 + 2 sum_j Gamma_j (tau = 1 for iid draws).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ensembles.errors import InvalidInputError
+
+__all__ = ["autocorr_time", "ess", "mcse", "split_rhat", "thin_by_tau"]
+
+
+def _as_chains(x):
+    """Validated float array of shape (chains, n) with n >= 4 and no constant chain."""
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"x must be an array of numbers ({exc})") from None
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2:
+        raise InvalidInputError(f"x must have shape (n,) or (chains, n), got {np.shape(x)}")
+    if not np.isfinite(arr).all():
+        raise InvalidInputError("x contains NaN or inf; drop the non-finite draws")
+    if arr.shape[1] < 4:
+        raise InvalidInputError(f"each chain needs at least 4 draws, got {arr.shape[1]}")
+    flat = np.flatnonzero(np.ptp(arr, axis=1) == 0)
+    if flat.size:
+        raise InvalidInputError(f"chain has zero variance; ESS undefined (chain {flat[0]} is constant)")
+    return arr
+
+
+def _autocov(x):
+    """Biased (1/n) autocovariance of each row for lags 0..n-1, by FFT with zero padding."""
+    n = x.shape[1]
+    d = x - x.mean(axis=1, keepdims=True)
+    nfft = 1 << (2 * n - 1).bit_length()
+    f = np.fft.rfft(d, n=nfft, axis=1)
+    return np.fft.irfft(f.real**2 + f.imag**2, n=nfft, axis=1)[:, :n] / n
+
+
+def _tau(chains):
+    """Integrated autocorrelation time of validated chains (combined over chains)."""
+    m, n = chains.shape
+    acov = _autocov(chains)
+    if m == 1:
+        rho = acov[0] / acov[0, 0]
+    else:
+        w = chains.var(axis=1, ddof=1).mean()
+        var_plus = (n - 1) / n * w + chains.mean(axis=1).var(ddof=1)
+        rho = 1.0 - (w - acov.mean(axis=0)) / var_plus
+    pairs = rho[: 2 * (n // 2)].reshape(-1, 2).sum(axis=1)
+    stop = np.flatnonzero(pairs <= 0)
+    pairs = np.minimum.accumulate(pairs[: stop[0] if stop.size else pairs.size])
+    tau = -1.0 + 2.0 * pairs.sum()
+    return max(tau, 1.0 / math.log10(m * n))          # Stan's floor for antithetic chains
+
+
+def autocorr_time(x):
+    """Integrated autocorrelation time tau of a chain (n,) or chains (chains, n) combined."""
+    return float(_tau(_as_chains(x)))
+
+
+def ess(x):
+    """Effective sample size chains * n / tau (multi-chain: Stan/BDA3 combined estimator)."""
+    chains = _as_chains(x)
+    return float(chains.size / _tau(chains))
+
+
+def mcse(x, stat="mean"):
+    """Monte Carlo standard error of the mean (sd / sqrt(ess)) or of the variance ('var')."""
+    chains = _as_chains(x)
+    if stat == "mean":
+        return float(chains.std(ddof=1) / math.sqrt(chains.size / _tau(chains)))
+    if stat == "var":
+        sq = (chains - chains.mean()) ** 2
+        return float(math.sqrt(sq.var(ddof=1) / ess(sq)))
+    raise InvalidInputError(f"stat must be 'mean' or 'var', got {stat!r}")
+
+
+def split_rhat(x):
+    """Split R-hat (BDA3): each chain cut in halves, sqrt(var_plus / W) over the 2*chains halves."""
+    chains = _as_chains(x)
+    half = chains.shape[1] // 2
+    parts = np.concatenate([chains[:, :half], chains[:, -half:]])
+    w = parts.var(axis=1, ddof=1).mean()
+    if w == 0:
+        raise InvalidInputError("every half-chain is constant: R-hat undefined")
+    var_plus = (half - 1) / half * w + parts.mean(axis=1).var(ddof=1)
+    return float(math.sqrt(var_plus / w))
+
+
+def thin_by_tau(x):
+    """Keep every ceil(tau)-th draw (along the last axis), e.g. before a KS test."""
+    chains = _as_chains(x)
+    step = max(1, math.ceil(_tau(chains)))
+    return np.asarray(x, dtype=float)[..., ::step].copy()
