@@ -38,6 +38,20 @@ def _settings():
 
 
 _SETTINGS = None
+_EMPTY = {}
+
+
+def _csc(dense):
+    nz = dense.T != 0
+    _, rows = np.nonzero(nz)
+    indptr = np.concatenate([[0], np.cumsum(nz.sum(axis=1))])
+    return sparse.csc_matrix((dense.T[nz], rows, indptr), shape=dense.shape)
+
+
+def _empty(nv):
+    if nv not in _EMPTY:
+        _EMPTY[nv] = sparse.csc_matrix((nv, nv))
+    return _EMPTY[nv]
 
 
 def slice_interior_point(cone: ForceCone) -> InteriorPoint:
@@ -46,47 +60,31 @@ def slice_interior_point(cone: ForceCone) -> InteriorPoint:
     if _SETTINGS is None:
         _SETTINGS = _settings()
     z, d, m = cone.z, cone.d, cone.m
-    nv = m + 1                      # x then t
-    it = m
+    it = m                          # variables: x, then t
     r = cone.A.shape[0]
-    rows, cols, vals = [], [], []
-
-    def put(i, j, v):
-        rows.append(i)
-        cols.append(j)
-        vals.append(v)
-
-    ai, aj = np.nonzero(cone.A)
-    rows.extend(ai.tolist())
-    cols.extend(aj.tolist())
-    vals.extend(cone.A[ai, aj].tolist())
-    for j in range(z):              # sum f = 1
-        put(r, j, 1.0)
-    n_eq = r + 1
-    b = [0.0] * r + [1.0]
-    cones = [clarabel.ZeroConeT(n_eq)]
-    row = n_eq
-    if not cone.frictional:
-        for j in range(z):          # s = f_j - t >= 0
-            put(row, j, -1.0)
-            put(row, it, 1.0)
-            row += 1
-        b += [0.0] * z
-        cones.append(clarabel.NonnegativeConeT(z))
-    else:
-        for j in range(z):          # (f_j - t, tau_j / mu) in SOC
-            put(row, j, -1.0)
-            put(row, it, 1.0)
-            for a in range(d - 1):
-                put(row + 1 + a, z + j * (d - 1) + a, -1.0 / cone.mu)
-            row += d
-            b += [0.0] * d
-            cones.append(clarabel.SecondOrderConeT(d))
-    a_mat = sparse.csc_matrix((vals, (rows, cols)), shape=(row, nv))
-    p_mat = sparse.csc_matrix((nv, nv))
+    jz = np.arange(z)
+    n_rows = r + 1 + z * (d if cone.frictional else 1)
+    nv = m + 1
+    dense = np.zeros((n_rows, nv))
+    dense[:r, :m] = cone.A
+    dense[r, :z] = 1.0                   # sum f = 1
+    if not cone.frictional:              # s = f_j - t >= 0
+        mr = r + 1 + jz
+        cones = [clarabel.ZeroConeT(r + 1), clarabel.NonnegativeConeT(z)]
+    else:                                # (f_j - t, tau_j / mu) in SOC
+        mr = r + 1 + d * jz
+        tr = (mr[:, None] + 1 + np.arange(d - 1)).ravel()
+        dense[tr, z + np.arange(z * (d - 1))] = -1.0 / cone.mu
+        cones = [clarabel.ZeroConeT(r + 1)] + [clarabel.SecondOrderConeT(d)] * z
+    dense[mr, jz] = -1.0
+    dense[mr, it] = 1.0
+    a_mat = _csc(dense)
+    b = np.zeros(n_rows)
+    b[r] = 1.0
+    p_mat = _empty(nv)
     q = np.zeros(nv)
     q[it] = -1.0
-    sol = clarabel.DefaultSolver(p_mat, q, a_mat, np.array(b), cones, _SETTINGS).solve()
+    sol = clarabel.DefaultSolver(p_mat, q, a_mat, b, cones, _SETTINGS).solve()
     status = str(sol.status)
     x = np.asarray(sol.x)
     t_star = float(x[it]) if x.size == nv and np.all(np.isfinite(x)) else None

@@ -177,3 +177,35 @@ def random_grain(z: int, d: int = 3, *, steric: bool = True, mu: float = 0.0, rn
             return n
     raise InfeasibleContactsError(
         f"no random {d}D grain with z={z} that its contacts can hold was found in {max_tries} tries")
+
+
+def near_degenerate_grain(z: int, d: int = 3, t_star_z: float = 1e-6, *, rng=None) -> np.ndarray:
+    """A frictionless grain whose origin lies close to the boundary of the normals' hull.
+
+    Starts from a random steric grain and tilts every normal toward a random direction e,
+    n_j(l) = normalise(n_j + l e), with l found by bisection so that the interior-point margin
+    t* z equals ``t_star_z`` (within 10 %). A hard case for hit-and-run: the slice is very thin.
+    """
+    rng = _as_rng(rng)
+    if not 0 < t_star_z < 1:
+        raise InvalidInputError(f"t_star_z must be in (0, 1), got {t_star_z}")
+    base = random_grain(z, d, rng=rng)
+    e = _uniform_directions(rng, 1, d)[0]
+
+    def tilt(lam):
+        n = base + lam * e
+        return n / np.linalg.norm(n, axis=1)[:, None]
+
+    lo, hi = 0.0, 1.0
+    while holds_grain(tilt(hi)) > 0:
+        hi *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        tz = holds_grain(tilt(mid)) * z
+        if tz <= 0 or tz < t_star_z / 1.1:
+            hi = mid
+        elif tz > t_star_z * 1.1:
+            lo = mid
+        else:
+            return tilt(mid)
+    raise InfeasibleContactsError(f"could not reach t* z = {t_star_z:g} by tilting (last {tz:g})")

@@ -36,55 +36,38 @@ def _halfspace(value, rate, lo, hi):
     return lo, hi
 
 
-@njit(cache=True)
-def soc_chord(f, b, tau, dtau, mu, lo, hi):
-    """Intersect [lo, hi] with {s : |tau + s dtau| <= mu (f + s b)} (the forward nappe).
+@njit(cache=True, inline="always")
+def soc_interval(a, h, c, f, b, lo, hi):
+    """Intersect [lo, hi] with {s : a s^2 + 2 h s + c >= 0, f + s b >= 0} (one friction cone).
 
-    g(s) = a s^2 + 2 h s + c >= 0 with a = mu^2 b^2 - |dtau|^2, h = mu^2 f b - tau . dtau and
-    c = mu^2 f^2 - |tau|^2 >= 0 at the current point; roots from the cancellation-free formula.
+    For the cone |tau| <= mu f along x + s u: a = mu^2 b^2 - |dtau|^2, h = mu^2 f b - tau . dtau,
+    c = mu^2 f^2 - |tau|^2 >= 0 at the current point. Roots from the cancellation-free formula;
+    a > 0 (direction inside the double cone) gives a half-line, a < 0 a bounded interval.
     """
-    mu2 = mu * mu
-    a = mu2 * b * b
-    h = mu2 * f * b
-    c = mu2 * f * f
-    for i in range(tau.shape[0]):
-        a -= dtau[i] * dtau[i]
-        h -= tau[i] * dtau[i]
-        c -= tau[i] * tau[i]
     if c < 0.0:
-        c = 0.0                      # round-off at the boundary: the current point is on it
+        c = 0.0                      # round-off: the current point is on the boundary
     disc = h * h - a * c
-    if a < 0.0:                      # concave: one bounded interval around 0
-        sq = np.sqrt(disc)
-        q = -(h + sq) if h >= 0.0 else -(h - sq)
-        if q == 0.0:
+    if a < 0.0:                      # concave: a bounded interval around 0
+        qq = -(h + np.sqrt(disc)) if h >= 0.0 else -(h - np.sqrt(disc))
+        if qq == 0.0:
             return 0.0, 0.0
-        r1 = q / a
-        r2 = c / q
-        s_lo = min(r1, r2)
-        s_hi = max(r1, r2)
-        if s_lo > lo:
-            lo = s_lo
-        if s_hi < hi:
-            hi = s_hi
+        r1 = qq / a
+        r2 = c / qq
+        lo = max(lo, min(r1, r2))
+        hi = min(hi, max(r1, r2))
         return lo, hi
-    if a > 0.0 and disc > 0.0:       # direction inside the double cone: a half-line
-        sq = np.sqrt(disc)
-        q = -(h + sq) if h >= 0.0 else -(h - sq)
-        r1 = q / a
-        r2 = c / q if q != 0.0 else 0.0
+    if a > 0.0 and disc > 0.0:       # a half-line, on the side where f grows
+        qq = -(h + np.sqrt(disc)) if h >= 0.0 else -(h - np.sqrt(disc))
+        r1 = qq / a
+        r2 = c / qq if qq != 0.0 else 0.0
         if b > 0.0:
-            r = max(r1, r2)
-            if r > lo:
-                lo = r
+            lo = max(lo, max(r1, r2))
         else:
-            r = min(r1, r2)
-            if r < hi:
-                hi = r
+            hi = min(hi, min(r1, r2))
         return lo, hi
     if a == 0.0 and h != 0.0:        # g linear
         lo, hi = _halfspace(c, 2.0 * h, lo, hi)
-    return _halfspace(f, b, lo, hi)  # only the nappe condition f + s b >= 0 binds
+    return _halfspace(f, b, lo, hi)  # only the nappe condition binds
 
 
 @njit(cache=True)
@@ -93,15 +76,29 @@ def chord(x, u, z, dm1, mu, fmax):
     lo = -INF
     hi = INF
     if mu > 0.0:
+        mu2 = mu * mu
         for j in range(z):
+            f = x[j]
+            b = u[j]
+            a = mu2 * b * b
+            h = mu2 * f * b
+            c = mu2 * f * f
             k0 = z + j * dm1
-            lo, hi = soc_chord(x[j], u[j], x[k0:k0 + dm1], u[k0:k0 + dm1], mu, lo, hi)
+            for i in range(k0, k0 + dm1):
+                a -= u[i] * u[i]
+                h -= x[i] * u[i]
+                c -= x[i] * x[i]
+            lo, hi = soc_interval(a, h, c, f, b, lo, hi)
     else:
-        for j in range(z):
-            lo, hi = _halfspace(x[j], u[j], lo, hi)
+        for j in range(z):           # f_j + s u_j >= 0, branch-free
+            r = -x[j] / u[j]
+            lo = max(lo, r if u[j] > 0.0 else -INF)
+            hi = min(hi, r if u[j] < 0.0 else INF)
     if fmax < INF:
-        for j in range(z):
-            lo, hi = _halfspace(fmax - x[j], -u[j], lo, hi)
+        for j in range(z):           # f_j + s u_j <= fmax
+            r = (fmax - x[j]) / u[j]
+            hi = min(hi, r if u[j] > 0.0 else INF)
+            lo = max(lo, r if u[j] < 0.0 else -INF)
     if lo > 0.0:
         lo = 0.0
     if hi < 0.0:

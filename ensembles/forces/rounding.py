@@ -6,8 +6,10 @@ The map is found on the bounded slice, never on a capped cone (whose shape is se
 
 - Frictionless, z small enough: the slice is a polytope whose vertices are the positive
   dependencies of (d+1)-subsets of normals; their covariance gives the map (deterministic, cheap).
-- Otherwise: a diagonal first guess (|tau| ~ mu f), then rounds of pilot hit-and-run whose sample
-  covariance updates the map until it is close to isotropic.
+- Otherwise: the Dikin ellipsoid of the log barrier at the slice's analytic centre (a few damped
+  Newton steps from the interior point), an ellipsoid inside the slice shaped like it.
+Pilot hit-and-run then checks the map (its sample covariance must be isotropic up to noise) and,
+where it is not, updates it from that covariance, for a few rounds.
 """
 from __future__ import annotations
 
@@ -18,6 +20,9 @@ import numpy as np
 from .cone import ForceCone
 from .kernels import run_chain, seed_kernel_rng
 
+#: A pilot covariance more anisotropic than this (eigenvalue ratio, in the current map) updates the
+#: map. Sampling noise of a pilot with q/ESS ~ 0.5 reaches ratios ~ 30, so only gross misfits count.
+GROSS_ANISOTROPY = 100.0
 #: Frictionless vertex enumeration is used up to this many (d+1)-subsets.
 MAX_SUBSETS = 20000
 
@@ -62,28 +67,79 @@ def slice_chain(cone: ForceCone, x0: np.ndarray, directions: np.ndarray, n: int,
     return out
 
 
-def round_slice(cone: ForceCone, x_start: np.ndarray, seed: int, max_rounds: int = 8,
-                samples_per_dim: int = 30):
-    """Rounding map L (q x q, q = dof - 1) of the slice and the last pilot points.
+def _barrier(cone: ForceCone, x: np.ndarray):
+    """Value, gradient and Hessian of the log barrier of the cone at x (inf outside)."""
+    z, m = cone.z, cone.m
+    f = x[:z]
+    grad = np.zeros(m)
+    hess = np.zeros((m, m))
+    if not cone.frictional:
+        if np.any(f <= 0):
+            return np.inf, grad, hess
+        grad[:z] = -1.0 / f
+        hess[np.arange(z), np.arange(z)] = 1.0 / f ** 2
+        return -np.sum(np.log(f)), grad, hess
+    k = cone.d - 1
+    mu2 = cone.mu ** 2
+    tau = x[z:].reshape(z, k)
+    g = mu2 * f ** 2 - np.sum(tau ** 2, axis=1)
+    if np.any(g <= 0) or np.any(f <= 0):
+        return np.inf, grad, hess
+    for j in range(z):
+        idx = np.concatenate([[j], z + j * k + np.arange(k)])
+        dg = np.concatenate([[2 * mu2 * f[j]], -2 * tau[j]])
+        d2g = np.diag(np.concatenate([[2 * mu2], -2 * np.ones(k)]))
+        grad[idx] = -dg / g[j]
+        hess[np.ix_(idx, idx)] = np.outer(dg, dg) / g[j] ** 2 - d2g / g[j]
+    return -np.sum(np.log(g)), grad, hess
 
-    Returns (directions, pilot): directions (q, m) = rows of (slice_null @ L).T, and the pilot
-    points (a sample of the slice in the final map, used to start chains). ``seed`` seeds the pilot.
+
+def analytic_centre(cone: ForceCone, x0: np.ndarray, iters: int = 50):
+    """Analytic centre of the slice (damped Newton from x0) and the barrier Hessian there (q x q)."""
+    ns = cone.slice_null
+    x = x0.copy()
+    val, grad, hess = _barrier(cone, x)
+    for _ in range(iters):
+        gw = ns.T @ grad
+        hw = ns.T @ hess @ ns
+        step = np.linalg.solve(hw, -gw)
+        dec = float(-gw @ step)               # Newton decrement squared
+        if dec < 1e-10:
+            break
+        t = 1.0 / (1.0 + np.sqrt(dec))        # damped Newton: stays inside for self-concordant barriers
+        while True:
+            x_new = x + t * (ns @ step)
+            v_new, g_new, h_new = _barrier(cone, x_new)
+            if v_new < val or t < 1e-12:
+                break
+            t *= 0.5
+        x, val, grad, hess = x_new, v_new, g_new, h_new
+    return x, ns.T @ hess @ ns
+
+
+def round_slice(cone: ForceCone, x_start: np.ndarray, seed: int, max_rounds: int = 6,
+                samples_per_dim: int = 10):
+    """Rounding map of the slice and the last pilot points.
+
+    Returns (directions, pilot): directions (q, m), q = dof - 1, the rows of (slice_null @ L).T
+    with L the rounding map in slice coordinates; pilot points (a sample of the slice under the
+    final map, used to start chains). ``seed`` seeds the pilot.
     """
     ns = cone.slice_null
     q = ns.shape[1]
     if q == 0:
         return np.zeros((0, cone.m)), x_start[None, :].copy()
     verts = None if cone.frictional else slice_vertices(cone)
+    x = x_start.copy()
     if verts is not None and len(verts) > q:
         w = (verts - verts.mean(axis=0)) @ ns
         chol = _chol(np.cov(w, rowvar=False).reshape(q, q))
     else:
-        scale = np.ones(cone.m)
-        scale[cone.z:] = min(cone.mu, 1.0)
-        chol = _chol(ns.T @ (scale[:, None] ** 2 * ns))
+        x, hw = analytic_centre(cone, x_start)
+        chol = _chol(np.linalg.inv(hw))
+
     seed_kernel_rng(seed)
-    x = x_start.copy()
-    n_pilot = max(200, samples_per_dim * q)
+    n_pilot = max(100, samples_per_dim * q)
     pilot = None
     for _ in range(max_rounds):
         directions = (ns @ chol).T.copy()
@@ -92,7 +148,8 @@ def round_slice(cone: ForceCone, x_start: np.ndarray, seed: int, max_rounds: int
         cov = np.cov(w, rowvar=False).reshape(q, q)
         inv = np.linalg.inv(chol)
         eig = np.linalg.eigvalsh(inv @ cov @ inv.T)
-        if eig.min() > 0 and eig.max() / eig.min() < 6.0:
-            break
+        if eig.min() > 0 and eig.max() < GROSS_ANISOTROPY * eig.min():
+            break                               # isotropic up to the noise of a short pilot
+
         chol = _chol(cov)
     return (ns @ chol).T.copy(), pilot

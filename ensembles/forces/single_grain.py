@@ -1,8 +1,11 @@
 """Canonical force network ensemble of one grain: density exp(-alpha p) on its force cone.
 
-Three samplers, one kernel (``kernels.run_chain``):
+Four samplers; the three Markov chains share one kernel (``kernels.run_chain``):
 
-- ``factorised`` (default without a cap): exact theory says p ~ Gamma(dof, 1/alpha) independently
+- ``exact`` (default for frictionless grains without a cap whose slice has dimension <= 4):
+  p ~ Gamma(dof, 1/alpha) and u uniform on the slice drawn independently from a triangulation of
+  the slice polytope (``exact.SliceTriangulation``): iid samples, no chain.
+- ``factorised`` (default otherwise without a cap): exact theory says p ~ Gamma(dof, 1/alpha) independently
   of u = x / p, which is uniform on the slice {p = 1}. p is drawn exactly, u by hit-and-run on the
   rounded slice.
 - ``rounded`` (default with a cap f_j <= f_max): hit-and-run on the cone in coordinates
@@ -25,12 +28,13 @@ from tqdm.auto import tqdm
 from ..errors import InvalidInputError, SamplerError
 from ..stats.mcmc import ess as _ess
 from .cone import build_cone
+from .exact import EXACT_MAX_DIM, SliceTriangulation
 from .feasibility import slice_interior_point
 from .geometry import validate_normals
 from .kernels import run_chain, seed_kernel_rng
 from .rounding import round_slice
 
-METHODS = ("auto", "factorised", "rounded", "plain")
+METHODS = ("auto", "exact", "factorised", "rounded", "plain")
 _CHUNK = 1 << 15
 
 
@@ -100,6 +104,7 @@ class SingleGrain:
         self.cone = build_cone(self.normals, mu)
         self.interior = slice_interior_point(self.cone)
         self._rounding = None
+        self._triangulation = None
         self.setup_seconds = time.perf_counter() - t0
 
     @property
@@ -131,14 +136,28 @@ class SingleGrain:
             self.setup_seconds += time.perf_counter() - t0
         return self._rounding
 
+    def triangulation(self) -> SliceTriangulation:
+        """Triangulation of the frictionless slice (exact sampler), computed once per grain."""
+        if self._triangulation is None:
+            t0 = time.perf_counter()
+            self._triangulation = SliceTriangulation(self.cone)
+            self.setup_seconds += time.perf_counter() - t0
+        return self._triangulation
+
     def _resolve_method(self, method):
         if method not in METHODS:
             raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
         if method == "auto":
-            return "factorised" if self.f_max is None else "rounded"
-        if method == "factorised" and self.f_max is not None:
-            raise InvalidInputError("the factorised sampler needs scale invariance; with f_max use "
-                                    "method='rounded' or 'plain'")
+            if self.f_max is not None:
+                return "rounded"
+            small = not self.cone.frictional and self.dof - 1 <= EXACT_MAX_DIM
+            return "exact" if small else "factorised"
+        if method in ("exact", "factorised") and self.f_max is not None:
+            raise InvalidInputError(f"the {method} sampler needs scale invariance (no cap); with "
+                                    "f_max use method='rounded' or 'plain'")
+        if method == "exact" and self.cone.frictional:
+            raise InvalidInputError("the exact sampler needs a polytope slice (mu = 0); with "
+                                    "friction use method='factorised'")
         return method
 
     def sample(self, alpha: float, n: int, *, seed=None, chains: int = 1, progress: bool = False,
@@ -163,8 +182,10 @@ class SingleGrain:
         per_chain = n // chains
         ss = np.random.SeedSequence(seed)
         setup_seed, *chain_seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(chains + 1)]
-        t_setup = time.perf_counter()
         k = self.dof
+        if method == "exact":
+            return self._sample_exact(alpha, n, chains, ss, seed)
+        t_setup = time.perf_counter()
         q_dirs, pilot = self.rounding(setup_seed)
         fmax = np.inf if self.f_max is None else self.f_max * alpha
         if method == "factorised":
@@ -216,6 +237,19 @@ class SingleGrain:
                                None if seed is None else seed)
         samples.ess = _summary_ess(samples)
         samples.ess["stuck_fraction"] = stuck / max(steps, 1)
+        return samples
+
+    def _sample_exact(self, alpha, n, chains, ss, seed):
+        tri = self.triangulation()
+        t0 = time.perf_counter()
+        rng = np.random.default_rng(ss)
+        x = tri.sample(n, rng)
+        x *= rng.gamma(self.dof, 1.0 / alpha, size=n)[:, None]
+        seconds = time.perf_counter() - t0
+        samples = ForceSamples(x, None, x.sum(axis=1), chains, seconds, self.setup_seconds,
+                               "exact", alpha, self.dof, 1, 0, seed)
+        samples.ess = _summary_ess(samples)
+        samples.ess["stuck_fraction"] = 0.0
         return samples
 
     def _start(self, pilot, chain, method, k, fmax):

@@ -1,0 +1,304 @@
+"""Statistical tests of the single-grain force network ensemble sampler.
+
+Tolerances are 5 Monte Carlo standard errors (ESS-based). The pressure's Gamma law follows from
+cone geometry alone, so every sampler is also checked on slice quantities (f_j / p and
+|t_j| / (mu f_j)) against independent references: the exact law on a segment (z = d + 2,
+frictionless) and rejection sampling from an LP-bounded box (``reference.SliceReference``).
+"""
+import numpy as np
+import pytest
+from scipy import integrate
+
+from ensembles.forces import SingleGrain, near_degenerate_grain, random_grain
+from reference import SliceReference
+from stat_checks import assert_mean, assert_same_law
+
+CHAIN_METHODS = ["factorised", "rounded", "plain"]
+
+
+def grain(z, d, seed, mu=0.0):
+    return random_grain(z, d, mu=mu, rng=np.random.default_rng(seed))
+
+
+def check_gamma_moments(s, k, what=""):
+    """E[alpha p] = k and E[(alpha p)^2] = k (k + 1)."""
+    ap = s.alpha * s.pressure
+    assert_mean(ap, k, chains=s.chains, what=f"{what} E[alpha p]")
+    assert_mean(ap ** 2, k * (k + 1), chains=s.chains, what=f"{what} E[(alpha p)^2]")
+
+
+def check_slice(s, ref: SliceReference, n_ref=40000, seed=0, what=""):
+    """Every f_j / p (and |t_j| / (mu f_j) with friction) against exact rejection samples."""
+    xr = ref.sample(n_ref, np.random.default_rng(seed))
+    fr, tr = ref.ratios(xr)
+    u = s.ratios
+    for j in range(s.normal.shape[1]):
+        assert_same_law(u[:, j], fr[:, j], chains=s.chains, what=f"{what} f_{j}/p")
+    if tr is not None:
+        tt = np.linalg.norm(s.tangential, axis=2) / (ref.mu * s.normal)
+        for j in range(s.normal.shape[1]):
+            assert_same_law(tt[:, j], tr[:, j], chains=s.chains, what=f"{what} |t_{j}|/(mu f_{j})")
+
+
+# --- dof and geometry ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("d", [2, 3])
+@pytest.mark.parametrize("mu", [0.0, 0.5])
+def test_dof_is_cone_dimension(d, mu):
+    for z in range(d + 1, {2: 6, 3: 12}[d] + 1):
+        g = SingleGrain(grain(z, d, z, mu), mu=mu)
+        expected = z - d if mu == 0 else (2 * z - 3 if d == 2 else 3 * z - 6)
+        assert g.dof == expected
+
+
+@pytest.mark.parametrize("d,z", [(2, 4), (2, 6), (3, 5), (3, 8), (3, 12)])
+def test_random_grain_is_steric_and_holds(d, z):
+    n = random_grain(z, d, rng=np.random.default_rng(z))
+    assert n.shape == (z, d)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-12)
+    cos = n @ n.T
+    np.fill_diagonal(cos, -1)
+    assert cos.max() <= 0.5 + 1e-9
+    assert SingleGrain(n).t_star > 0
+
+
+# --- p ~ Gamma(dof, 1/alpha) from the cone samplers ----------------------------------------------
+
+@pytest.mark.parametrize("d,mu", [(2, 0.0), (3, 0.0), (2, 0.5), (3, 0.5)])
+@pytest.mark.parametrize("alpha", [0.3, 40.0])
+def test_pressure_gamma_all_z(d, mu, alpha):
+    for z in range(d + 1, {2: 6, 3: 12}[d] + 1):
+        g = SingleGrain(grain(z, d, 100 + z, mu), mu=mu)
+        s = g.sample(alpha, 8000, seed=z, method="rounded", chains=2)
+        check_gamma_moments(s, g.dof, f"z={z}")
+
+
+# --- slice marginals --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("d", [2, 3])
+@pytest.mark.parametrize("method", CHAIN_METHODS + ["exact"])
+def test_segment_slice_is_uniform(d, method):
+    """z = d + 2 frictionless: the slice is a segment and f_j / p is uniform on [lo_j, hi_j]."""
+    n = grain(d + 2, d, 7)
+    ref = SliceReference(n)
+    s = SingleGrain(n).sample(1.0, 20000, seed=3, method=method)
+    for j in range(d + 2):
+        lo, hi = ref.interval(j)
+        u = (s.ratios[:, j] - lo) / (hi - lo)
+        assert u.min() >= -1e-9 and u.max() <= 1 + 1e-9
+        assert_mean(u, 0.5, what=f"f_{j}/p mean")
+        for q in (0.1, 0.5, 0.9):
+            assert_mean((u <= q).astype(float), q, what=f"f_{j}/p P(<={q})")
+
+
+@pytest.mark.parametrize("method", CHAIN_METHODS + ["exact"])
+@pytest.mark.parametrize("d,z", [(3, 6), (3, 7), (2, 5)])
+def test_frictionless_slice_vs_rejection(method, d, z):
+    n = grain(z, d, 11 + z)
+    s = SingleGrain(n).sample(2.0, 40000, seed=5, method=method, chains=2)
+    check_slice(s, SliceReference(n), what=f"{method} z={z}")
+
+
+@pytest.mark.parametrize("method", CHAIN_METHODS)
+@pytest.mark.parametrize("d,z", [(2, 3), (2, 4), (3, 4)])
+def test_frictional_slice_vs_rejection(method, d, z):
+    n = grain(z, d, 21 + z, mu=0.5)
+    s = SingleGrain(n, mu=0.5).sample(2.0, 40000, seed=6, method=method, chains=2)
+    check_slice(s, SliceReference(n, mu=0.5), what=f"{method} z={z}")
+
+
+def test_factorised_and_cone_paths_agree_frictional_3d():
+    """The factorised path and the rounded cone chain give one law (z = 6, mu = 0.5)."""
+    g = SingleGrain(grain(6, 3, 31, mu=0.5), mu=0.5)
+    a = g.sample(1.5, 40000, seed=1, method="factorised", chains=2)
+    b = g.sample(1.5, 40000, seed=2, method="rounded", chains=2)
+    check_gamma_moments(b, g.dof)
+    for j in range(6):
+        assert_same_law(a.ratios[:, j], b.ratios[:, j], chains=2, reference_iid=False,
+                        reference_chains=2, what=f"f_{j}/p")
+    ta = np.linalg.norm(a.tangential, axis=2) / (0.5 * a.normal)
+    tb = np.linalg.norm(b.tangential, axis=2) / (0.5 * b.normal)
+    assert_same_law(ta[:, 0], tb[:, 0], chains=2, reference_iid=False, reference_chains=2)
+
+
+# --- scale and caps --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("method", ["exact", "factorised", "rounded", "plain"])
+def test_alpha_scaling_is_exact(method):
+    """alpha -> c alpha gives forces / c: pathwise, since samplers work in units of 1/alpha."""
+    g = SingleGrain(grain(6, 3, 41), mu=0.0)
+    a = g.sample(1.0, 2000, seed=9, method=method)
+    b = g.sample(1e3, 2000, seed=9, method=method)
+    np.testing.assert_allclose(b.normal * 1e3, a.normal, rtol=1e-10, atol=0)
+
+
+def test_alpha_scaling_with_cap():
+    n = grain(6, 3, 42)
+    a = SingleGrain(n, f_max=2.0).sample(1.0, 2000, seed=9)
+    b = SingleGrain(n, f_max=2.0e-3).sample(1e3, 2000, seed=9)
+    np.testing.assert_allclose(b.normal * 1e3, a.normal, rtol=1e-10, atol=0)
+
+
+def _capped_moments(normals, alpha, f_max):
+    """E[p], E[p^2] for a 2D cone (z = 5 frictionless in 3D) by quadrature.
+
+    The cone is {a v1 + b v2 : a, b >= 0} with v1, v2 the slice's end points (p = a + b); the cap
+    f_j <= f_max cuts a polygon; the density is exp(-alpha (a + b)).
+    """
+    ref = SliceReference(normals)
+    j = 0
+    v1 = ref._extreme(np.eye(ref.m)[j])
+    v2 = ref._extreme(-np.eye(ref.m)[j])
+
+    def b_max(a):
+        with np.errstate(divide="ignore"):
+            lim = np.where(v2 > 0, (f_max - a * v1) / v2, np.inf)
+        return max(0.0, lim.min())
+
+    a_max = min(f_max / v1[v1 > 0])
+    out = []
+    for power in (0, 1, 2):
+        val, _ = integrate.dblquad(lambda b, a: (a + b) ** power * np.exp(-alpha * (a + b)),
+                                   0, a_max, 0, b_max, epsabs=1e-13, epsrel=1e-11)
+        out.append(val)
+    return out[1] / out[0], out[2] / out[0]
+
+
+@pytest.mark.parametrize("method", ["rounded", "plain"])
+def test_cap_matches_quadrature_and_k_tends_to_dof(method):
+    n = grain(5, 3, 51)
+    khat = []
+    for alpha_fmax in (0.5, 2.0, 8.0, 40.0):
+        alpha, f_max = 2.0, alpha_fmax / 2.0
+        m1, m2 = _capped_moments(n, alpha, f_max)
+        s = SingleGrain(n, f_max=f_max).sample(alpha, 40000, seed=int(alpha_fmax), method=method, chains=2)
+        assert s.normal.max() <= f_max * (1 + 1e-12)
+        assert_mean(s.pressure, m1, chains=2, what=f"E[p] alpha f_max={alpha_fmax}")
+        assert_mean(s.pressure ** 2, m2, chains=2, what=f"E[p^2] alpha f_max={alpha_fmax}")
+        khat.append(m1 ** 2 / (m2 - m1 ** 2))
+    # a cap truncates the upper tail of p: k-hat > dof, falling to dof as alpha f_max grows
+    assert all(k1 > k2 for k1, k2 in zip(khat, khat[1:])) and abs(khat[-1] - 2) < 1e-6
+
+
+# --- hard cases -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("method", ["exact", "factorised", "rounded"])
+def test_near_degenerate_segment(method):
+    """t* z ~ 1e-6 on a segment slice: exact uniform law; the rounded samplers must not stagnate."""
+    n = near_degenerate_grain(5, 3, 1e-6, rng=np.random.default_rng(3))
+    g = SingleGrain(n)
+    assert 0.5e-6 < g.t_star * 5 < 2e-6
+    s = g.sample(1.0, 20000, seed=1, method=method, chains=2)
+    check_gamma_moments(s, g.dof)
+    ref = SliceReference(n)
+    for j in range(5):
+        lo, hi = ref.interval(j)
+        if hi - lo < 1e-9:
+            continue
+        u = (s.ratios[:, j] - lo) / (hi - lo)
+        assert_mean(u, 0.5, chains=2, what=f"f_{j}/p mean")
+        assert_mean((u <= 0.2).astype(float), 0.2, chains=2, what=f"f_{j}/p P(<=0.2)")
+
+
+@pytest.mark.parametrize("method", ["exact", "factorised", "rounded"])
+@pytest.mark.parametrize("tz", [1e-3, 1e-6])
+def test_near_degenerate_polygon(method, tz):
+    n = near_degenerate_grain(6, 3, tz, rng=np.random.default_rng(5))
+    g = SingleGrain(n)
+    s = g.sample(1.0, 40000, seed=2, method=method, chains=2)
+    check_gamma_moments(s, g.dof)
+    check_slice(s, SliceReference(n), what=f"t*z={tz}")
+
+
+def test_plain_stagnates_where_rounded_does_not():
+    """Documents why rounding exists: plain hit-and-run mixes orders of magnitude worse."""
+    n = near_degenerate_grain(6, 3, 1e-6, rng=np.random.default_rng(5))
+    g = SingleGrain(n)
+    plain = g.sample(1.0, 20000, seed=2, method="plain")
+    rounded = g.sample(1.0, 20000, seed=2, method="rounded")
+    assert rounded.ess["pressure"] > 50 * plain.ess["pressure"]
+
+
+def test_nearly_coplanar_contacts():
+    """Six contacts within 1e-4 rad of a plane, plus one above and one below it."""
+    ang = np.arange(6) * np.pi / 3 + 0.1
+    eps = 1e-4 * np.array([1, -1, 1, -1, 1, -1])
+    ring = np.stack([np.cos(ang) * np.cos(eps), np.sin(ang) * np.cos(eps), np.sin(eps)], axis=1)
+    n = np.vstack([ring, [[0.05, 0.0, 1.0]], [[0.0, 0.05, -1.0]]])
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    g = SingleGrain(n)
+    for method in ("factorised", "rounded"):
+        s = g.sample(1.0, 40000, seed=3, method=method, chains=2)
+        check_gamma_moments(s, g.dof, method)
+        check_slice(s, SliceReference(n), what=method)
+
+
+@pytest.mark.parametrize("mu", [1e-4, 10.0])
+def test_extreme_friction(mu):
+    n = grain(4, 3, 61, mu=mu)
+    g = SingleGrain(n, mu=mu)
+    for method in ("factorised", "rounded"):
+        s = g.sample(1.0, 40000, seed=4, method=method, chains=2)
+        check_gamma_moments(s, g.dof, method)
+        check_slice(s, SliceReference(n, mu=mu), what=f"{method} mu={mu}")
+
+
+@pytest.mark.parametrize("alpha", [1e-6, 1e6])
+def test_extreme_alpha(alpha):
+    g = SingleGrain(grain(6, 3, 71, mu=0.5), mu=0.5)
+    s = g.sample(alpha, 20000, seed=5, method="rounded", chains=2)
+    check_gamma_moments(s, g.dof)
+
+
+@pytest.mark.parametrize("scale", [1e-9, 1e6])
+def test_force_scales_with_cap(scale):
+    """Capped cone at f_max = scale, alpha = 1/scale: the same law in units of the cap."""
+    n = grain(5, 3, 51)
+    m1, m2 = _capped_moments(n, 2.0, 1.0)
+    s = SingleGrain(n, f_max=scale).sample(2.0 / scale, 20000, seed=6, chains=2)
+    assert_mean(s.pressure / scale, m1, chains=2)
+    assert_mean((s.pressure / scale) ** 2, m2, chains=2)
+
+
+@pytest.mark.slow
+def test_z12_steric_frictionless():
+    n = grain(12, 3, 81)
+    g = SingleGrain(n)
+    s = g.sample(1.0, 60000, seed=7, chains=2)
+    check_gamma_moments(s, g.dof)
+    check_slice(s, SliceReference(n), n_ref=20000)
+    r = g.sample(1.0, 30000, seed=8, method="rounded", chains=2)
+    check_gamma_moments(r, g.dof, "rounded")
+
+
+@pytest.mark.slow
+def test_z12_frictional_paths_agree():
+    """z = 12, mu = 0.5 (dof 30): rejection is hopeless here, so the factorised coordinate chain
+    is checked against the rounded cone chain with Gaussian directions (other moves, same law)."""
+    g = SingleGrain(grain(12, 3, 91, mu=0.5), mu=0.5)
+    a = g.sample(1.0, 40000, seed=8, chains=2)
+    b = g.sample(1.0, 40000, seed=9, method="rounded", direction="gaussian", chains=2)
+    check_gamma_moments(b, g.dof)
+    for j in (0, 5, 11):
+        assert_same_law(a.ratios[:, j], b.ratios[:, j], chains=2, reference_iid=False,
+                        reference_chains=2, what=f"f_{j}/p")
+
+
+# --- reproducibility and chains ----------------------------------------------------------------
+
+@pytest.mark.parametrize("method", ["exact", "factorised", "rounded", "plain"])
+def test_same_seed_same_samples(method):
+    n = grain(6, 3, 1)
+    a = SingleGrain(n).sample(1.0, 3000, seed=123, method=method, chains=3)
+    b = SingleGrain(n).sample(1.0, 3000, seed=123, method=method, chains=3)
+    c = SingleGrain(n).sample(1.0, 3000, seed=124, method=method, chains=3)
+    assert np.array_equal(a.normal, b.normal)
+    assert not np.array_equal(a.normal, c.normal)
+
+
+def test_chains_agree_split_rhat():
+    from ensembles.stats import split_rhat
+    g = SingleGrain(grain(8, 3, 2, mu=0.5), mu=0.5)
+    s = g.sample(1.0, 40000, seed=1, chains=4)
+    assert split_rhat(s.per_chain(s.ratios[:, 0])) < 1.01
+    assert s.ess["f1_over_p"] > 1000
