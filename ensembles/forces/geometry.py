@@ -51,10 +51,10 @@ def validate_normals(normals) -> np.ndarray:
         warnings.warn(f"normals were not unit vectors (lengths {norm.min():.6g}..{norm.max():.6g}); "
                       "they have been normalised", NormalsWarning, stacklevel=3)
     n = n / norm[:, None]
-    cos = np.clip(n @ n.T, -1.0, 1.0)
-    np.fill_diagonal(cos, -1.0)
-    i, j = np.unravel_index(np.argmax(cos), cos.shape)
-    if cos[i, j] > np.cos(DUPLICATE_ANGLE):
+    gap = np.linalg.norm(n[:, None, :] - n[None, :, :], axis=2)   # chord = angle for small angles
+    np.fill_diagonal(gap, np.inf)
+    i, j = np.unravel_index(np.argmin(gap), gap.shape)
+    if gap[i, j] < DUPLICATE_ANGLE:
         raise ContactGeometryError(
             f"normals {i} and {j} coincide (angle < {DUPLICATE_ANGLE:g} rad); merge duplicate contacts")
     return n

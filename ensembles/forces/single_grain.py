@@ -177,6 +177,9 @@ class SingleGrain:
             raise InvalidInputError(f"chains must be a positive integer dividing n={n}, got {chains!r}")
         if direction not in ("coordinate", "gaussian"):
             raise InvalidInputError(f"direction must be 'coordinate' or 'gaussian', got {direction!r}")
+        if (thin is not None and (int(thin) != thin or thin < 1)) or \
+                (burn is not None and (int(burn) != burn or burn < 0)):
+            raise InvalidInputError(f"thin must be >= 1 and burn >= 0 (integers), got thin={thin}, burn={burn}")
         method = self._resolve_method(method)
         n, chains = int(n), int(chains)
         per_chain = n // chains
@@ -199,8 +202,6 @@ class SingleGrain:
             rates, renorm = directions @ self.cone.c, False
         thin = max(1, len(directions)) if thin is None else int(thin)
         burn = max(50, per_chain // 10) if burn is None else int(burn)
-        if thin < 1 or burn < 0:
-            raise InvalidInputError(f"thin must be >= 1 and burn >= 0, got thin={thin}, burn={burn}")
         setup = time.perf_counter() - t_setup
         t0 = time.perf_counter()
         rng_p = np.random.default_rng(ss.spawn(1)[0]) if method == "factorised" else None
