@@ -71,8 +71,12 @@ def soc_interval(a, h, c, f, b, lo, hi):
 
 
 @njit(cache=True)
-def chord(x, u, z, dm1, mu, fmax):
-    """Interval [lo, hi] (lo <= 0 <= hi) of s with x + s u in the cone (capped at fmax if finite)."""
+def chord(x, u, uinv, z, dm1, mu, fmax):
+    """Interval [lo, hi] (lo <= 0 <= hi) of s with x + s u in the cone (capped at fmax if finite).
+
+    ``uinv[j] = 1 / u[j]`` on the normal part (precomputed for coordinate directions: the
+    half-space bounds then cost a multiplication, not a division).
+    """
     lo = -INF
     hi = INF
     if mu > 0.0:
@@ -91,12 +95,12 @@ def chord(x, u, z, dm1, mu, fmax):
             lo, hi = soc_interval(a, h, c, f, b, lo, hi)
     else:
         for j in range(z):           # f_j + s u_j >= 0, branch-free
-            r = -x[j] / u[j]
+            r = -x[j] * uinv[j]
             lo = max(lo, r if u[j] > 0.0 else -INF)
             hi = min(hi, r if u[j] < 0.0 else INF)
     if fmax < INF:
         for j in range(z):           # f_j + s u_j <= fmax
-            r = (fmax - x[j]) / u[j]
+            r = (fmax - x[j]) * uinv[j]
             hi = min(hi, r if u[j] > 0.0 else INF)
             lo = max(lo, r if u[j] < 0.0 else -INF)
     if lo > 0.0:
@@ -130,17 +134,24 @@ def run_chain(x, directions, rates, z, dm1, mu, fmax, n_keep, thin, coordinate, 
     round-off drift. Returns the number of steps whose chord had zero length.
     """
     q, m = directions.shape
-    u = np.empty(m)
+    inverse = np.empty((q, z))
+    for i in range(q):
+        for j in range(z):
+            inverse[i, j] = 1.0 / directions[i, j] if directions[i, j] != 0.0 else INF
+    g_dir = np.empty(m)
+    g_inv = np.empty(z)
     stuck = 0
     steps = 0
     for it in range(n_keep):
         for _ in range(thin):
             if coordinate:
                 i = np.random.randint(q)
-                for a in range(m):
-                    u[a] = directions[i, a]
+                u = directions[i]
+                uinv = inverse[i]
                 rate = rates[i]
             else:
+                u = g_dir
+                uinv = g_inv
                 u[:] = 0.0
                 rate = 0.0
                 for i in range(q):
@@ -148,7 +159,9 @@ def run_chain(x, directions, rates, z, dm1, mu, fmax, n_keep, thin, coordinate, 
                     rate += g * rates[i]
                     for a in range(m):
                         u[a] += g * directions[i, a]
-            lo, hi = chord(x, u, z, dm1, mu, fmax)
+                for j in range(z):
+                    uinv[j] = 1.0 / u[j] if u[j] != 0.0 else INF
+            lo, hi = chord(x, u, uinv, z, dm1, mu, fmax)
             if hi - lo <= 0.0:
                 stuck += 1
             s = chord_step(lo, hi, rate, np.random.random())

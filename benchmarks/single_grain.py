@@ -1,0 +1,143 @@
+"""Speed against error of the single-grain samplers, side by side with hopsy, in one process.
+
+    python benchmarks/single_grain.py [--samples N] [--json OUT]
+
+Per case (frictionless z = 6, 8, 12 typical and near-degenerate, frictional z = 4, 6) and per
+variant: hit-and-run steps/s, ESS/s of p and of u = f_1/p, set-up time per grain (median over
+several grains of the same kind, after a warm-up so numba's one-off loading is excluded), and the
+error of k-hat (moments) against the exact dof in units of its standard error. hopsy (optional)
+is run on the same grain: rounded slice, uniform coordinate hit-and-run, p drawn from Gamma; its
+best thinning is kept. Ratios between rows are what to read: the machines are shared and noisy.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from ensembles.forces import SingleGrain, near_degenerate_grain, random_grain
+from ensembles.provenance import provenance, write_json_atomic
+from ensembles.stats import ess, fit_moments
+
+try:
+    import hopsy
+except ImportError:      # optional comparison
+    hopsy = None
+
+CASES = [  # name, z, d, mu, t* z of a near-degenerate grain (None: typical random steric grain)
+    ("z=6 typical", 6, 3, 0.0, None), ("z=8 typical", 8, 3, 0.0, None), ("z=12 typical", 12, 3, 0.0, None),
+    ("z=6 degenerate", 6, 3, 0.0, 1e-4), ("z=8 degenerate", 8, 3, 0.0, 1e-4),
+    ("z=12 degenerate", 12, 3, 0.0, 1e-4),
+    ("z=4 mu=0.5", 4, 3, 0.5, None), ("z=6 mu=0.5", 6, 3, 0.5, None),
+]
+VARIANTS = ("plain", "rounded", "factorised", "exact")
+
+
+def make_grain(z, d, mu, tz, seed):
+    rng = np.random.default_rng(seed)
+    if tz is None:
+        return random_grain(z, d, mu=mu, rng=rng)
+    return near_degenerate_grain(z, d, tz, rng=rng)
+
+
+def setup_ms(z, d, mu, tz, method, n_grains=7):
+    """Median set-up (construction + rounding or triangulation) per grain, in ms."""
+    times = []
+    for i in range(n_grains):
+        normals = make_grain(z, d, mu, tz, 1000 + i)
+        t0 = time.perf_counter()
+        g = SingleGrain(normals, mu=mu)
+        if method == "exact":
+            g.triangulation()
+        elif method != "plain":
+            g.rounding(0)
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def khat_error(p, dof, ess_p):
+    fit = fit_moments(p)
+    return (fit.k - dof) / (fit.k_err * math.sqrt(len(p) / max(ess_p, 1.0)))
+
+
+def run_ours(g, method, n):
+    s = g.sample(1.0, n, seed=1, method=method)
+    return {"steps_per_s": s.steps / s.seconds if s.steps else float("nan"),
+            "ess_p_per_s": s.ess["pressure"] / s.seconds, "ess_u_per_s": s.ess["f1_over_p"] / s.seconds,
+            "k_err_sigma": khat_error(s.pressure, g.dof, s.ess["pressure"]), "seconds": s.seconds}
+
+
+def run_hopsy(g, n):
+    """hopsy's best on the frictionless slice; None for frictional grains (no exact cones)."""
+    if hopsy is None or g.mu > 0:
+        return None
+    z = g.z
+    t0 = time.perf_counter()
+    prob = hopsy.Problem(-np.eye(z), np.zeros(z))
+    prob = hopsy.add_equality_constraints(prob, np.vstack([g.normals.T, np.ones((1, z))]),
+                                          np.r_[np.zeros(g.d), 1.0])
+    prob = hopsy.round(prob)
+    x0 = hopsy.transform(prob, [g.interior.x])[0]
+    setup = time.perf_counter() - t0
+    best = None
+    for thinning in sorted({1, g.dof - 1}):
+        chain = hopsy.MarkovChain(prob, hopsy.UniformCoordinateHitAndRunProposal, starting_point=x0)
+        rng = hopsy.RandomNumberGenerator(1)
+        t0 = time.perf_counter()
+        _, states = hopsy.sample(chain, rng, n_samples=n, thinning=thinning)
+        p = np.random.default_rng(1).gamma(g.dof, 1.0, n)
+        dt = time.perf_counter() - t0
+        u = states[0][:, 0]
+        row = {"steps_per_s": n * thinning / dt, "ess_p_per_s": ess(p) / dt, "ess_u_per_s": ess(u) / dt,
+               "k_err_sigma": khat_error(p, g.dof, ess(p)), "seconds": dt,
+               "setup_ms": 1e3 * setup, "thinning": thinning}
+        if best is None or row["ess_u_per_s"] > best["ess_u_per_s"]:
+            best = row
+    return best
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--samples", type=int, default=200_000)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    warm = SingleGrain(random_grain(6, 3, mu=0.5, rng=0), mu=0.5)
+    for m in ("factorised", "rounded", "plain"):
+        warm.sample(1.0, 1000, seed=0, method=m)            # numba load, outside the timings
+    SingleGrain(random_grain(6, 3, rng=0)).sample(1.0, 1000, seed=0)
+    rows = []
+    header = (f"| case | dof | t* z | variant | steps/s | ESS_p/s | ESS_u/s | set-up ms | "
+              f"k-hat err (sigma) | ESS_u/s vs hopsy |")
+    print(header)
+    print("|" + "---|" * 10)
+    for name, z, d, mu, tz in CASES:
+        g = SingleGrain(make_grain(z, d, mu, tz, 7), mu=mu)
+        res = {}
+        for method in VARIANTS:
+            if method == "exact" and (mu > 0 or g.dof - 1 > 6):
+                continue
+            r = run_ours(g, method, args.samples)
+            r["setup_ms"] = setup_ms(z, d, mu, tz, method)
+            res[method] = r
+        h = run_hopsy(g, args.samples)
+        if h is not None:
+            res["hopsy"] = h
+        for method, r in res.items():
+            ratio = (f"{r['ess_u_per_s'] / h['ess_u_per_s']:.1f}x" if h is not None else "n/a")
+            steps = "-" if not np.isfinite(r["steps_per_s"]) else f"{r['steps_per_s']:.3g}"
+            print(f"| {name} | {g.dof} | {g.t_star * z:.2g} | {method} | {steps} | "
+                  f"{r['ess_p_per_s']:.3g} | {r['ess_u_per_s']:.3g} | {r['setup_ms']:.2f} | "
+                  f"{r['k_err_sigma']:+.1f} | {ratio} |", flush=True)
+            rows.append({"case": name, "z": z, "d": d, "mu": mu, "dof": g.dof, "t_star_z": g.t_star * z,
+                         "variant": method, **r})
+    if args.json:
+        write_json_atomic(args.json, {"rows": rows, "provenance": provenance(**vars(args),
+                                      hopsy=None if hopsy is None else hopsy.__version__)})
+    if hopsy is None:
+        print("hopsy is not installed (pip install '.[bench]'): no comparison column")
+
+
+if __name__ == "__main__":
+    main()
