@@ -8,7 +8,7 @@ The map is found on the bounded slice, never on a capped cone (whose shape is se
   dependencies of (d+1)-subsets of normals; their covariance gives the map (deterministic, cheap).
 - Otherwise: the Dikin ellipsoid of the log barrier at the slice's analytic centre (a few damped
   Newton steps from the interior point), an ellipsoid inside the slice shaped like it.
-Pilot hit-and-run then checks the map (its sample covariance must be isotropic up to noise) and,
+For the Dikin map, pilot hit-and-run then checks it (its sample covariance must be isotropic up to noise) and,
 where it is not, updates it from that covariance, for a few rounds.
 """
 from __future__ import annotations
@@ -85,12 +85,13 @@ def _barrier(cone: ForceCone, x: np.ndarray):
     g = mu2 * f ** 2 - np.sum(tau ** 2, axis=1)
     if np.any(g <= 0) or np.any(f <= 0):
         return np.inf, grad, hess
-    for j in range(z):
-        idx = np.concatenate([[j], z + j * k + np.arange(k)])
-        dg = np.concatenate([[2 * mu2 * f[j]], -2 * tau[j]])
-        d2g = np.diag(np.concatenate([[2 * mu2], -2 * np.ones(k)]))
-        grad[idx] = -dg / g[j]
-        hess[np.ix_(idx, idx)] = np.outer(dg, dg) / g[j] ** 2 - d2g / g[j]
+    # per contact j, variables (f_j, tau_j): g_j = mu^2 f_j^2 - |tau_j|^2, barrier -log g_j
+    idx = np.concatenate([np.arange(z)[:, None], z + k * np.arange(z)[:, None] + np.arange(k)], axis=1)
+    dg = np.concatenate([2 * mu2 * f[:, None], -2 * tau], axis=1)                   # (z, k+1)
+    d2g = np.diag(np.concatenate([[2 * mu2], -2 * np.ones(k)]))
+    grad[idx] = -dg / g[:, None]
+    hess[idx[:, :, None], idx[:, None, :]] = (dg[:, :, None] * dg[:, None, :] / g[:, None, None] ** 2
+                                              - d2g[None] / g[:, None, None])
     return -np.sum(np.log(g)), grad, hess
 
 
@@ -119,25 +120,25 @@ def analytic_centre(cone: ForceCone, x0: np.ndarray, iters: int = 50):
 
 def round_slice(cone: ForceCone, x_start: np.ndarray, seed: int, max_rounds: int = 6,
                 samples_per_dim: int = 10):
-    """Rounding map of the slice and the last pilot points.
+    """Rounding map of the slice and points of the slice to start chains from.
 
-    Returns (directions, pilot): directions (q, m), q = dof - 1, the rows of (slice_null @ L).T
-    with L the rounding map in slice coordinates; pilot points (a sample of the slice under the
-    final map, used to start chains). ``seed`` seeds the pilot.
+    Returns (directions, starts): directions (q, m), q = dof - 1, the rows of (slice_null @ L).T
+    with L the rounding map in slice coordinates; starts, interior points of the slice (the last
+    pilot chain, or points between the vertex centroid and the vertices). ``seed`` seeds the pilot.
     """
     ns = cone.slice_null
     q = ns.shape[1]
     if q == 0:
         return np.zeros((0, cone.m)), x_start[None, :].copy()
     verts = None if cone.frictional else slice_vertices(cone)
-    x = x_start.copy()
     if verts is not None and len(verts) > q:
-        w = (verts - verts.mean(axis=0)) @ ns
-        chol = _chol(np.cov(w, rowvar=False).reshape(q, q))
-    else:
-        x, hw = analytic_centre(cone, x_start)
-        chol = _chol(np.linalg.inv(hw))
-
+        # the polytope's own vertices fix its shape: no pilot needed. Chain starts: points halfway
+        # between the vertex centroid and each vertex (interior, distinct).
+        centre = verts.mean(axis=0)
+        chol = _chol(np.cov((verts - centre) @ ns, rowvar=False).reshape(q, q))
+        return (ns @ chol).T.copy(), 0.5 * (centre + verts)
+    x, hw = analytic_centre(cone, x_start)
+    chol = _chol(np.linalg.inv(hw))
     seed_kernel_rng(seed)
     n_pilot = max(100, samples_per_dim * q)
     pilot = None
@@ -150,6 +151,5 @@ def round_slice(cone: ForceCone, x_start: np.ndarray, seed: int, max_rounds: int
         eig = np.linalg.eigvalsh(inv @ cov @ inv.T)
         if eig.min() > 0 and eig.max() < GROSS_ANISOTROPY * eig.min():
             break                               # isotropic up to the noise of a short pilot
-
         chol = _chol(cov)
     return (ns @ chol).T.copy(), pilot
