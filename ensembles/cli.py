@@ -1,6 +1,7 @@
 """Command line: ``granular-ensembles`` / ``python -m ensembles``.
 
     granular-ensembles grain --z 8 --mu 0.5 --alpha 2 --samples 100000 --seed 1 --json OUT
+    granular-ensembles scan --out results/alpha_scan      (alpha^-1 scan, studies.alpha_scan)
 """
 from __future__ import annotations
 
@@ -69,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="granular-ensembles", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
+    for name, module in STUDIES.items():
+        sub.add_parser(name, help=f"run {module} (see its --help)", add_help=False)
     g = sub.add_parser("grain", help="sample the force network ensemble of one grain")
     g.add_argument("--z", type=int, default=8, help="contact number of a random steric grain")
     g.add_argument("--d", type=int, default=3, choices=(2, 3), help="dimension")
@@ -86,7 +89,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Subcommands implemented by a study module's own ``main(argv)``.
+STUDIES = {"scan": "studies.alpha_scan"}
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in STUDIES:
+        import importlib
+        return importlib.import_module(STUDIES[argv[0]]).main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -1,0 +1,1 @@
+"""Studies users run: paper reproduction, alpha^-1 scans, speed-vs-error reports."""
