@@ -128,8 +128,9 @@ def run_chain(x, directions, rates, z, dm1, mu, fmax, n_keep, thin, coordinate, 
     """Hit-and-run: ``n_keep`` stored points, ``thin`` steps apart, written to ``out`` (n_keep, m).
 
     directions (q, m): rows span the move space (null space, rounded coordinates); rates (q,) their
-    pressure slopes c . u. ``coordinate``: move along one row chosen at random, else along a
-    Gaussian combination. ``project`` (m, k), orthonormal basis of the balance null space:
+    pressure slopes c . u. ``coordinate``: move along the rows in turn (systematic scan: each
+    move is exact along its line, so the sweep leaves the target invariant; it gave twice the ESS
+    per step of a random row), else along a random Gaussian combination of the rows. ``project`` (m, k), orthonormal basis of the balance null space:
     every 1024 steps x is projected back onto it (and, if ``renormalise``, onto p = 1) to stop
     round-off drift. Returns the number of steps whose chord had zero length.
     """
@@ -142,10 +143,11 @@ def run_chain(x, directions, rates, z, dm1, mu, fmax, n_keep, thin, coordinate, 
     g_inv = np.empty(z)
     stuck = 0
     steps = 0
+    i = -1
     for it in range(n_keep):
         for _ in range(thin):
             if coordinate:
-                i = np.random.randint(q)
+                i = i + 1 if i + 1 < q else 0    # systematic scan: twice the ESS per step of random
                 u = directions[i]
                 uinv = inverse[i]
                 rate = rates[i]

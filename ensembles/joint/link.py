@@ -1,0 +1,124 @@
+"""Linear laws from per-class data and their composition: k_v(s), k_f(z), s(z) -> k_v(z).
+
+The paper's s-z link: the mean number of faces s per contact-number class z follows
+s = a_s z + b_s; with k_v = a_v s + b_v this gives k_v(z) = -M_v z + B with M_v = -a_v a_s and
+B = a_v b_s + b_v; errors propagate through the fits' covariances (first order).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import FitError, InvalidInputError
+
+
+@dataclass(frozen=True)
+class LineFit:
+    """y = slope x + intercept, with the 2x2 covariance of (slope, intercept)."""
+
+    slope: float
+    intercept: float
+    cov: np.ndarray
+    n: int
+    weighted: bool
+
+    @property
+    def slope_err(self) -> float:
+        return float(np.sqrt(self.cov[0, 0]))
+
+    @property
+    def intercept_err(self) -> float:
+        return float(np.sqrt(self.cov[1, 1]))
+
+    def __call__(self, x):
+        return self.slope * np.asarray(x, dtype=float) + self.intercept
+
+    def as_dict(self) -> dict:
+        return {"slope": self.slope, "slope_err": self.slope_err, "intercept": self.intercept,
+                "intercept_err": self.intercept_err, "n": self.n, "weighted": self.weighted}
+
+
+def linear_fit(x, y, yerr=None) -> LineFit:
+    """Least-squares line; weighted by 1/yerr^2 when given (errors then from the weights),
+    else ordinary least squares with the residual variance."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.shape != y.shape or x.ndim != 1:
+        raise InvalidInputError(f"x and y must be 1D arrays of one length, got {x.shape} and {y.shape}")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise InvalidInputError("x and y must be finite")
+    n = len(x)
+    if n < 2 or np.ptp(x) == 0:
+        raise FitError(f"a line needs at least 2 distinct x values, got {n} points")
+    a = np.stack([x, np.ones(n)], axis=1)
+    if yerr is not None:
+        e = np.asarray(yerr, dtype=float)
+        if e.shape != x.shape or not np.all(np.isfinite(e)) or np.any(e <= 0):
+            raise InvalidInputError("yerr must be finite, > 0 and of the shape of y")
+        w = 1.0 / e ** 2
+        cov = np.linalg.inv(a.T @ (w[:, None] * a))
+        beta = cov @ a.T @ (w * y)
+    else:
+        if n < 3:
+            raise FitError("an unweighted line needs at least 3 points for an error estimate")
+        cov0 = np.linalg.inv(a.T @ a)
+        beta = cov0 @ a.T @ y
+        res = y - a @ beta
+        cov = cov0 * (res @ res) / (n - 2)
+    return LineFit(float(beta[0]), float(beta[1]), cov, n, yerr is not None)
+
+
+def class_means(values, classes, min_count: int = 1):
+    """Per class: (class values, means, standard errors of the mean, counts); classes with fewer
+    than ``min_count`` members are left out (they are reported by ``counts`` of the caller)."""
+    v = np.asarray(values, dtype=float)
+    c = np.asarray(classes)
+    if v.shape != c.shape:
+        raise InvalidInputError("values and classes must have one shape")
+    keys, inv, counts = np.unique(c, return_inverse=True, return_counts=True)
+    means = np.bincount(inv, weights=v) / counts
+    sq = np.bincount(inv, weights=v ** 2) / counts
+    var = np.maximum(sq - means ** 2, 0.0) * counts / np.maximum(counts - 1, 1)
+    sem = np.sqrt(var / counts)
+    keep = counts >= min_count
+    return keys[keep], means[keep], sem[keep], counts[keep]
+
+
+def compose_kv_of_z(kv_of_s: LineFit, s_of_z: LineFit):
+    """(M_v, B, cov) of k_v(z) = -M_v z + B from k_v(s) and s(z) (independent fits)."""
+    av, bv = kv_of_s.slope, kv_of_s.intercept
+    a_s, b_s = s_of_z.slope, s_of_z.intercept
+    m_v = -av * a_s
+    b = av * b_s + bv
+    # Jacobian of (M_v, B) wrt (av, bv, a_s, b_s)
+    jac = np.array([[-a_s, 0.0, -av, 0.0], [b_s, 1.0, 0.0, av]])
+    cov_in = np.zeros((4, 4))
+    cov_in[:2, :2] = kv_of_s.cov
+    cov_in[2:, 2:] = s_of_z.cov
+    return m_v, b, jac @ cov_in @ jac.T
+
+
+def joint_counts(s, z):
+    """Joint distribution table of (s, z): (s values, z values, counts[s, z])."""
+    s = np.asarray(s)
+    z = np.asarray(z)
+    sv, si = np.unique(s, return_inverse=True)
+    zv, zi = np.unique(z, return_inverse=True)
+    table = np.zeros((len(sv), len(zv)), dtype=np.int64)
+    np.add.at(table, (si, zi), 1)
+    return sv, zv, table
+
+
+def bootstrap(statistic, arrays, n_boot: int = 1000, seed=None):
+    """Replicates of ``statistic(*arrays)`` over rows resampled with replacement (grains)."""
+    arrays = [np.asarray(a) for a in arrays]
+    n = len(arrays[0])
+    if any(len(a) != n for a in arrays):
+        raise InvalidInputError("bootstrap arrays must have one length")
+    rng = np.random.default_rng(seed)
+    reps = []
+    for _ in range(n_boot):
+        idx = rng.integers(0, n, n)
+        reps.append(statistic(*[a[idx] for a in arrays]))
+    return np.asarray(reps)
