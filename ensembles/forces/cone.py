@@ -5,7 +5,10 @@ forces in tangent-plane coordinates, t_j = T_j tau_j with T_j an orthonormal bas
 normal to n_j (so |t_j| = |tau_j|). Force balance sum_j f_j n_j + T_j tau_j = 0 and, with friction,
 torque balance sum_j n_j x T_j tau_j = 0 are the rows of ``A`` (A x = 0). The cone is
 {A x = 0, f_j >= 0 (mu = 0) or |tau_j| <= mu f_j (mu > 0)}, the pressure is p = c . x with
-c = (1, .., 1, 0, .., 0), and the slice is the cone's section {p = 1}.
+c = (1, .., 1, 0, .., 0), and the slice is the cone's section {p = 1}. A cluster of grains
+(``cluster``) has the same layout with one variable set per contact, pressure weights c = number
+of cluster grains touching the contact, and, with prescribed boundary forces, an affine set
+{A x = b} (``anchor``: a particular solution) instead of a cone.
 """
 from __future__ import annotations
 
@@ -33,6 +36,12 @@ class ForceCone:
     c: np.ndarray            # (m,) pressure vector
     null: np.ndarray         # (m, k) orthonormal basis of {A x = 0}
     slice_null: np.ndarray   # (m, k-1) orthonormal basis of {A x = 0, c . x = 0}
+    anchor: np.ndarray | None = None   # affine sets {A x = A anchor}: a particular solution
+    single: bool = True      # one grain (A = force and torque rows of one grain's contacts)
+
+    @property
+    def affine(self) -> bool:
+        return self.anchor is not None
 
     @property
     def z(self) -> int:

@@ -67,7 +67,7 @@ def slice_interior_point(cone: ForceCone) -> InteriorPoint:
     nv = m + 1
     dense = np.zeros((n_rows, nv))
     dense[:r, :m] = cone.A
-    dense[r, :z] = 1.0                   # sum f = 1
+    dense[r, :z] = cone.c[:z]            # p = sum_j c_j f_j = 1
     if not cone.frictional:              # s = f_j - t >= 0
         mr = r + 1 + jz
         cones = [clarabel.ZeroConeT(r + 1), clarabel.NonnegativeConeT(z)]

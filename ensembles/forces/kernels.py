@@ -124,15 +124,16 @@ def chord_step(lo, hi, rate, uniform):
 
 @njit(cache=True)
 def run_chain(x, directions, rates, z, dm1, mu, fmax, n_keep, thin, coordinate, project,
-              renormalise, out):
+              anchor, pweights, out):
     """Hit-and-run: ``n_keep`` stored points, ``thin`` steps apart, written to ``out`` (n_keep, m).
 
     directions (q, m): rows span the move space (null space, rounded coordinates); rates (q,) their
     pressure slopes c . u. ``coordinate``: move along the rows in turn (systematic scan: each
     move is exact along its line, so the sweep leaves the target invariant; it gave twice the ESS
-    per step of a random row), else along a random Gaussian combination of the rows. ``project`` (m, k), orthonormal basis of the balance null space:
-    every 1024 steps x is projected back onto it (and, if ``renormalise``, onto p = 1) to stop
-    round-off drift. Returns the number of steps whose chord had zero length.
+    per step of a random row), else along a random Gaussian combination of the rows.
+    Every 1024 steps x is projected back onto its affine set anchor + span(project) (``project``
+    (m, k) orthonormal) and, when ``pweights`` is not empty, rescaled to pweights . x[:z] = 1
+    (the slice {p = 1}), to stop round-off drift. Returns the number of zero-length chords.
     """
     q, m = directions.shape
     inverse = np.empty((q, z))
@@ -171,27 +172,27 @@ def run_chain(x, directions, rates, z, dm1, mu, fmax, n_keep, thin, coordinate, 
                 x[a] += s * u[a]
             steps += 1
             if steps & 1023 == 0:
-                _reproject(x, project, renormalise, z)
+                _reproject(x, project, anchor, pweights)
         for a in range(m):
             out[it, a] = x[a]
     return stuck
 
 
 @njit(cache=True)
-def _reproject(x, basis, renormalise, z):
+def _reproject(x, basis, anchor, pweights):
     m, k = basis.shape
     y = np.zeros(k)
     for a in range(m):
         for b in range(k):
-            y[b] += basis[a, b] * x[a]
+            y[b] += basis[a, b] * (x[a] - anchor[a])
     for a in range(m):
-        acc = 0.0
+        acc = anchor[a]
         for b in range(k):
             acc += basis[a, b] * y[b]
         x[a] = acc
-    if renormalise:
+    if pweights.shape[0] > 0:
         p = 0.0
-        for j in range(z):
-            p += x[j]
+        for j in range(pweights.shape[0]):
+            p += pweights[j] * x[j]
         for a in range(m):
             x[a] /= p

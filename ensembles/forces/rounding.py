@@ -58,12 +58,17 @@ def _chol(cov):
     return np.linalg.cholesky(cov + jitter * np.eye(len(cov)))
 
 
-def slice_chain(cone: ForceCone, x0: np.ndarray, directions: np.ndarray, n: int, thin: int,
-                coordinate: bool = True) -> np.ndarray:
-    """Run slice hit-and-run from x0 (modified in place); return the n stored points (n, m)."""
+def uniform_chain(cone: ForceCone, x0: np.ndarray, directions: np.ndarray, n: int,
+                  thin: int) -> np.ndarray:
+    """Uniform hit-and-run from x0 (modified in place) on the slice {c . x = 1} of a cone, or on
+    the affine set of a cone with prescribed forces; return the n stored points (n, m)."""
     out = np.empty((n, cone.m))
+    if cone.affine:
+        anchor, pweights = cone.anchor, np.zeros(0)
+    else:
+        anchor, pweights = np.zeros(cone.m), cone.c[:cone.z].copy()
     run_chain(x0, directions, np.zeros(len(directions)), cone.z, max(cone.d - 1, 1), cone.mu,
-              np.inf, n, thin, coordinate, cone.null, True, out)
+              np.inf, n, thin, True, cone.null, anchor, pweights, out)
     return out
 
 
@@ -95,9 +100,10 @@ def _barrier(cone: ForceCone, x: np.ndarray):
     return -np.sum(np.log(g)), grad, hess
 
 
-def analytic_centre(cone: ForceCone, x0: np.ndarray, iters: int = 50):
-    """Analytic centre of the slice (damped Newton from x0) and the barrier Hessian there (q x q)."""
-    ns = cone.slice_null
+def analytic_centre(cone: ForceCone, x0: np.ndarray, basis: np.ndarray, iters: int = 50):
+    """Analytic centre of {x0 + basis y} in the cone (damped Newton from x0) and the barrier
+    Hessian there in the coordinates y (q x q)."""
+    ns = basis
     x = x0.copy()
     val, grad, hess = _barrier(cone, x)
     for _ in range(iters):
@@ -118,8 +124,7 @@ def analytic_centre(cone: ForceCone, x0: np.ndarray, iters: int = 50):
     return x, ns.T @ hess @ ns
 
 
-def round_slice(cone: ForceCone, x_start: np.ndarray, seed: int, max_rounds: int = 6,
-                samples_per_dim: int = 10):
+def round_slice(cone: ForceCone, x_start: np.ndarray, seed: int):
     """Rounding map of the slice and points of the slice to start chains from.
 
     Returns (directions, starts): directions (q, m), q = dof - 1, the rows of (slice_null @ L).T
@@ -130,26 +135,38 @@ def round_slice(cone: ForceCone, x_start: np.ndarray, seed: int, max_rounds: int
     q = ns.shape[1]
     if q == 0:
         return np.zeros((0, cone.m)), x_start[None, :].copy()
-    verts = None if cone.frictional else slice_vertices(cone)
+    verts = slice_vertices(cone) if cone.single and not cone.frictional else None
     if verts is not None and len(verts) > q:
         # the polytope's own vertices fix its shape: no pilot needed. Chain starts: points halfway
         # between the vertex centroid and each vertex (interior, distinct).
         centre = verts.mean(axis=0)
         chol = _chol(np.cov((verts - centre) @ ns, rowvar=False).reshape(q, q))
         return (ns @ chol).T.copy(), 0.5 * (centre + verts)
-    x, hw = analytic_centre(cone, x_start)
+    return _dikin_and_pilot(cone, x_start, ns, seed)
+
+
+def round_affine(cone: ForceCone, x_start: np.ndarray, seed: int):
+    """Rounding map and start points of an affine set {A x = b} in the cone (prescribed forces)."""
+    if cone.null.shape[1] == 0:
+        return np.zeros((0, cone.m)), x_start[None, :].copy()
+    return _dikin_and_pilot(cone, x_start, cone.null, seed)
+
+
+def _dikin_and_pilot(cone, x_start, basis, seed, max_rounds=6, samples_per_dim=10):
+    """Dikin map at the analytic centre, checked (and refined) by pilot chains."""
+    q = basis.shape[1]
+    x, hw = analytic_centre(cone, x_start, basis)
     chol = _chol(np.linalg.inv(hw))
     seed_kernel_rng(seed)
     n_pilot = max(100, samples_per_dim * q)
     pilot = None
     for _ in range(max_rounds):
-        directions = (ns @ chol).T.copy()
-        pilot = slice_chain(cone, x, directions, n_pilot, q)
-        w = pilot @ ns
-        cov = np.cov(w, rowvar=False).reshape(q, q)
+        directions = (basis @ chol).T.copy()
+        pilot = uniform_chain(cone, x, directions, n_pilot, q)
+        cov = np.cov(pilot @ basis, rowvar=False).reshape(q, q)
         inv = np.linalg.inv(chol)
         eig = np.linalg.eigvalsh(inv @ cov @ inv.T)
         if eig.min() > 0 and eig.max() < GROSS_ANISOTROPY * eig.min():
             break                               # isotropic up to the noise of a short pilot
         chol = _chol(cov)
-    return (ns @ chol).T.copy(), pilot
+    return (basis @ chol).T.copy(), pilot

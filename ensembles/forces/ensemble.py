@@ -1,0 +1,270 @@
+"""Sampling machinery shared by every force network ensemble: one grain, or a cluster.
+
+A ``ForceEnsemble`` holds a force cone (``cone.ForceCone``: balance rows, pressure weights, null
+spaces) or, for clusters with prescribed boundary forces, an affine section of one, with an
+interior point. Its ``sample`` runs one of four samplers; the three Markov chains share one
+kernel (``kernels.run_chain``):
+
+- ``exact`` (default for frictionless single grains without a cap whose slice has dimension
+  <= 4): p ~ Gamma(dof, 1/alpha) and u uniform on the slice drawn independently from a
+  triangulation of the slice polytope (``exact.SliceTriangulation``): iid samples, no chain.
+- ``factorised`` (default otherwise for cones without a cap): exact theory says
+  p ~ Gamma(dof, 1/alpha) independently of u = x / p, which is uniform on the slice {p = 1}.
+  p is drawn exactly, u by hit-and-run on the rounded slice.
+- ``rounded`` (default with a cap f_j <= f_max, or on an affine set): hit-and-run on the cone in
+  coordinates (p, p w), w the rounded slice coordinates (the slice's rounding extended
+  radially); on an affine set, in its Dikin-rounded coordinates.
+- ``plain``: hit-and-run in orthonormal null-space coordinates (the textbook method; it
+  stagnates on near-degenerate grains and is kept as a reference).
+
+Every step is drawn exactly from the density along its chord (a truncated exponential).
+Internally forces are in units of 1/alpha, so alpha and force scales over many decades are alike.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..errors import InvalidInputError, SamplerError
+from ..stats.mcmc import ess as _ess
+from .exact import EXACT_MAX_DIM, SliceTriangulation
+from .kernels import run_chain, seed_kernel_rng
+from .rounding import round_affine, round_slice
+
+METHODS = ("auto", "exact", "factorised", "rounded", "plain")
+_CHUNK = 1 << 15
+
+
+@dataclass
+class ForceSamples:
+    """Samples of one grain's contact forces (rows = samples, chains concatenated in order)."""
+
+    normal: np.ndarray                 # (n, z) normal force magnitudes f_j
+    tangential: np.ndarray | None      # (n, z, d) tangential force vectors t_j, None if mu = 0
+    pressure: np.ndarray               # (n,) p = sum_j f_j
+    chains: int
+    seconds: float                     # sampling wall time (set-up excluded, see setup_seconds)
+    setup_seconds: float
+    method: str
+    alpha: float
+    dof: int
+    thin: int
+    steps: int                         # hit-and-run steps taken, pilot and burn-in included
+    seed: int | None
+    ess: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return self.pressure.shape[0]
+
+    @property
+    def ratios(self) -> np.ndarray:
+        """Slice coordinates f_j / p, shape (n, z)."""
+        return self.normal / self.pressure[:, None]
+
+    def per_chain(self, values: np.ndarray) -> np.ndarray:
+        """Reshape per-sample values (n, ...) to (chains, n / chains, ...)."""
+        return values.reshape((self.chains, -1) + values.shape[1:])
+
+
+def _check_positive(name, value, allow_none=False):
+    if value is None and allow_none:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v <= 0:
+        raise InvalidInputError(f"{name} must be finite and > 0, got {value!r}")
+    return v
+
+
+class ForceEnsemble:
+    """Base of SingleGrain and Cluster: subclasses set ``cone``, ``interior``, ``f_max``,
+    ``setup_seconds`` and call ``_init_caches()``."""
+
+    cone = None
+    interior = None
+    f_max = None
+
+    def _init_caches(self):
+        self._rounding = None
+        self._triangulation = None
+
+    @property
+    def z(self) -> int:
+        return self.cone.z
+
+    @property
+    def d(self) -> int:
+        return self.cone.d
+
+    @property
+    def dof(self) -> int:
+        """Dimension of the force cone: z - d frictionless, 3z - 6 (3D) or 2z - 3 (2D) frictional."""
+        return self.cone.dof
+
+    @property
+    def t_star(self) -> float:
+        return self.interior.t_star
+
+    def rounding(self, seed: int = 0):
+        """(directions, start points) of the rounded slice (of the affine set for prescribed
+        boundary forces), computed once."""
+        if self._rounding is None:
+            t0 = time.perf_counter()
+            rounder = round_affine if self.cone.affine else round_slice
+            self._rounding = rounder(self.cone, self.interior.x, seed)
+            self.setup_seconds += time.perf_counter() - t0
+        return self._rounding
+
+    def triangulation(self) -> SliceTriangulation:
+        """Triangulation of the frictionless slice (exact sampler), computed once per grain."""
+        if self._triangulation is None:
+            t0 = time.perf_counter()
+            self._triangulation = SliceTriangulation(self.cone)
+            self.setup_seconds += time.perf_counter() - t0
+        return self._triangulation
+
+    def _resolve_method(self, method):
+        if method not in METHODS:
+            raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
+        if method == "auto":
+            if self.f_max is not None or self.cone.affine:
+                return "rounded"
+            small = (self.cone.single and not self.cone.frictional
+                     and self.dof - 1 <= EXACT_MAX_DIM)
+            return "exact" if small else "factorised"
+        if method in ("exact", "factorised") and (self.f_max is not None or self.cone.affine):
+            raise InvalidInputError(f"the {method} sampler needs scale invariance (no cap, no "
+                                    "prescribed forces); use method='rounded' or 'plain'")
+        if method == "exact" and (self.cone.frictional or not self.cone.single):
+            raise InvalidInputError("the exact sampler needs a single grain's polytope slice "
+                                    "(mu = 0); otherwise use method='factorised'")
+        return method
+
+    def sample(self, alpha: float, n: int, *, seed=None, chains: int = 1, progress: bool = False,
+               method: str = "auto", thin: int | None = None, burn: int | None = None,
+               direction: str = "coordinate") -> ForceSamples:
+        """Draw ``n`` samples (split equally over ``chains``) at angoricity 1/``alpha``.
+
+        ``thin``: steps between stored samples (default: one sweep, dof steps). ``burn``: stored
+        samples discarded per chain (default: 10% of n per chain, at least 50). ``direction``:
+        'coordinate' (a random rounded coordinate per step) or 'gaussian' (random direction).
+        Same seed, same arguments: bitwise the same samples.
+        """
+        alpha = _check_positive("alpha", alpha)
+        if int(n) != n or n < 1:
+            raise InvalidInputError(f"n must be a positive integer, got {n!r}")
+        if int(chains) != chains or chains < 1 or n % chains:
+            raise InvalidInputError(f"chains must be a positive integer dividing n={n}, got {chains!r}")
+        if direction not in ("coordinate", "gaussian"):
+            raise InvalidInputError(f"direction must be 'coordinate' or 'gaussian', got {direction!r}")
+        if (thin is not None and (int(thin) != thin or thin < 1)) or \
+                (burn is not None and (int(burn) != burn or burn < 0)):
+            raise InvalidInputError(f"thin must be >= 1 and burn >= 0 (integers), got thin={thin}, burn={burn}")
+        method = self._resolve_method(method)
+        n, chains = int(n), int(chains)
+        per_chain = n // chains
+        ss = np.random.SeedSequence(seed)
+        setup_seed, *chain_seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(chains + 1)]
+        k = self.dof
+        if method == "exact":
+            return self._sample_exact(alpha, n, chains, ss, seed)
+        t_setup = time.perf_counter()
+        q_dirs, pilot = self.rounding(setup_seed)
+        fmax = np.inf if self.f_max is None else self.f_max * alpha
+        cone = self.cone
+        pweights = np.zeros(0)
+        if method == "factorised":
+            directions, rates, pweights = q_dirs, np.zeros(len(q_dirs)), cone.c[:cone.z].copy()
+        elif method == "rounded" and not cone.affine:
+            u0 = self.interior.x
+            directions = np.vstack([u0[None, :], math.sqrt(k) * q_dirs])
+            rates = directions @ cone.c
+        elif method == "rounded":
+            directions, rates = q_dirs, q_dirs @ cone.c
+        else:
+            directions = cone.null.T.copy()
+            rates = directions @ cone.c
+        anchor = cone.anchor * alpha if cone.affine else np.zeros(cone.m)
+        thin = max(1, len(directions)) if thin is None else int(thin)
+        burn = max(50, per_chain // 10) if burn is None else int(burn)
+        setup = time.perf_counter() - t_setup
+        t0 = time.perf_counter()
+        rng_p = np.random.default_rng(ss.spawn(1)[0]) if method == "factorised" else None
+        stored = np.empty((n, self.cone.m))
+        stuck = 0
+        bar = tqdm(total=n, disable=not progress, desc=f"{method} dof={k}", unit="sample")
+        for c in range(chains):
+            x = self._start(pilot, c, method, k, fmax, alpha)
+            seed_kernel_rng(chain_seeds[c])
+            block = stored[c * per_chain:(c + 1) * per_chain]
+            todo = [(None, burn)] + [(i, min(_CHUNK, per_chain - i)) for i in range(0, per_chain, _CHUNK)]
+            for start, size in todo:
+                if len(directions) == 0:   # dof 1: the slice is one point
+                    if start is not None:
+                        block[start:start + size] = x
+                    continue
+                out = np.empty((size, self.cone.m)) if start is None else block[start:start + size]
+                stuck += run_chain(x, directions, rates, cone.z, max(cone.d - 1, 1), cone.mu, fmax,
+                                   size, thin, direction == "coordinate", cone.null, anchor,
+                                   pweights, out)
+                if start is not None:
+                    bar.update(size)
+        bar.close()
+        if method == "factorised":
+            p = rng_p.gamma(k, 1.0, size=n)
+            stored *= p[:, None]
+        if not np.all(np.isfinite(stored)):
+            raise SamplerError("hit-and-run produced non-finite forces; report this grain's normals")
+        stored /= alpha
+        seconds = time.perf_counter() - t0
+        steps = (burn + per_chain) * thin * chains
+        return self._package(stored, chains, seconds, self.setup_seconds + setup, method, alpha,
+                             thin, steps, seed, stuck)
+
+    def _package(self, x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck=0):
+        """ForceSamples from stored points x (n, m) in force units."""
+        f, t = self.cone.split(x)
+        samples = ForceSamples(f.copy(), t, x[:, :self.cone.z] @ self.cone.c[:self.cone.z], chains,
+                               seconds, setup, method, alpha, self.dof, thin, steps, seed)
+        samples.ess = _summary_ess(samples)
+        samples.ess["stuck_fraction"] = stuck / max(steps, 1)
+        return samples
+
+    def _sample_exact(self, alpha, n, chains, ss, seed):
+        tri = self.triangulation()
+        t0 = time.perf_counter()
+        rng = np.random.default_rng(ss)
+        x = tri.sample(n, rng)
+        x *= rng.gamma(self.dof, 1.0 / alpha, size=n)[:, None]
+        seconds = time.perf_counter() - t0
+        return self._package(x, chains, seconds, self.setup_seconds, "exact", alpha, 1, 0, seed)
+
+    def _start(self, pilot, chain, method, k, fmax, alpha):
+        """Chain start: a start point (distinct per chain), scaled for cone methods."""
+        x = pilot[(len(pilot) - 1 - chain * max(1, len(pilot) // 8)) % len(pilot)].copy()
+        if self.cone.affine:
+            return x * alpha
+        if method != "factorised":
+            fmax_x = x[:self.z].max()
+            x *= min(float(k), 0.5 * fmax / fmax_x) if np.isfinite(fmax) else float(k)
+        return x
+
+
+def _summary_ess(s: ForceSamples) -> dict:
+    """ESS of p, of u = f_1/p, and the smallest over all f_j/p (multi-chain estimator)."""
+    def one(v):
+        try:
+            return float(_ess(s.per_chain(v)))
+        except InvalidInputError:      # a constant: determined exactly (e.g. a one-point slice)
+            return float(v.shape[0])
+    ratios = s.ratios
+    out = {"pressure": one(s.pressure), "f1_over_p": one(ratios[:, 0])}
+    out["min_f_over_p"] = min(one(ratios[:, j]) for j in range(ratios.shape[1]))
+    return out
