@@ -41,7 +41,11 @@ _CHUNK = 1 << 15
 
 @dataclass
 class ForceSamples:
-    """Samples of one grain's contact forces (rows = samples, chains concatenated in order)."""
+    """Samples of contact forces (rows = samples, chains concatenated in order).
+
+    For a cluster, ``pressure`` is the total sum_i p_i over its grains (internal contacts count
+    twice) and ``grain_pressure`` holds each grain's p_i.
+    """
 
     normal: np.ndarray                 # (n, z) normal force magnitudes f_j
     tangential: np.ndarray | None      # (n, z, d) tangential force vectors t_j, None if mu = 0
@@ -56,6 +60,7 @@ class ForceSamples:
     steps: int                         # hit-and-run steps taken, pilot and burn-in included
     seed: int | None
     ess: dict = field(default_factory=dict)
+    grain_pressure: np.ndarray | None = None   # (n, grains) per-grain pressures (clusters only)
 
     @property
     def n(self) -> int:

@@ -41,11 +41,12 @@ _SETTINGS = None
 _EMPTY = {}
 
 
-def _csc(dense):
-    nz = dense.T != 0
-    _, rows = np.nonzero(nz)
-    indptr = np.concatenate([[0], np.cumsum(nz.sum(axis=1))])
-    return sparse.csc_matrix((dense.T[nz], rows, indptr), shape=dense.shape)
+def _csc(rows, cols, vals, shape):
+    """CSC matrix from COO triplets (sorted here; cheaper than scipy's own conversion)."""
+    order = np.lexsort((rows, cols))
+    indptr = np.zeros(shape[1] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cols, minlength=shape[1]), out=indptr[1:])
+    return sparse.csc_matrix((vals[order], rows[order], indptr), shape=shape)
 
 
 def _empty(nv):
@@ -54,33 +55,53 @@ def _empty(nv):
     return _EMPTY[nv]
 
 
-def slice_interior_point(cone: ForceCone) -> InteriorPoint:
-    """Solve the interior-point problem for ``cone``; raise InfeasibleContactsError without interior."""
+def slice_interior_point(cone: ForceCone, t_max: float | None = None) -> InteriorPoint:
+    """Solve the interior-point problem for ``cone``; raise InfeasibleContactsError without interior.
+
+    For a cone the normalisation is p = c . x = 1; for an affine set (prescribed forces,
+    ``cone.anchor``) it is A x = A anchor, and ``t_max`` bounds the margin (the set may be
+    unbounded).
+    """
     global _SETTINGS
     if _SETTINGS is None:
         _SETTINGS = _settings()
     z, d, m = cone.z, cone.d, cone.m
     it = m                          # variables: x, then t
-    r = cone.A.shape[0]
+    a = sparse.coo_matrix(cone.A)
+    r = a.shape[0]
     jz = np.arange(z)
-    n_rows = r + 1 + z * (d if cone.frictional else 1)
+    affine = cone.affine
+    n_eq = r if affine else r + 1
+    n_rows = n_eq + z * (d if cone.frictional else 1) + (1 if t_max is not None else 0)
     nv = m + 1
-    dense = np.zeros((n_rows, nv))
-    dense[:r, :m] = cone.A
-    dense[r, :z] = cone.c[:z]            # p = sum_j c_j f_j = 1
+    rows = [a.row, np.full(0 if affine else z, r)]
+    cols = [a.col, np.zeros(0, dtype=np.int64) if affine else jz]
+    vals = [a.data, np.zeros(0) if affine else cone.c[:z]]     # p = sum_j c_j f_j = 1
     if not cone.frictional:              # s = f_j - t >= 0
-        mr = r + 1 + jz
-        cones = [clarabel.ZeroConeT(r + 1), clarabel.NonnegativeConeT(z)]
+        mr = n_eq + jz
+        cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(z)]
     else:                                # (f_j - t, tau_j / mu) in SOC
-        mr = r + 1 + d * jz
+        mr = n_eq + d * jz
         tr = (mr[:, None] + 1 + np.arange(d - 1)).ravel()
-        dense[tr, z + np.arange(z * (d - 1))] = -1.0 / cone.mu
-        cones = [clarabel.ZeroConeT(r + 1)] + [clarabel.SecondOrderConeT(d)] * z
-    dense[mr, jz] = -1.0
-    dense[mr, it] = 1.0
-    a_mat = _csc(dense)
+        rows.append(tr)
+        cols.append(z + np.arange(z * (d - 1)))
+        vals.append(np.full(z * (d - 1), -1.0 / cone.mu))
+        cones = [clarabel.ZeroConeT(n_eq)] + [clarabel.SecondOrderConeT(d)] * z
+    rows += [mr, mr]
+    cols += [jz, np.full(z, it)]
+    vals += [-np.ones(z), np.ones(z)]
     b = np.zeros(n_rows)
-    b[r] = 1.0
+    if affine:
+        b[:r] = cone.A @ cone.anchor
+    else:
+        b[r] = 1.0
+    if t_max is not None:                # s = t_max - t >= 0
+        rows.append(np.array([n_rows - 1]))
+        cols.append(np.array([it]))
+        vals.append(np.array([1.0]))
+        b[-1] = t_max
+        cones.append(clarabel.NonnegativeConeT(1))
+    a_mat = _csc(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), (n_rows, nv))
     p_mat = _empty(nv)
     q = np.zeros(nv)
     q[it] = -1.0

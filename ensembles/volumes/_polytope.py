@@ -1,4 +1,4 @@
-"""Geometry of the constrained simplex {x >= 0, M x = r, sum x = 1}: interior point, centre, rounding.
+"""Geometry of the constrained simplex {x >= 0, M x = r}: interior point, bases, moves, rounding.
 
 Coordinates are scaled, xi_j = x_j / w_j, with w_j an a-priori upper bound of x_j (a class total,
 a cap), so that classes whose free volumes differ by many decades look alike to the LP and to the
@@ -113,7 +113,38 @@ def exchange_directions(blocks, m, slack_of, rng):
             if slack_of[j] >= 0:
                 r[slack_of[j]] = 1.0
             rows.append(r)
-    return np.array(rows).reshape(-1, m)
+    rows = np.array(rows).reshape(-1, m)
+    return rows[rng.permutation(len(rows))]           # the kernel scans rows in order: mix them
+
+
+def block_basis(blocks, slack_of):
+    """Orthonormal basis (m, q) of the null space of {block sums, y_i + s_i} in x = (y, s) / T.
+
+    Per block, the null directions are alpha on y_i and -alpha_i on s_i (capped cells) with
+    sum alpha = 0; they are orthonormal when gamma = sqrt(g) alpha (g_i = 1 + [i capped]) is an
+    orthonormal basis of the complement of h = 1 / sqrt(g), read off the Householder reflector
+    that maps e_1 to h. O(m q), no SVD.
+    """
+    m = len(slack_of)
+    P = np.zeros((m, sum(len(i) - 1 for i in blocks if len(i) > 1)))
+    col = 0
+    for idx in blocks:
+        n = len(idx)
+        if n < 2:
+            continue
+        capped = slack_of[idx] >= 0
+        gw = 1.0 + capped
+        h = 1.0 / np.sqrt(gw)
+        h /= np.linalg.norm(h)
+        v = h.copy()
+        v[0] -= 1.0
+        gamma = -2.0 * np.outer(v, v[1:]) / (v @ v)
+        gamma[1:] += np.eye(n - 1)                     # columns 2..n of I - 2 v v^T / v.v
+        alpha = gamma / np.sqrt(gw)[:, None]
+        P[idx, col:col + n - 1] = alpha
+        P[slack_of[idx[capped]], col:col + n - 1] = -alpha[capped]
+        col += n - 1
+    return P
 
 
 def chol(cov):
@@ -122,16 +153,20 @@ def chol(cov):
     return np.linalg.cholesky(cov + jitter * np.eye(len(cov)))
 
 
-def chain(x, directions, project, n, thin, coordinate=True):
-    """Uniform hit-and-run from x (changed in place) through the shared kernel: n points (n, m)."""
+def chain(x, directions, project, anchor, n, thin, coordinate=True):
+    """Uniform hit-and-run from x (changed in place) through the shared kernel: n points (n, m).
+
+    Every 1024 steps the kernel re-projects x onto anchor + span(project) (affine set, no
+    rescaling: pweights empty) to stop round-off drift.
+    """
     m = x.shape[0]
     out = np.empty((n, m))
     stuck = run_chain(x, directions, np.zeros(len(directions)), m, 1, 0.0, np.inf, n, thin,
-                      coordinate, project, True, out)
+                      coordinate, project, anchor, np.zeros(0), out)
     return out, int(stuck)
 
 
-def rounded_directions(xi_c, H, N, w, project, pilot_n, max_rounds=4):
+def rounded_directions(xi_c, H, N, w, project, anchor, pilot_n, max_rounds=4):
     """Rounded move directions (q, m) in x and pilot points (a sample under the final map).
 
     Start from the Dikin ellipsoid of the barrier at the analytic centre (covariance H^-1); a pilot
@@ -143,7 +178,7 @@ def rounded_directions(xi_c, H, N, w, project, pilot_n, max_rounds=4):
     x0 = w * xi_c
     for _ in range(max_rounds):
         directions = (w[:, None] * (N @ L)).T.copy()
-        pilot, _ = chain(x0.copy(), directions, project, pilot_n, q)
+        pilot, _ = chain(x0.copy(), directions, project, anchor, pilot_n, q)
         a = (pilot / w - xi_c) @ N
         cov = np.atleast_2d(np.cov(a, rowvar=False))
         Linv = np.linalg.inv(L)

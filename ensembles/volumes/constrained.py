@@ -10,13 +10,12 @@ Sampling (``ConstrainedSimplex.sample``):
 
 - 'exact' (class constraints only): the classes with fixed volume and the remaining free cells are
   independent flat Dirichlets scaled by their excess volumes; iid samples.
-- 'hit-and-run' (any constraints): the shared kernel ``ensembles.forces.kernels.run_chain``.
-  Upper bounds become slack variables s_i = u_i - y_i >= 0, so every coordinate has only the
-  kernel's half-space constraint. Every affine equality a . x = b is homogenised with the sum
-  (sum of all coordinates = T, a constant): a . x - (b / T) sum(x) = 0. The set is then the
-  slice {sum x = 1} of a linear subspace, which the kernel's re-projection (renormalise=True)
-  keeps exact against drift, with no kernel change. Moves: 'exchange' lines e_i - e_j within
-  each block of cells (all pairs of a small block, else three random Hamiltonian cycles; their
+- 'hit-and-run' (any constraints): the shared kernel ``ensembles.forces.kernels.run_chain``
+  on x = (y, s) / T. Upper bounds become slack variables s_i = u_i - y_i >= 0, so every
+  coordinate has only the kernel's half-space constraint x_j >= 0 (no cap); the equalities
+  define an affine set, which the kernel's re-projection (anchor + span(project), every 1024
+  steps) keeps exact against drift. Moves: 'exchange' lines e_i - e_j within each block of cells
+  (slacks compensated; all pairs of a small block, else three random Hamiltonian cycles; their
   chords scale with v'_i + v'_j, so no rounding is needed however the blocks' scales differ),
   or 'rounded' dense moves (Dikin ellipsoid at the analytic centre, checked by a pilot chain).
   Every step is uniform on its chord.
@@ -26,55 +25,22 @@ and C, fine for C up to a few thousand cells.
 """
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import InvalidInputError, SamplerError
 from ..forces.kernels import seed_kernel_rng
-from ..stats.mcmc import ess as _ess
 from . import _checks as ck
 from . import _polytope as poly
 from .elementary import flat_dirichlet
+from .samples import CellSamples, summarise_ess
 
 __all__ = ["ConstrainedSimplex", "CellSamples"]
 
 METHODS = ("auto", "exact", "hit-and-run")
 MOVES = ("exchange", "rounded")
-#: ESS is summarised over at most this many cells (evenly spaced) to bound its cost.
-ESS_CELLS = 64
-
-
-@dataclass
-class CellSamples:
-    """Samples of C elementary-cell volumes (rows = samples, chains concatenated in order)."""
-
-    excess: np.ndarray          # (n, C) excess volumes v_i - v_min
-    v_min: float
-    method: str
-    chains: int
-    thin: int
-    steps: int                  # hit-and-run steps, pilot and burn-in included (0 when exact)
-    seconds: float
-    seed: int | None
-    ess: dict = field(default_factory=dict)
-
-    @property
-    def volumes(self) -> np.ndarray:
-        """(n, C) cell volumes v_min + excess (use ``excess`` when chi << v_min)."""
-        return self.excess + self.v_min
-
-    @property
-    def n(self) -> int:
-        return self.excess.shape[0]
-
-    def per_chain(self, values: np.ndarray) -> np.ndarray:
-        """Reshape per-sample values (n, ...) to (chains, n / chains, ...)."""
-        values = np.asarray(values)
-        return values.reshape((self.chains, -1) + values.shape[1:])
 
 
 class ConstrainedSimplex:
@@ -110,7 +76,7 @@ class ConstrainedSimplex:
         if classes is None:
             if class_volumes is not None:
                 raise InvalidInputError("class_volumes needs classes (one label per cell)")
-            self.blocks, self.free, self.blocks_free = [], np.arange(C), E
+            self.blocks, self.free, self.free_excess, self.block_labels = [], np.arange(C), E, []
             return
         labels = np.asarray(classes)
         if labels.shape != (C,):
@@ -133,6 +99,7 @@ class ConstrainedSimplex:
                     f"{idx.size * self.v_min:g}; its cells would have no free volume")
             blocks.append((idx, e_c))
             fixed[idx] = True
+        self.block_labels = list(class_volumes)
         free = np.flatnonzero(~fixed)
         e_free = E - sum(e for _, e in blocks)
         total = sum(self.v_min * len(i) + e for i, e in blocks)
@@ -145,7 +112,7 @@ class ConstrainedSimplex:
                 f"the fixed classes take volume {total:g} of V_T = {self.V_T:g}, leaving the "
                 f"{free.size} other cells no free volume; lower the class volumes or raise V_T")
         self.blocks, self.free = blocks, free
-        self.blocks_free = e_free if free.size else 0.0   # excess volume shared by the free cells
+        self.free_excess = e_free if free.size else 0.0   # excess volume shared by the free cells
 
     def _bounds(self, v_max):
         """Excess-volume caps u_i = v_max_i - v_min (inf for none)."""
@@ -177,87 +144,123 @@ class ConstrainedSimplex:
 
     # ------------------------------------------------------------------ geometry
     def _build(self):
-        """Scaled system of x = (y, slacks) / T: feasibility, an interior point, kernel bases."""
+        """Kernel coordinates x = (y, s) / T (T = E + sum of the caps): scales, interior, bases.
+
+        Without A_eq everything is analytic (O(m^2)); with A_eq an LP and an SVD (O(m^3)).
+        """
         C, E = self.C, self.E
         bounded = np.flatnonzero(np.isfinite(self.u))
         m = C + bounded.size
         slack_of = np.full(m, -1)
         slack_of[bounded] = C + np.arange(bounded.size)
-        rows, rhs = [np.r_[np.ones(C), np.zeros(bounded.size)]], [E]
-        scale = np.full(m, E)
-        scale[self.free] = self.blocks_free
+        T = E + self.u[bounded].sum()
+        scale = np.full(m, E)                          # a-priori upper bounds of (y, s)
+        scale[self.free] = self.free_excess
+        for idx, e_c in self.blocks:
+            scale[idx] = e_c
+        scale[bounded] = np.minimum(scale[bounded], self.u[bounded])
+        scale[C:] = self.u[bounded]
+        g = dict(m=m, T=T, w=scale / T, slack_of=slack_of, bounded=bounded)
+        if len(self.A) == 0:
+            g["anchor"] = self._block_interior(bounded, m) / T
+            g["project"] = poly.block_basis([i for i, _ in self._all_blocks()], slack_of)
+        else:
+            M, r_t = self._system(g)
+            Mw, r_w = poly.normalise_rows(M * g["w"], r_t)
+            poly.check_consistent(Mw, r_w, "fixed totals, bounds and A_eq")
+            xi, t_star = poly.interior_point(Mw, r_w)
+            if t_star <= poly.INTERIOR_TOL:
+                raise ck.InfeasibleConstraintsError(
+                    f"the constraints leave no interior (max-min scaled coordinate t* = {t_star:.2e}):"
+                    " some cells are forced onto v_min or v_max; drop or relax the binding constraints")
+            g["N"], _ = poly.null_space(Mw)
+            xi = xi - np.linalg.lstsq(Mw, Mw @ xi - r_w, rcond=None)[0]   # onto the affine set
+            g["anchor"] = g["w"] * xi
+            g["project"] = np.linalg.qr(g["w"][:, None] * g["N"])[0] if g["N"].shape[1] else g["N"]
+        g["dim"] = g["project"].shape[1]
+        return g
+
+    def _block_interior(self, bounded, m):
+        """(y, s) strictly inside: y_i = theta min(u_i, E_b) in each block, theta = E_b / sum(min)."""
+        var = np.empty(m)
+        for (idx, e_b), label in zip(self._all_blocks(), self._block_names()):
+            caps = self.u[idx]
+            mins = np.minimum(caps, e_b)
+            theta = e_b / mins.sum()
+            if theta >= 1.0 - 1e-12 and np.any(caps <= e_b):
+                what = "no cell volumes satisfy" if theta > 1.0 + 1e-12 else "no interior satisfies"
+                raise ck.InfeasibleConstraintsError(
+                    f"{what} the caps: {label} ({len(idx)} cells) must hold free volume {e_b:g}, "
+                    f"but v_max - v_min sums to {mins.sum():g} there; raise v_max or lower the volume")
+            var[idx] = theta * mins
+        var[self.C:] = self.u[bounded] - var[bounded]
+        return var
+
+    def _block_names(self):
+        names = [f"class {lab!r}" for lab in self.block_labels]
+        return names + (["the cells of no fixed class"] if len(self.free) else [])
+
+    def _system(self, g):
+        """Dense constraints M x = r_t in kernel coordinates (total, classes, caps, A_eq)."""
+        C, m, bounded = self.C, g["m"], g["bounded"]
+        rows, rhs = [np.r_[np.ones(C), np.zeros(bounded.size)]], [self.E]
         for idx, e_c in self.blocks:
             row = np.zeros(m)
             row[idx] = 1.0
             rows.append(row)
             rhs.append(e_c)
-            scale[idx] = e_c
         for j, i in enumerate(bounded):
             row = np.zeros(m)
             row[[i, C + j]] = 1.0
             rows.append(row)
             rhs.append(self.u[i])
-            scale[i] = min(scale[i], self.u[i])
-            scale[C + j] = self.u[i]
         rows.extend(np.hstack([self.A, np.zeros((len(self.A), bounded.size))]))
         rhs.extend(self.b)
-        M, r = np.array(rows), np.array(rhs)
-        # kernel coordinates x = c * (y, s) / T, c = 2 on capped cells: sum x = 1 on the whole set
-        # (sum y + sum_B (y_i + s_i) = E + sum_B u_i = T), so renormalise=True is exact
-        c = np.ones(m)
-        c[bounded] = 2.0
-        T = E + self.u[bounded].sum()
-        M, r_t, w = M / c, r / T, scale * c / T
-        Mw, r_w = poly.normalise_rows(M * w, r_t)
-        poly.check_consistent(Mw, r_w, "fixed totals, bounds and A_eq")
-        xi, t_star = poly.interior_point(Mw, r_w)
-        if t_star <= poly.INTERIOR_TOL:
-            raise ck.InfeasibleConstraintsError(
-                f"the constraints leave no interior (max-min scaled coordinate t* = {t_star:.2e}): "
-                "some cells are forced onto v_min or v_max; drop or relax the binding constraints")
-        N, _ = poly.null_space(Mw)
-        xi = xi - np.linalg.lstsq(Mw, Mw @ xi - r_w, rcond=None)[0]      # onto the affine set
-        hom, _ = poly.normalise_rows(M - np.outer(r_t, np.ones(m)), np.zeros(len(r)))
-        project, _ = poly.null_space(hom)             # the linear subspace {M x = r_t sum(x)}
-        return dict(m=m, T=T, c=c, w=w, xi=xi, N=N, M=M, project=project, slack_of=slack_of,
-                    t_star=t_star)
+        return np.array(rows), np.array(rhs) / g["T"]
 
     @property
     def dim(self) -> int:
         """Dimension of the constrained simplex (free directions of the cell volumes)."""
         if self._geometry is not None:
-            return self._geometry["N"].shape[1]
+            return self._geometry["dim"]
         return sum(len(i) - 1 for i, _ in self._all_blocks())
 
     def interior_point(self) -> np.ndarray:
-        """A strictly interior configuration of cell volumes (C,): the blocks' centre, or the LP's."""
+        """A strictly interior configuration of cell volumes (C,)."""
         if self._geometry is None:
             y = np.empty(self.C)
             for idx, e in self._all_blocks():
                 y[idx] = e / len(idx)
             return y + self.v_min
         g = self._geometry
-        return (g["T"] * g["w"] * g["xi"] / g["c"])[:self.C] + self.v_min
+        return g["T"] * g["anchor"][:self.C] + self.v_min
 
     def _all_blocks(self):
         blocks = list(self.blocks)
         if len(self.free):
-            blocks.append((self.free, self.blocks_free))
+            blocks.append((self.free, self.free_excess))
         return blocks
 
+    def _null(self):
+        """Orthonormal null basis of the scaled constraints (xi = x / w), computed once."""
+        g = self._geometry
+        if "N" not in g:
+            M, r_t = self._system(g)
+            g["N"], _ = poly.null_space(poly.normalise_rows(M * g["w"], r_t)[0])
+        return g["N"]
+
     def _directions(self, moves, rng):
-        """Move directions (q, m) in x and the point to start the pilot from."""
+        """Move directions (q, m) in x (None for 'rounded'), the pilot's start, the centre."""
         g = self._geometry
         if moves == "exchange":
             d = poly.exchange_directions([i for i, _ in self._all_blocks()], g["m"], g["slack_of"], rng)
-            d *= g["c"]
             if len(self.A):                            # onto the null space of A_eq as well
-                nx, _ = poly.null_space(poly.normalise_rows(g["M"], np.zeros(len(g["M"])))[0])
-                d = (d @ nx) @ nx.T
-                d = d[np.linalg.norm(d, axis=1) > 1e-12]
-            return d, g["w"] * g["xi"], None
+                N = self._null()
+                d = ((d / g["w"]) @ N) @ N.T * g["w"]
+                d = d[np.linalg.norm(d / g["w"], axis=1) > 1e-12]
+            return d, g["anchor"], None
         if "centre" not in g:
-            g["centre"] = poly.analytic_centre(g["xi"], g["N"])
+            g["centre"] = poly.analytic_centre(g["anchor"] / g["w"], self._null())
         return None, g["w"] * g["centre"][0], g["centre"]
 
     # ------------------------------------------------------------------ sampling
@@ -269,13 +272,17 @@ class ConstrainedSimplex:
         'exact' or 'hit-and-run'. ``moves`` (hit-and-run): 'exchange' (default: lines e_i - e_j
         within each block of cells, projected onto the null space of A_eq when given; they adapt
         to every block's scale) or 'rounded' (the null space mapped by the Dikin ellipsoid at the
-        analytic centre, checked and, if needed, replaced by a pilot chain's covariance).
+        analytic centre, checked and, if needed, replaced by a pilot chain's covariance; Newton
+        steps cost O(dim^3): meant for dim up to a few hundred).
         ``thin``: steps between stored samples (default: ``dim``, about one sweep); ``burn``:
         stored samples discarded per chain (default 10% of n per chain, at least 50);
-        ``direction``: 'coordinate' (one move direction at random per step) or 'gaussian' (a
-        Gaussian combination of them). Same seed and arguments: bitwise the same samples.
+        ``direction``: 'coordinate' (the move directions in turn: the kernel's systematic scan) or
+        'gaussian' (a random Gaussian combination of them). ``seed``: None or an int; the same
+        seed and arguments give bitwise the same samples.
         """
         n = ck.count(n, "n (number of samples)")
+        if seed is not None:
+            seed = ck.count(seed, "seed", minimum=0)
         if method not in METHODS:
             raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
         if method == "exact" and not self.exact_available:
@@ -295,7 +302,7 @@ class ConstrainedSimplex:
         if self._geometry is None:
             self._geometry = self._build()
         g = self._geometry
-        q = g["N"].shape[1]
+        q = g["dim"]
         per_chain = n // chains
         thin = max(q, 1) if thin is None else ck.count(thin, "thin")
         burn = max(50, per_chain // 10) if burn is None else ck.count(burn, "burn", minimum=0)
@@ -306,34 +313,36 @@ class ConstrainedSimplex:
         out = np.empty((n, g["m"]))
         steps = stuck = 0
         if q == 0:                                     # a single point: every cell fixed
-            out[:] = g["w"] * g["xi"]
+            out[:] = g["anchor"]
         else:
             seed_kernel_rng(setup_seed)
             directions, x0, centre = self._directions(moves, np.random.default_rng(setup_seed))
             pilot_n = max(100, 25 * chains)
             if centre is not None:
-                directions, pilot = poly.rounded_directions(centre[0], centre[1], g["N"], g["w"],
-                                                            g["project"], max(pilot_n, 20 * q))
+                directions, pilot = poly.rounded_directions(centre[0], centre[1], self._null(), g["w"],
+                                                            g["project"], g["anchor"],
+                                                            max(pilot_n, 20 * q))
                 steps += len(pilot) * q
             else:
-                pilot, _ = poly.chain(x0.copy(), directions, g["project"], pilot_n, q)
+                pilot, _ = poly.chain(x0.copy(), directions, g["project"], g["anchor"], pilot_n, q)
                 steps += pilot_n * q
+            basis = g["project"], g["anchor"]
             for c in range(chains):                    # distinct pilot points start the chains
                 x = pilot[len(pilot) - 1 - c * (len(pilot) // chains)].copy()
                 seed_kernel_rng(chain_seeds[c])
                 if burn:
-                    stuck += poly.chain(x, directions, g["project"], burn, thin, coordinate)[1]
-                block, s = poly.chain(x, directions, g["project"], per_chain, thin, coordinate)
+                    stuck += poly.chain(x, directions, *basis, burn, thin, coordinate)[1]
+                block, s = poly.chain(x, directions, *basis, per_chain, thin, coordinate)
                 out[c * per_chain:(c + 1) * per_chain] = block
                 stuck += s
             steps += (burn + per_chain) * thin * chains
         if not np.all(np.isfinite(out)):
             raise SamplerError("hit-and-run produced non-finite volumes; report the constraint set")
-        excess = out[:, :self.C] * (g["T"] / g["c"][:self.C])
+        excess = out[:, :self.C] * g["T"]
         np.maximum(excess, 0.0, out=excess)            # round-off at a face: never below v_min
         samples = CellSamples(excess, self.v_min, f"hit-and-run/{moves}", chains, thin, steps,
                               time.perf_counter() - t0, seed)
-        samples.ess = _summary(samples)
+        samples.ess = summarise_ess(samples)
         samples.ess["stuck_fraction"] = stuck / max(steps, 1)
         return samples
 
@@ -346,16 +355,3 @@ class ConstrainedSimplex:
         samples = CellSamples(excess, self.v_min, "exact", 1, 1, 0, time.perf_counter() - t0, seed)
         samples.ess = {"min_cell": float(n), "stuck_fraction": 0.0}
         return samples
-
-
-def _summary(s: CellSamples) -> dict:
-    """Smallest multi-chain ESS over (up to ESS_CELLS evenly spaced) cells; constants count as n."""
-    cells = np.unique(np.linspace(0, s.excess.shape[1] - 1, min(ESS_CELLS, s.excess.shape[1])).astype(int))
-    values = []
-    for i in cells:
-        v = s.per_chain(s.excess[:, i])
-        try:
-            values.append(float(_ess(v)))
-        except InvalidInputError:                      # constant (a fixed cell) or too short
-            values.append(float(s.n))
-    return {"min_cell": min(values) if values else math.nan}

@@ -100,6 +100,8 @@ class VoronoiCellModel:
     def sample(self, s, rng=None, *, n=None, ensemble="canonical", method="auto", excess=False):
         """Volumes of Voronoi cells with face counts ``s`` (any shape): shape s.shape, or (n,) + s.shape.
 
+        A single face count gives a float (n=None).
+
         ``ensemble='canonical'``: cells independent, each k-gamma (``distribution``).
         ``'microcanonical'``: the cells of ``s`` form one system whose total excess volume is fixed
         at K chi (K = sum of their k_v), i.e. total volume K (v_min + chi); n configurations.
@@ -130,7 +132,9 @@ class VoronoiCellModel:
         if not excess:
             out += ks[flat] * self.v_min
         out = out.reshape((reps,) + s.shape)
-        return out[0] if n is None else out
+        if n is None:
+            return float(out[0]) if s.ndim == 0 else out[0]
+        return out
 
     def _canonical(self, gen, reps, flat, ks, use_cells):
         out = np.empty((reps, flat.size))

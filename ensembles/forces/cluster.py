@@ -1,0 +1,299 @@
+"""Force network ensemble on a cluster of grains cut from a DEM packing.
+
+A contact is shared by two grains (Newton's third law): one force per contact, equal and opposite
+on its two grains, and force and torque balance on every grain of the cluster, with torques from
+the grain centre to the contact point (so polydisperse and overlapping grains are right too).
+Variables per contact c: the normal force f_c >= 0 and, with friction, the tangential force in the
+contact plane, |t_c| <= mu f_c (exact cones) — the single grain's layout, so the same samplers and
+kernels serve (``ensemble.ForceEnsemble``).
+
+Orientation: contact c joins grain a (in the cluster) and b (cluster grain, outside grain, or a
+wall), n_c is the unit vector from a's centre towards b (towards the wall), and the force on a is
+F = -f_c n_c + T_c tau_c, on b it is -F.
+
+Boundary contacts (to grains outside the cluster, and walls):
+- ``free``: free variables; the feasible set is a cone, total pressure ~ Gamma(dof, 1/alpha).
+- ``stress``: free, but their total force moment sum_c F_c (x) x_c (x_c the contact point) fixed
+  to the DEM's: the cluster feels the packing's stress (an affine set).
+- ``fixed``: fixed to their DEM values (an affine set; the boundary forces then enter the grains'
+  pressures as constants).
+Canonical weight exp(-alpha sum_i p_i) over the cluster's grains, p_i = sum of normal forces on i.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.linalg import null_space
+
+from ..errors import InfeasibleContactsError, InvalidInputError, SamplerError
+from .cone import ForceCone
+from .ensemble import ForceEnsemble, ForceSamples
+from .feasibility import slice_interior_point
+from .geometry import tangent_basis
+
+BOUNDARIES = ("free", "stress", "fixed")
+#: Largest number of force variables for the dense null-space basis.
+MAX_DENSE_VARIABLES = 12000
+_WALL_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], float)
+
+
+@dataclass
+class ClusterContacts:
+    """Contacts of a cluster: endpoints (rows into the cluster's grains; -1 = outside or wall)."""
+
+    a: np.ndarray            # (M,) cluster grain index of the first grain
+    b: np.ndarray            # (M,) cluster grain index of the second grain, -1 if not in cluster
+    normal: np.ndarray       # (M, 3) unit normal from a towards b
+    ra: np.ndarray           # (M, 3) contact point - centre of a
+    rb: np.ndarray           # (M, 3) contact point - centre of b (zeros when b is outside)
+    point: np.ndarray        # (M, 3) contact point
+    dem_force: np.ndarray    # (M, 3) DEM force on a
+    boundary: np.ndarray     # (M,) bool: b outside the cluster (grain or wall)
+
+
+def select_shells(packing, seed_grain: int, shells: int) -> np.ndarray:
+    """Atom ids of ``seed_grain`` and the grains within ``shells`` contact steps of it."""
+    ids = set([int(seed_grain)])
+    if int(seed_grain) not in set(packing.ids.tolist()):
+        raise InvalidInputError(f"seed_grain {seed_grain} is not a grain id of this packing")
+    pairs = packing.pairs
+    frontier = set(ids)
+    for _ in range(int(shells)):
+        touch = np.isin(pairs[:, 0], list(frontier)) | np.isin(pairs[:, 1], list(frontier))
+        new = set(pairs[touch].ravel().tolist()) - ids
+        ids |= new
+        frontier = new
+    return np.array(sorted(ids))
+
+
+def cluster_contacts(packing, grain_ids) -> tuple[np.ndarray, ClusterContacts]:
+    """Cluster grain rows and the contacts touching them (grain-grain and wall)."""
+    grain_ids = np.unique(np.asarray(grain_ids, dtype=np.int64))
+    if grain_ids.size == 0:
+        raise InvalidInputError("the cluster has no grains")
+    rows = packing.rows(grain_ids)
+    if not np.array_equal(packing.ids[rows], grain_ids):
+        raise InvalidInputError("some cluster ids are not grain ids of this packing")
+    index = {int(g): k for k, g in enumerate(grain_ids)}
+    pos, rad = packing.positions, packing.radii
+    a, b, normal, ra, rb, point, force = [], [], [], [], [], [], []
+    prow = packing.rows(packing.pairs.ravel()).reshape(-1, 2) if packing.n_contacts else np.zeros((0, 2), int)
+    for c, (i, j) in enumerate(packing.pairs):
+        ka, kb = index.get(int(i), -1), index.get(int(j), -1)
+        if ka < 0 and kb < 0:
+            continue
+        ri, rj = prow[c]
+        f_on_i = packing.force[c]
+        if ka < 0:                          # orient from the cluster grain
+            ka, kb, ri, rj, f_on_i = kb, -1, rj, ri, -f_on_i
+        n = pos[rj] - pos[ri]
+        n /= np.linalg.norm(n)
+        cp = packing.contact_point[c]
+        a.append(ka)
+        b.append(kb)
+        normal.append(n)
+        ra.append(cp - pos[ri])
+        rb.append(cp - pos[rj] if kb >= 0 else np.zeros(3))
+        point.append(cp)
+        force.append(f_on_i)
+    for w, g, f in zip(packing.wall_index, packing.wall_grain, packing.wall_force):
+        k = index.get(int(g), -1)
+        if k < 0:
+            continue
+        r = rows[k]
+        n = _WALL_NORMALS[int(w)]
+        a.append(k)
+        b.append(-1)
+        normal.append(n)
+        ra.append(rad[r] * n)
+        rb.append(np.zeros(3))
+        point.append(pos[r] + rad[r] * n)
+        force.append(f)
+    if not a:
+        raise InvalidInputError("the cluster's grains have no contacts")
+    a, b = np.array(a), np.array(b)
+    return rows, ClusterContacts(a, b, np.array(normal), np.array(ra), np.array(rb), np.array(point),
+                                 np.array(force), b < 0)
+
+
+def _balance_matrix(cc: ClusterContacts, n_grains: int, mu: float, tang):
+    """Sparse rows of force (3 per grain) and, with friction, torque (3 per grain) balance."""
+    M = len(cc.a)
+    frictional = mu > 0
+    m = M * (3 if frictional else 1)
+    rows, cols, vals = [], [], []
+
+    def add(grain, sign, vec_f, mats_t, rvec):
+        ok = grain >= 0
+        g, cidx = grain[ok], np.flatnonzero(ok)
+        for ax in range(3):                 # force rows: sign * (-f n + T tau)
+            rows.append(6 * g + ax)
+            cols.append(cidx)
+            vals.append(-sign[ok] * vec_f[ok, ax])
+            if frictional:
+                for k in range(2):
+                    rows.append(6 * g + ax)
+                    cols.append(M + 2 * cidx + k)
+                    vals.append(sign[ok] * mats_t[ok, ax, k])
+        # torque rows: r x F; r x (-f n) and r x (T tau)
+        rxn = np.cross(rvec[ok], vec_f[ok])
+        for ax in range(3):
+            rows.append(6 * g + 3 + ax)
+            cols.append(cidx)
+            vals.append(-sign[ok] * rxn[:, ax])
+        if frictional:
+            for k in range(2):
+                rxt = np.cross(rvec[ok], mats_t[ok, :, k])
+                for ax in range(3):
+                    rows.append(6 * g + 3 + ax)
+                    cols.append(M + 2 * cidx + k)
+                    vals.append(sign[ok] * rxt[:, ax])
+
+    ones = np.ones(M)
+    add(cc.a, ones, cc.normal, tang, cc.ra)
+    add(cc.b, -ones, cc.normal, tang, cc.rb)
+    a = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(6 * n_grains, m)).tocsr()
+    if not frictional:   # central forces on spheres: torque rows vanish identically
+        a = a[np.sort(np.concatenate([6 * np.arange(n_grains) + k for k in range(3)]))]
+    return a
+
+
+def _dem_variables(cc: ClusterContacts, tang, mu):
+    """DEM forces in the variables (f, tau): f = -F . n, tau = T^T F."""
+    f = -np.sum(cc.dem_force * cc.normal, axis=1)
+    if mu == 0:
+        return f
+    tau = np.einsum("cak,ca->ck", tang, cc.dem_force)
+    return np.concatenate([f, tau.ravel()])
+
+
+class Cluster(ForceEnsemble):
+    """A force network ensemble on grains of a packing; build it with :meth:`from_packing`."""
+
+    @classmethod
+    def from_packing(cls, packing, *, seed_grain=None, shells=1, grains=None, mu=0.5,
+                     boundary="free"):
+        """Cluster of ``grains`` (atom ids), or of ``seed_grain`` plus ``shells`` contact shells.
+
+        ``boundary``: 'free', 'stress' or 'fixed' (see the module docstring). Raises
+        InvalidInputError for bad arguments and InfeasibleContactsError for a cluster whose
+        feasible set has no interior (or no degrees of freedom).
+        """
+        t0 = time.perf_counter()
+        if boundary not in BOUNDARIES:
+            raise InvalidInputError(f"boundary must be one of {BOUNDARIES}, got {boundary!r}")
+        if not np.isfinite(mu) or mu < 0:
+            raise InvalidInputError(f"mu must be finite and >= 0, got {mu!r}")
+        if grains is None:
+            if seed_grain is None:
+                raise InvalidInputError("give grains=ids or seed_grain=id (with shells)")
+            grains = select_shells(packing, seed_grain, shells)
+        self = cls()
+        self.mu, self.boundary, self.f_max = float(mu), boundary, None
+        rows, cc = cluster_contacts(packing, grains)
+        self.grain_ids = packing.ids[rows]
+        self.contacts = cc
+        tang = tangent_basis(cc.normal)
+        a_full = _balance_matrix(cc, len(rows), self.mu, tang)
+        x_dem = _dem_variables(cc, tang, self.mu)
+        M = len(cc.a)
+        keep_c = ~cc.boundary if boundary == "fixed" else np.ones(M, bool)
+        var_keep = np.concatenate([keep_c] + ([np.repeat(keep_c, 2)] if self.mu > 0 else []))
+        a = a_full[:, var_keep]
+        anchor = None
+        if boundary == "fixed":
+            rhs = -(a_full[:, ~var_keep] @ x_dem[~var_keep])
+            self.fixed_pressure = np.bincount(cc.a[cc.boundary], weights=x_dem[:M][cc.boundary],
+                                              minlength=len(rows))
+        else:
+            rhs = np.zeros(a.shape[0])
+            self.fixed_pressure = np.zeros(len(rows))
+        if boundary == "stress":
+            mom = _moment_rows(cc, tang, self.mu)
+            a = sparse.vstack([a, mom]).tocsr()
+            rhs = np.concatenate([rhs, mom @ x_dem])
+        x_var_dem = x_dem[var_keep]
+        self.dem_residual = float(np.linalg.norm(a @ x_var_dem - rhs) /
+                                  max(np.linalg.norm(np.abs(a) @ np.abs(x_var_dem)), 1e-300))
+        n_c = int(keep_c.sum())
+        if a.shape[1] > MAX_DENSE_VARIABLES:
+            raise SamplerError(f"{a.shape[1]} force variables exceed the dense null-space limit "
+                               f"({MAX_DENSE_VARIABLES}); use a smaller cluster")
+        dense = a.toarray()
+        null = null_space(dense, rcond=1e-10)
+        c = np.zeros(a.shape[1])
+        c[:n_c] = np.where(cc.b[keep_c] >= 0, 2.0, 1.0)   # grains of the cluster at the contact
+        if boundary != "free":
+            # the DEM's slightly unbalanced b: use the nearest consistent right-hand side
+            anchor = x_var_dem - null @ (null.T @ x_var_dem)
+            anchor = anchor + np.linalg.lstsq(dense, rhs - dense @ anchor, rcond=None)[0]
+            anchor -= null @ (null.T @ anchor)
+            slice_null = np.zeros((a.shape[1], 0))
+        else:
+            slice_null = null_space(np.vstack([dense, c]), rcond=1e-10)
+        if null.shape[1] == 0:
+            raise InfeasibleContactsError(
+                f"the cluster ({len(rows)} grains, boundary={boundary}) has no force degrees of "
+                "freedom: its forces are determined (isostatic); nothing to sample", t_star=0.0)
+        self.cone = ForceCone(cc.normal[keep_c], self.mu, tang[keep_c], dense, c, null, slice_null,
+                              anchor=anchor, single=False)
+        t_max = None if boundary == "free" else float(np.mean(np.abs(x_var_dem[:n_c])))
+        try:
+            self.interior = slice_interior_point(self.cone, t_max=t_max)
+        except InfeasibleContactsError as err:
+            raise InfeasibleContactsError(
+                f"the cluster's feasible set (boundary={boundary}) has no interior: {err}",
+                t_star=err.t_star) from None
+        self._incidence = _incidence(cc, keep_c, len(rows))
+        self._init_caches()
+        self.setup_seconds = time.perf_counter() - t0
+        return self
+
+    @property
+    def n_grains(self) -> int:
+        return len(self.grain_ids)
+
+    def __repr__(self):
+        return (f"Cluster(grains={self.n_grains}, contacts={self.cone.z}, mu={self.mu:g}, "
+                f"boundary={self.boundary}, dof={self.dof})")
+
+    def _package(self, x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck=0):
+        samples = super()._package(x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck)
+        samples.grain_pressure = (self._incidence @ samples.normal.T).T + self.fixed_pressure
+        return samples
+
+
+def _moment_rows(cc, tang, mu):
+    """Rows of the boundary force moment sum_c F_c (x) x_c (9 rows) in the variables."""
+    M = len(cc.a)
+    m = M * (3 if mu > 0 else 1)
+    rows, cols, vals = [], [], []
+    bnd = np.flatnonzero(cc.boundary)
+    for ai in range(3):
+        for bi in range(3):
+            r = 3 * ai + bi
+            rows.append(np.full(bnd.size, r))
+            cols.append(bnd)
+            vals.append(-cc.normal[bnd, ai] * cc.point[bnd, bi])
+            if mu > 0:
+                for k in range(2):
+                    rows.append(np.full(bnd.size, r))
+                    cols.append(M + 2 * bnd + k)
+                    vals.append(tang[bnd, ai, k] * cc.point[bnd, bi])
+    return sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                             shape=(9, m)).tocsr()
+
+
+def _incidence(cc, keep_c, n_grains):
+    """Sparse (grains x kept contacts) matrix: p_i = incidence @ f."""
+    idx = np.flatnonzero(keep_c)
+    a, b = cc.a[keep_c], cc.b[keep_c]
+    k = np.arange(len(idx))
+    inner = b >= 0
+    rows = np.concatenate([a, b[inner]])
+    cols = np.concatenate([k, k[inner]])
+    return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_grains, len(idx)))

@@ -1,0 +1,176 @@
+"""Cluster force network ensemble: one-grain and two-grain clusters against independent results."""
+import numpy as np
+import pytest
+from scipy.linalg import null_space
+from scipy.optimize import linprog
+from scipy import stats
+
+from dem_reference.packing import Packing
+from ensembles.errors import InfeasibleContactsError, InvalidInputError
+from ensembles.forces import Cluster, SingleGrain, random_grain
+from stat_checks import assert_mean, assert_same_law
+
+R = 0.5
+
+
+def make_packing(centres, pairs, forces=None):
+    """Equal spheres (radius R) at ``centres`` (ids 1..), contacts ``pairs`` (ids), midpoint
+    contact points, given forces on the first grain (zeros by default)."""
+    pos = np.asarray(centres, float)
+    pairs = np.asarray(pairs, int)
+    cp = 0.5 * (pos[pairs[:, 0] - 1] + pos[pairs[:, 1] - 1])
+    f = np.zeros((len(pairs), 3)) if forces is None else np.asarray(forces, float)
+    return Packing(np.arange(1, len(pos) + 1), pos, np.full(len(pos), R), pairs, f, f, f * 0, cp,
+                   np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), np.array([[-9, 9]] * 3, float), {})
+
+
+def star(normals):
+    n = np.asarray(normals)
+    centres = np.vstack([[0, 0, 0], 2 * R * n])
+    return make_packing(centres, [(1, k + 2) for k in range(len(n))])
+
+
+def two_grains(seed=4):
+    """Grains 1 at the origin and 2 at +x, touching; each with 4 more outside neighbours."""
+    rng = np.random.default_rng(seed)
+    n1 = random_grain(5, 3, rng=rng)
+    n1 = n1 @ _rot_to_x(n1[0]).T          # first contact of grain 1 points along +x
+    n2 = random_grain(5, 3, rng=rng)
+    n2 = n2 @ _rot_to_x(n2[0]).T * np.array([-1, 1, 1])   # first contact of grain 2 along -x
+    c2 = np.array([2 * R, 0, 0])
+    centres = [[0, 0, 0], c2] + [2 * R * v for v in n1[1:]] + [c2 + 2 * R * v for v in n2[1:]]
+    pairs = [(1, 2)] + [(1, 3 + k) for k in range(4)] + [(2, 7 + k) for k in range(4)]
+    return make_packing(centres, pairs)
+
+
+def fcc_ball(shells=2.05):
+    """fcc grains (touching neighbours at 2R) within ``shells`` neighbour distances of the origin;
+    contacts between all touching pairs. The origin grain is id 1, its 12 neighbours ids 2..13."""
+    g = np.array([(i, j, k) for i in range(-3, 4) for j in range(-3, 4) for k in range(-3, 4)
+                  if (i + j + k) % 2 == 0], float) * (2 * R / np.sqrt(2))
+    g = g[np.linalg.norm(g, axis=1) <= shells * 2 * R + 1e-9]
+    g = g[np.argsort(np.linalg.norm(g, axis=1), kind="stable")]
+    d = np.linalg.norm(g[:, None] - g[None], axis=2)
+    i, j = np.nonzero(np.triu(np.abs(d - 2 * R) < 1e-9))
+    return make_packing(g, np.stack([i + 1, j + 1], axis=1))
+
+
+def _rot_to_x(v):
+    """A rotation taking unit vector v to +x."""
+    v = v / np.linalg.norm(v)
+    x = np.array([1.0, 0, 0])
+    w = np.cross(v, x)
+    s, c = np.linalg.norm(w), v @ x
+    if s < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([-1.0, -1.0, 1.0])
+    k = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]) / s
+    return np.eye(3) + s * k + (1 - c) * k @ k
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.5])
+def test_one_grain_cluster_equals_single_grain(mu):
+    n = random_grain(6, 3, mu=mu, rng=np.random.default_rng(3))
+    cl = Cluster.from_packing(star(n), grains=[1], mu=mu)
+    g = SingleGrain(n, mu=mu)
+    assert cl.dof == g.dof
+    a = cl.sample(1.0, 20000, seed=1, chains=2, method="rounded")
+    b = g.sample(1.0, 20000, seed=2, chains=2)
+    assert_mean(a.pressure, g.dof, chains=2)
+    for j in range(6):
+        assert_same_law(a.ratios[:, j], b.ratios[:, j], chains=2, reference_iid=False, reference_chains=2)
+    np.testing.assert_allclose(a.grain_pressure[:, 0], a.pressure, rtol=1e-12)
+
+
+def test_two_grain_cluster_against_lp_rejection():
+    """Frictionless, free boundary: the slice {sum_i p_i = 1} sampled exactly by rejection."""
+    pk = two_grains()
+    cl = Cluster.from_packing(pk, grains=[1, 2], mu=0.0)
+    pos = pk.positions
+    # independent constraints: force on grain g from contact (i, j) is -f n (g = i) or +f n (g = j)
+    A = np.zeros((6, len(pk.pairs)))
+    for c, (i, j) in enumerate(pk.pairs):
+        n = (pos[j - 1] - pos[i - 1]) / np.linalg.norm(pos[j - 1] - pos[i - 1])
+        A[3 * (i - 1):3 * i, c] -= n               # i is grain 1 or 2 in every pair
+        if j == 2:
+            A[3:6, c] += n
+    w = np.ones(len(pk.pairs))
+    w[0] = 2.0                                      # the shared contact is in both pressures
+    assert cl.dof == len(pk.pairs) - 6
+    eq = np.vstack([A, w])
+    rhs = np.r_[np.zeros(6), 1.0]
+    basis = null_space(eq)
+    x0 = linprog(np.zeros(len(w)), A_eq=eq, b_eq=rhs, bounds=[(0, None)] * len(w)).x
+    lo, hi = [], []
+    for k in range(basis.shape[1]):
+        for sgn, store in ((1, lo), (-1, hi)):
+            r = linprog(sgn * basis[:, k], A_eq=eq, b_eq=rhs, bounds=[(0, None)] * len(w))
+            store.append(basis[:, k] @ r.x - basis[:, k] @ x0)
+    rng = np.random.default_rng(0)
+    y = np.array(lo) + (np.array(hi) - np.array(lo)) * rng.random((400000, basis.shape[1]))
+    x = x0 + y @ basis.T
+    ref = x[np.all(x >= 0, axis=1)][:30000]
+    s = cl.sample(1.0, 40000, seed=3, chains=2)
+    assert_mean(s.pressure, cl.dof, chains=2, what="total p")
+    u = s.normal / s.pressure[:, None]
+    for c in (0, 1, 5):
+        assert_same_law(u[:, c], ref[:, c], chains=2, what=f"f_{c}/p")
+
+
+def test_total_pressure_gamma_frictional_two_grains():
+    cl = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5)
+    assert cl.dof == 3 * 9 - 12
+    s = cl.sample(2.0, 20000, seed=4, chains=2, method="rounded")
+    ap = 2.0 * s.pressure
+    assert_mean(ap, cl.dof, chains=2)
+    assert_mean(ap ** 2, cl.dof * (cl.dof + 1), chains=2)
+
+
+def _with_dem_forces(pk, cl, sample_row):
+    """A packing whose forces are one sample of a free cluster (balanced by construction)."""
+    cc = cl.contacts
+    f, t = sample_row
+    force = -f[:, None] * cc.normal + t
+    n_pairs = len(pk.pairs)
+    return Packing(pk.ids, pk.positions, pk.radii, pk.pairs, force[:n_pairs], -f[:n_pairs, None] * cc.normal[:n_pairs],
+                   t[:n_pairs], pk.contact_point, pk.wall_index, pk.wall_grain, pk.wall_force, pk.box, {})
+
+
+@pytest.mark.parametrize("boundary", ["stress", "fixed"])
+def test_prescribed_boundaries_keep_balance_along_the_chain(boundary):
+    """13 fcc grains (a centre and its 12 neighbours) inside a second shell; "DEM" forces are one
+    free-boundary sample, so they balance exactly."""
+    pk0 = fcc_ball()
+    grains = list(range(1, 14))
+    free = Cluster.from_packing(pk0, grains=grains, mu=0.5)
+    s = free.sample(1.0, 200, seed=1, method="rounded")
+    pk = _with_dem_forces(pk0, free, (s.normal[-1], s.tangential[-1]))
+    cl = Cluster.from_packing(pk, grains=grains, mu=0.5, boundary=boundary)
+    assert cl.dof > 0
+    assert cl.dem_residual < 1e-12
+    out = cl.sample(1.0, 4000, seed=2, chains=2)
+    a = cl.cone.A
+    b = a @ cl.cone.anchor
+    x = np.concatenate([out.normal, np.einsum("cak,nca->nck", cl.cone.tangents, out.tangential).reshape(len(out.normal), -1)], axis=1)
+    scale = np.abs(a) @ np.abs(x.T)
+    rel = np.abs(a @ x.T - b[:, None]) / np.maximum(scale, 1e-300)
+    assert rel.max() < 1e-9
+    assert np.all(np.linalg.norm(out.tangential, axis=2) <= 0.5 * out.normal * (1 + 1e-9) + 1e-12)
+    assert np.std(out.pressure) > 0          # it moves
+
+
+def test_no_dof_and_bad_arguments():
+    n = random_grain(4, 3, rng=np.random.default_rng(1))
+    with pytest.raises(InfeasibleContactsError, match="no force degrees of freedom"):
+        Cluster.from_packing(star(n), grains=[1], mu=0.0, boundary="fixed")
+    with pytest.raises(InvalidInputError, match="boundary must be one of"):
+        Cluster.from_packing(star(n), grains=[1], boundary="open")
+    with pytest.raises(InvalidInputError, match="not a grain id"):
+        Cluster.from_packing(star(n), seed_grain=99)
+    with pytest.raises(InvalidInputError, match="give grains"):
+        Cluster.from_packing(star(n))
+
+
+def test_frictionless_model_on_a_frictional_packing():
+    cl0 = Cluster.from_packing(two_grains(7), grains=[1, 2], mu=0.0)
+    cl5 = Cluster.from_packing(two_grains(7), grains=[1, 2], mu=0.5)
+    assert cl0.dof == 9 - 6 and cl5.dof == 27 - 12
