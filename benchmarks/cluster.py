@@ -1,0 +1,83 @@
+"""Cluster FNE performance: dof, set-up, ESS/s of per-grain pressures, memory, against size.
+
+    python benchmarks/cluster.py --packing DIR [--sizes 10 100 1000] [--samples 2000] [--mu 0.5]
+
+Clusters are contact shells around the grain nearest the packing's centre, grown until they
+reach each target size. Per cluster: grains, contacts, dof, set-up seconds (constraints, null
+space, interior point, rounding), sampling seconds, ESS of every grain's pressure (worst and
+median) and the cost per effective sample of the worst grain; then the fitted exponent of that
+cost against the number of grains. One process, one core; read ratios, not absolute times.
+"""
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import numpy as np
+
+import dem_reference
+from ensembles.forces import Cluster
+from ensembles.forces.cluster import select_shells
+from ensembles.provenance import provenance, write_json_atomic
+from ensembles.stats import ess
+
+
+def grains_near(packing, target):
+    centre = packing.box.mean(axis=1)
+    seed = int(packing.ids[np.argmin(np.linalg.norm(packing.positions - centre, axis=1))])
+    shells, ids = 0, np.array([seed])
+    while len(ids) < target:
+        shells += 1
+        ids = select_shells(packing, seed, shells)
+    return seed, shells, ids
+
+
+def run(packing, target, mu, samples, boundary):
+    seed, shells, ids = grains_near(packing, target)
+    t0 = time.perf_counter()
+    cl = Cluster.from_packing(packing, grains=ids, mu=mu, boundary=boundary)
+    cl.rounding(0)
+    setup = time.perf_counter() - t0
+    f_dem = -np.sum(cl.contacts.dem_force * cl.contacts.normal, axis=1)
+    s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2)   # alpha ~ DEM scale
+    e = np.array([ess(s.per_chain(s.grain_pressure[:, i])) for i in range(cl.n_grains)])
+    return {"target": target, "grains": cl.n_grains, "shells": shells, "contacts": cl.cone.z,
+            "dof": cl.dof, "setup_s": setup, "sample_s": s.seconds, "steps": s.steps,
+            "ess_worst": float(e.min()), "ess_median": float(np.median(e)),
+            "ess_per_s_worst": float(e.min() / s.seconds), "ess_per_s_median": float(np.median(e) / s.seconds),
+            "s_per_effective_sample": float(s.seconds / max(e.min(), 1e-9)),
+            "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--packing", required=True, help="a run directory or final-state folder")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000])
+    ap.add_argument("--samples", type=int, default=2000)
+    ap.add_argument("--mu", type=float, default=0.5)
+    ap.add_argument("--boundary", default="free")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    packing = dem_reference.load(args.packing)
+    rows = []
+    print("| target | grains | contacts | dof | set-up s | sample s | ESS worst | ESS median | "
+          "ESS/s worst | s per eff. sample (worst) | max RSS MB |")
+    print("|" + "---|" * 11)
+    for target in args.sizes:
+        r = run(packing, target, args.mu, args.samples, args.boundary)
+        rows.append(r)
+        print(f"| {target} | {r['grains']} | {r['contacts']} | {r['dof']} | {r['setup_s']:.2f} | "
+              f"{r['sample_s']:.2f} | {r['ess_worst']:.0f} | {r['ess_median']:.0f} | "
+              f"{r['ess_per_s_worst']:.3g} | {r['s_per_effective_sample']:.3g} | {r['max_rss_mb']:.0f} |",
+              flush=True)
+    if len(rows) > 1:
+        g = np.log([r["grains"] for r in rows])
+        c = np.log([r["s_per_effective_sample"] for r in rows])
+        print(f"cost per effective sample ~ grains^{np.polyfit(g, c, 1)[0]:.2f}")
+    if args.json:
+        write_json_atomic(args.json, {"rows": rows, "provenance": provenance(**vars(args))})
+
+
+if __name__ == "__main__":
+    main()
