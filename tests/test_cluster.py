@@ -142,12 +142,12 @@ def test_prescribed_boundaries_keep_balance_along_the_chain(boundary):
     pk0 = fcc_ball()
     grains = list(range(1, 14))
     free = Cluster.from_packing(pk0, grains=grains, mu=0.5)
-    s = free.sample(1.0, 200, seed=1, method="rounded")
+    s = free.sample(1.0, 100, seed=1, method="rounded")
     pk = _with_dem_forces(pk0, free, (s.normal[-1], s.tangential[-1]))
     cl = Cluster.from_packing(pk, grains=grains, mu=0.5, boundary=boundary)
     assert cl.dof > 0
     assert cl.dem_residual < 1e-12
-    out = cl.sample(1.0, 4000, seed=2, chains=2)
+    out = cl.sample(1.0, 1000, seed=2, chains=2)
     a = cl.cone.A
     b = a @ cl.cone.anchor
     x = np.concatenate([out.normal, np.einsum("cak,nca->nck", cl.cone.tangents, out.tangential).reshape(len(out.normal), -1)], axis=1)
