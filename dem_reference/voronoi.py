@@ -1,0 +1,239 @@
+"""Voronoi cells of grain centres in a walled (non-periodic) box: volumes, faces, neighbours, areas.
+
+:func:`tessellate` computes the ordinary (not radical) Voronoi tessellation of the centres clipped
+to the box, with pyvoro2 (the voro++ library, ``backend="pyvoro2"``, the default) or with this
+package's numba port of the same cell-clipping algorithm (``backend="numba"``,
+:mod:`dem_reference.analysis_voronoi_numba`). The result is a :class:`Cells` of flat arrays: cell
+volumes, and per face its owner cell, its neighbour (a row index, or a negative wall code
+``-1..-6`` = xlo xhi ylo yhi zlo zhi, the voro++ convention) and its area.
+
+Backends: on an 80000-grain packing both give the same face counts and neighbour sets for every
+cell and volumes within 6e-11 (one cell; where they differ the numba one agrees with qhull's
+half-space intersection to 1e-15). pyvoro2 spends most of its time in Python (a pure-Python
+duplicate scan, one Python object per vertex and face) and takes ~6x the voro++ command-line
+round trip there; the numba backend takes ~0.5x (benchmarks/voronoi_analysis.py). Its first use
+compiles for ~20 s (cached on disk afterwards).
+
+Face areas are computed here with numpy from pyvoro2's ordered face vertices (vector area of the
+polygon, a triangle fan from its first vertex).
+
+Coordinates are shifted to the box corner and divided by a length unit (default: the mean spacing
+``(V_box / n)**(1/3)``) before the tessellation and scaled back after, so voro++'s absolute
+tolerances (points closer than 1e-5 are refused) act in units of the grain spacing whatever the
+units of the input (metres for LIGGGHTS).
+
+Bad input raises :class:`VoronoiInputError` subclasses (all ``InvalidInputError``/``ValueError``):
+:class:`PointsOutsideBoxError` for centres outside the walls and :class:`CoincidentPointsError` for
+two centres closer than ``1e-5`` length units.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from itertools import chain
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ensembles.errors import InvalidInputError
+
+__all__ = ["Cells", "tessellate", "VoronoiInputError", "PointsOutsideBoxError",
+           "CoincidentPointsError", "WALL_CODES", "MIN_SEPARATION"]
+
+#: neighbour codes of the six walls in ``Cells.face_neighbor`` (as voro++ / pyvoro2 number them)
+WALL_CODES = {"xlo": -1, "xhi": -2, "ylo": -3, "yhi": -4, "zlo": -5, "zhi": -6}
+#: centres closer than this (in length units, default the mean spacing) are refused
+MIN_SEPARATION = 1e-5
+BACKENDS = ("pyvoro2", "numba")
+
+
+class VoronoiInputError(InvalidInputError):
+    """Points or box that cannot be tessellated; the message says what is wrong and what to do."""
+
+
+class PointsOutsideBoxError(VoronoiInputError):
+    """A centre lies outside the walls (``lo <= x <= hi`` is required on every axis)."""
+
+
+class CoincidentPointsError(VoronoiInputError):
+    """Two centres (nearly) coincide: their Voronoi cells are undefined."""
+
+
+@dataclass(frozen=True)
+class Cells:
+    """Voronoi cells of ``n`` points, as flat arrays (rows as the input points).
+
+    ``volume[i]``: cell volume. Faces of cell ``i`` are ``face_ptr[i]:face_ptr[i+1]``;
+    per face ``face_neighbor`` (row of the neighbouring point, or a negative wall code, see
+    :data:`WALL_CODES`) and ``face_area``. Every interior face appears twice (once per cell).
+    """
+
+    volume: np.ndarray
+    face_ptr: np.ndarray
+    face_neighbor: np.ndarray
+    face_area: np.ndarray
+    box: np.ndarray
+    length_unit: float
+    backend: str
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return int(self.volume.shape[0])
+
+    @property
+    def face_owner(self) -> np.ndarray:
+        """Row of the cell each face belongs to, (F,)."""
+        return np.repeat(np.arange(self.n), np.diff(self.face_ptr))
+
+    def n_faces(self, min_area: float = 0.0, walls: bool = True) -> np.ndarray:
+        """Faces per cell with area > ``min_area`` (all faces for 0); ``walls=False`` skips wall faces.
+
+        ``min_area`` is in the units of ``face_area`` (the input length squared).
+        """
+        keep = self.face_area > min_area if min_area > 0 else np.ones(self.face_area.shape, bool)
+        if not walls:
+            keep &= self.face_neighbor >= 0
+        return np.bincount(self.face_owner[keep], minlength=self.n).astype(np.int64)
+
+    def neighbours(self, i: int, min_area: float = 0.0) -> np.ndarray:
+        """Rows of the grains sharing a face with cell ``i`` (walls excluded), face area > min_area."""
+        s = slice(self.face_ptr[i], self.face_ptr[i + 1])
+        nb, a = self.face_neighbor[s], self.face_area[s]
+        return nb[(nb >= 0) & ((a > min_area) if min_area > 0 else True)]
+
+    def faces_of(self, i: int):
+        """(neighbour codes, areas) of the faces of cell ``i``."""
+        s = slice(self.face_ptr[i], self.face_ptr[i + 1])
+        return self.face_neighbor[s], self.face_area[s]
+
+
+# --------------------------------------------------------------------------- input checks
+def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None):
+    """Validated (points (n,3) float, box (3,2) float, length unit); raises VoronoiInputError."""
+    try:
+        pts = np.asarray(points, dtype=float)
+        box = np.asarray(box, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise VoronoiInputError(f"points and box must be numeric arrays ({exc})") from None
+    if box.shape != (3, 2) or not np.isfinite(box).all() or np.any(box[:, 1] <= box[:, 0]):
+        raise VoronoiInputError(f"box must be a finite (3, 2) array of (lo, hi) with lo < hi on each "
+                                f"axis, got {box.tolist() if box.size <= 12 else box.shape}")
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise VoronoiInputError(f"points must have shape (n, 3), got {pts.shape}")
+    if pts.shape[0] == 0:
+        raise VoronoiInputError("no points: a Voronoi tessellation needs at least one grain")
+    if not np.isfinite(pts).all():
+        bad = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
+        raise VoronoiInputError(f"point row {bad} is not finite ({pts[bad].tolist()}); "
+                                "drop or fix NaN/inf positions")
+    lo, hi = box[:, 0], box[:, 1]
+    out = np.flatnonzero(np.any((pts < lo) | (pts > hi), axis=1))
+    if out.size:
+        k = int(out[0])
+        raise PointsOutsideBoxError(
+            f"{out.size} point(s) outside the walls, e.g. row {k} at {pts[k].tolist()} for walls "
+            f"lo={lo.tolist()} hi={hi.tolist()}; every centre must satisfy lo <= x <= hi. Use the "
+            "wall positions of the same state as the grain positions (or widen the box).")
+    if length_unit is None:
+        length_unit = float(np.prod(hi - lo) / pts.shape[0]) ** (1.0 / 3.0)
+    length_unit = float(length_unit)
+    if not (np.isfinite(length_unit) and length_unit > 0):
+        raise VoronoiInputError(f"length_unit must be a positive number, got {length_unit!r}")
+    if pts.shape[0] > 1:
+        close = cKDTree(pts).query_pairs(min_separation * length_unit, output_type="ndarray")
+        if close.size:
+            i, j = (int(v) for v in close[0])
+            raise CoincidentPointsError(
+                f"{len(close)} pair(s) of points closer than {min_separation:g} x {length_unit:.4g} "
+                f"(the length unit), e.g. rows {i} and {j} at {pts[i].tolist()} and "
+                f"{pts[j].tolist()}: their cells are undefined. Remove duplicated grains (a dump "
+                "holding the same atom twice?) before the tessellation.")
+    return pts, box, length_unit
+
+
+def _scaled(pts, box, unit):
+    """Coordinates relative to the box corner in length units; points on the hi walls nudged in."""
+    lo = box[:, 0]
+    x = (pts - lo) / unit
+    ext = (box[:, 1] - lo) / unit
+    top = np.nextafter(ext, 0.0)
+    x = np.minimum(np.maximum(x, 0.0), top)  # [0, ext): pyvoro2's half-open primary domain
+    return np.ascontiguousarray(x), ext
+
+
+# --------------------------------------------------------------------------- face areas
+def polygon_areas(vertices, face_len, face_vert):
+    """Areas of planar polygons: ``face_vert`` holds each polygon's cyclic vertex rows, back to back.
+
+    Vector area by a triangle fan from the polygon's first vertex (exact for planar polygons,
+    convex or not).
+    """
+    face_len = np.asarray(face_len, dtype=np.int64)
+    nf = face_len.size
+    start = np.concatenate(([0], np.cumsum(face_len)[:-1])) if nf else np.zeros(0, np.int64)
+    ntri = np.maximum(face_len - 2, 0)
+    tri_face = np.repeat(np.arange(nf), ntri)
+    first = np.repeat(start, ntri)
+    k = np.arange(tri_face.size) - np.repeat(np.cumsum(ntri) - ntri, ntri) + 1
+    a = vertices[face_vert[first]]
+    b = vertices[face_vert[first + k]]
+    c = vertices[face_vert[first + k + 1]]
+    cr = np.cross(b - a, c - a)
+    vec = np.column_stack([np.bincount(tri_face, cr[:, m], minlength=nf) for m in range(3)])
+    return 0.5 * np.sqrt(np.einsum("ij,ij->i", vec, vec))
+
+
+# --------------------------------------------------------------------------- backends
+def _pyvoro2_cells(x, ext):
+    import pyvoro2
+
+    n = x.shape[0]
+    domain = pyvoro2.Box(tuple((0.0, float(e)) for e in ext))
+    try:
+        cells = pyvoro2.compute(x, domain=domain, return_adjacency=False, output="cells")
+    except ValueError as exc:  # checked above; anything left is pyvoro2's own refusal
+        raise VoronoiInputError(f"pyvoro2 refused the points: {exc}") from None
+    if len(cells) != n:
+        raise VoronoiInputError(f"pyvoro2 returned {len(cells)} cells for {n} points")
+    ids = np.fromiter((c["id"] for c in cells), np.int64, n)
+    if not np.array_equal(ids, np.arange(n)):
+        order = np.argsort(ids)
+        cells = [cells[k] for k in order]
+    volume = np.fromiter((c["volume"] for c in cells), float, n)
+    vlists = [c["vertices"] for c in cells]
+    nv = np.fromiter(map(len, vlists), np.int64, n)
+    verts = np.fromiter(chain.from_iterable(chain.from_iterable(vlists)), float,
+                        3 * int(nv.sum())).reshape(-1, 3)
+    flists = [c["faces"] for c in cells]
+    nf = np.fromiter(map(len, flists), np.int64, n)
+    faces = list(chain.from_iterable(flists))
+    nb = np.fromiter((f["adjacent_cell"] for f in faces), np.int64, len(faces))
+    fv = [f["vertices"] for f in faces]
+    flen = np.fromiter(map(len, fv), np.int64, len(fv))
+    fvert = np.fromiter(chain.from_iterable(fv), np.int64, int(flen.sum()))
+    voff = np.concatenate(([0], np.cumsum(nv)[:-1]))
+    fvert += np.repeat(np.repeat(voff, nf), flen)  # local -> global vertex rows
+    area = polygon_areas(verts, flen, fvert)
+    ptr = np.concatenate(([0], np.cumsum(nf))).astype(np.int64)
+    return volume, ptr, nb, area
+
+
+def tessellate(points, box, *, backend: str = "pyvoro2", length_unit: float | None = None) -> Cells:
+    """Voronoi cells of ``points`` (n, 3) inside the walls ``box`` (3, 2) of (lo, hi).
+
+    ``backend``: ``"pyvoro2"`` (voro++ through pyvoro2, the default) or ``"numba"`` (this
+    package's own cell-clipping code, :mod:`dem_reference.analysis_voronoi_numba`; same cells,
+    several times faster). ``length_unit``: see the module docstring. Raises
+    :class:`PointsOutsideBoxError`, :class:`CoincidentPointsError` or :class:`VoronoiInputError`.
+    """
+    if backend not in BACKENDS:
+        raise VoronoiInputError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    pts, box, unit = check_points(points, box, length_unit=length_unit)
+    x, ext = _scaled(pts, box, unit)
+    if backend == "pyvoro2":
+        volume, ptr, nb, area = _pyvoro2_cells(x, ext)
+    else:
+        from .analysis_voronoi_numba import clip_cells
+        volume, ptr, nb, area = clip_cells(x, ext)
+    return Cells(volume=volume * unit**3, face_ptr=ptr, face_neighbor=nb, face_area=area * unit**2,
+                 box=box.copy(), length_unit=unit, backend=backend)
