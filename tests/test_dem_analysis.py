@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull, Voronoi
 
-from dem_reference.analysis import (AnalysisInputError, GrainTable, analyse, main_analyse, stress,
-                                    summary)
+from dem_reference.analysis import AnalysisInputError, GrainTable, analyse
+from dem_reference.analysis_summary import main_analyse, stress, summary
 from dem_reference.packing import Packing
 from dem_reference.synthetic import overlapping_pairs, synthetic_packing
 from dem_reference.voronoi import (CoincidentPointsError, PointsOutsideBoxError, VoronoiInputError,

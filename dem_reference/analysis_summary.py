@@ -1,0 +1,319 @@
+"""Summary of an analysed packing: stress tensor, packing fraction, coordination, k-gamma fits
+beside the paper's values, the rattler-rule sensitivity table, and the ``analyse`` CLI.
+
+Definitions: see ``dem_reference.analysis`` (also written into every summary).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import warnings
+
+import numpy as np
+
+from ensembles.errors import EnsembleError, FitError, InvalidInputError
+from ensembles.stats import fit_mle, fit_moments
+
+from .analysis import (FACE_AREA_CUT, FORMAT, PAPER, RATTLER_RULES, VMIN_OVER_VGRAIN, _SENSITIVITY,
+                       AnalysisInputError, GrainTable, _check, _rows_of, analyse, force_bearing,
+                       rattlers)
+from .packing import Packing
+
+
+def _invariants(sig):
+    sym = 0.5 * (sig + sig.T)
+    ev = np.sort(np.linalg.eigvalsh(sym))[::-1]
+    p = float(ev.sum() / 3.0)
+    q = float(math.sqrt(((ev[0] - ev[1]) ** 2 + (ev[1] - ev[2]) ** 2 + (ev[0] - ev[2]) ** 2) / 2.0))
+    norm = float(np.linalg.norm(sym))
+    return {"tensor": sig.tolist(), "eigenvalues": ev.tolist(), "p": p, "q": q,
+            "q_over_p": q / p if p != 0 else None,
+            "asymmetry": float(np.linalg.norm(sig - sig.T) / (2 * norm)) if norm > 0 else 0.0}
+
+
+def stress(packing: Packing, *, region=None, convention="midpoint", walls=True) -> dict:
+    """Contact stress tensor sigma_ab = (1/V) sum_c F_a l_b, compression positive.
+
+    Per grain-grain contact c: F = force on grain i (``packing.force``), l = x_i - x_j (branch
+    vector from j to i); this is the paper's 1/(2V) sum_ij f_ij,a r_ij,b over ordered pairs.
+    Per wall contact (``walls``): F = force on the grain, l = -(contact point - x_i) with the
+    contact point x_i + r_i u (u the unit vector from the centre towards the wall; the wall dump
+    has no contact point).
+
+    ``region`` None: all contacts, V = box volume. ``region`` = (3, 2) box: V = its volume and
+    the grain-grain contacts counted by ``convention``: "midpoint" (the branch midpoint lies in the
+    region; unbiased) or "both" (both centres in the region; misses the contacts crossing its
+    boundary, so biased low by ~3 d / side); wall contacts are then left out.
+    Returns the tensor and p = tr/3, q = sqrt(((s1-s2)^2 + (s2-s3)^2 + (s1-s3)^2)/2) from the
+    eigenvalues of the symmetric part, q/p, the relative asymmetry and the contact count.
+    """
+    pr = _rows_of(packing, packing.pairs, "contacts")
+    pos = np.asarray(packing.positions, float)
+    F = np.asarray(packing.force, float)
+    box = np.asarray(packing.box, float)
+    if region is None:
+        keep = np.ones(len(pr), bool)
+        vol = float(np.prod(box[:, 1] - box[:, 0]))
+    else:
+        region = np.asarray(region, float)
+        vol = float(np.prod(np.maximum(region[:, 1] - region[:, 0], 0.0)))
+        inside = lambda y: np.all((y >= region[:, 0]) & (y <= region[:, 1]), axis=1)  # noqa: E731
+        if convention == "midpoint":
+            keep = inside(0.5 * (pos[pr[:, 0]] + pos[pr[:, 1]])) if len(pr) else np.zeros(0, bool)
+        elif convention == "both":
+            keep = inside(pos[pr[:, 0]]) & inside(pos[pr[:, 1]]) if len(pr) else np.zeros(0, bool)
+        else:
+            raise AnalysisInputError(f"convention must be 'midpoint' or 'both', got {convention!r}")
+        walls = False
+    if vol <= 0:
+        raise AnalysisInputError("the stress region has no volume (interior margin larger than "
+                                 "half the box?): lower interior_diameters")
+    lvec = pos[pr[keep, 0]] - pos[pr[keep, 1]]
+    sig = np.einsum("ca,cb->ab", F[keep], lvec)
+    nw = 0
+    if walls and len(packing.wall_grain):
+        wr = _rows_of(packing, packing.wall_grain, "wall contacts")
+        wi = np.asarray(packing.wall_index, np.int64)
+        u = np.zeros((len(wi), 3))
+        u[np.arange(len(wi)), wi // 2] = np.where(wi % 2 == 0, -1.0, 1.0)
+        arm = np.asarray(packing.radii, float)[wr][:, None] * u
+        sig = sig - np.einsum("ca,cb->ab", np.asarray(packing.wall_force, float), arm)
+        nw = len(wi)
+    out = _invariants(sig / vol)
+    out.update({"volume": vol, "n_contacts": int(keep.sum()), "n_wall_contacts": nw,
+                "convention": "all contacts" if region is None else convention})
+    return out
+
+
+# --------------------------------------------------------------------------- fits
+def _fit(x, loc, methods=("moments", "mle"), scale=1.0, scale_name=None):
+    """JSON-ready fits of x with location loc; errors are recorded, not raised."""
+    out = {"n": int(len(x)), "loc": float(loc)}
+    if len(x):
+        out["mean"] = float(np.mean(x))
+    zeros = len(x) and loc == 0.0 and np.min(x) <= 0
+    for m in methods:
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                if m == "moments":
+                    # zeros (p = 0 grains kept): moments are fine with the location just below 0
+                    fit = fit_moments(x, -np.finfo(float).tiny if zeros else loc)
+                else:
+                    if zeros:
+                        raise FitError("p = 0 values present: the likelihood is undefined at loc 0")
+                    fit = fit_mle(x, loc)
+            d = {"k": fit.k, "k_err": fit.k_err, "theta": fit.theta, "theta_err": fit.theta_err}
+            if scale_name:
+                d[scale_name] = fit.theta / scale
+                d[scale_name + "_err"] = fit.theta_err / scale
+            if caught:
+                d["warnings"] = sorted({str(w.message) for w in caught})
+            out[m] = d
+        except (FitError, InvalidInputError) as exc:
+            out[m] = {"error": str(exc)}
+    return out
+
+
+# --------------------------------------------------------------------------- summary
+DEFINITIONS = {
+    "d": "mean grain diameter 2<r>",
+    "contacts": "force-bearing grain-grain contacts: |F_normal| > max(force_threshold, 1e-9) x "
+                "<|F_normal|> over all listed contacts",
+    "pressure": "p_i = sum of |F_normal| over the grain-grain contacts of grain i (wall contacts "
+                "not included; interior grains have none)",
+    "faces": "faces of the Voronoi cell of the centre, clipped by the walls (wall faces included)",
+    "faces_cut": "faces with area > face_area_cut x d^2",
+    "interior": "centre at least interior_diameters x d from every wall",
+    "rattler": "see rattler_rule: 'load' = fewer than 2 force-bearing contacts (grain-grain + wall), "
+               "iterated (contacts with rattlers stop counting); 'dplus1' = fewer than 4, one pass; "
+               "'none'",
+    "stress": "sigma_ab = (1/V) sum_c F_a l_b, compression positive: F force on grain i, l = x_i - "
+              "x_j (grain-grain; the paper's 1/(2V) sum_ij); wall contacts: l = -r_i u, u = unit "
+              "vector from the centre to the wall; p = tr/3, q = sqrt(((s1-s2)^2 + (s2-s3)^2 + "
+              "(s1-s3)^2)/2) from the eigenvalues of the symmetric part",
+    "stress_all": "all grain-grain and wall contacts, V = box volume",
+    "stress_interior_midpoint": "grain-grain contacts whose branch midpoint is in the interior "
+                                "region, V = interior region volume (recommended interior estimate)",
+    "stress_interior_both": "grain-grain contacts with both grains interior, V = interior region "
+                            "volume (misses contacts crossing the region boundary: biased low by "
+                            "~3 d / interior side)",
+    "phi_interior_voronoi": "sum of grain volumes / sum of Voronoi volumes, interior grains "
+                            "(rattlers included)",
+    "phi_interior_box": "sum of the volumes of the grains whose centre is interior / interior "
+                        "region volume",
+    "fits": "k-gamma fits over interior non-rattler grains: volumes with loc V_min = 1.325 v_grain "
+            "(theta = chi), pressures with loc 0 (theta = alpha^-1, units of force); moments "
+            "(paper Eq. 4, 9) and maximum likelihood",
+}
+
+
+def summary(packing: Packing, table: GrainTable) -> dict:
+    """JSON-ready summary of an analysed packing (see ``DEFINITIONS``; fits beside :data:`PAPER`)."""
+    _check(packing)
+    if len(table) != packing.n_grains or not np.array_equal(table.id, packing.ids):
+        raise AnalysisInputError("the table is not of this packing (ids differ); run analyse(packing)")
+    m = table.meta
+    d = m.get("diameter", 2.0 * float(np.mean(packing.radii)))
+    box = np.asarray(packing.box, float)
+    ibox = np.asarray(m.get("interior_box"), float)
+    v_int = float(np.prod(np.maximum(ibox[:, 1] - ibox[:, 0], 0.0)))
+    v_grain = 4.0 / 3.0 * np.pi * np.asarray(packing.radii, float) ** 3
+    interior = table.interior
+    good = interior & ~table.rattler
+    p_wall = packing.meta.get("pressure")
+
+    st_all = stress(packing)
+    st_mid = stress(packing, region=ibox, convention="midpoint") if v_int > 0 else None
+    st_both = stress(packing, region=ibox, convention="both") if v_int > 0 else None
+
+    vmin = VMIN_OVER_VGRAIN * 4.0 / 3.0 * np.pi * (d / 2.0) ** 3
+    vol_fit = _fit(table.volume[good], vmin, scale=d**3, scale_name="chi_over_d3")
+    p_fit = _fit(table.pressure[good], 0.0, scale=1.0, scale_name="alpha_inv")
+
+    # rattler sensitivity: the same interior grains under each rule
+    pr = _rows_of(packing, packing.pairs, "contacts")
+    wr = _rows_of(packing, packing.wall_grain, "wall contacts")
+    bearing, wall_bearing, _, _ = force_bearing(packing, m.get("force_threshold_rel", 0.0))
+    sens = []
+    for name, kmin, it, text in _SENSITIVITY:
+        r = rattlers(packing.n_grains, pr, bearing, wr, wall_bearing, kmin, it)
+        sel = interior & ~r
+        sens.append({"rule": name, "description": text, "n": int(sel.sum()),
+                     "mean_contacts": float(table.contacts[sel].mean()) if sel.any() else None,
+                     "mean_pressure": float(table.pressure[sel].mean()) if sel.any() else None,
+                     "pressure": _fit(table.pressure[sel], 0.0, scale=1.0, scale_name="alpha_inv"),
+                     "volume": _fit(table.volume[sel], vmin, ("moments",), scale=d**3,
+                                    scale_name="chi_over_d3")})
+
+    # coordination of the rattler-free network (contacts between non-rattlers only)
+    alive = bearing & ~table.rattler[pr[:, 0]] & ~table.rattler[pr[:, 1]] if len(pr) else bearing
+    z_net = np.bincount(pr[alive].ravel(), minlength=packing.n_grains)
+    mean = lambda a: float(np.mean(a)) if len(a) else None  # noqa: E731
+    out = {
+        "format": FORMAT,
+        "definitions": DEFINITIONS,
+        "parameters": {k: m.get(k) for k in ("rattler_rule", "rattler_min_contacts", "rattler_iterated",
+                                              "force_threshold_rel", "force_threshold_abs",
+                                              "face_area_cut_d2", "interior_diameters",
+                                              "voronoi_backend")},
+        "packing": {"n_grains": packing.n_grains, "n_contacts": packing.n_contacts,
+                    "n_wall_contacts": int(len(packing.wall_grain)), "diameter": d,
+                    "box": box.tolist(), "interior_box": ibox.tolist(),
+                    "P_wall": p_wall, "source": packing.meta.get("folder") or packing.meta.get("source"),
+                    "status": packing.meta.get("status"),
+                    "mean_normal_force": m.get("mean_normal_force")},
+        "counts": {"interior": int(interior.sum()), "rattlers": int(table.rattler.sum()),
+                   "interior_rattlers": int((interior & table.rattler).sum()),
+                   "interior_nonrattlers": int(good.sum())},
+        "checks": {"voronoi_volume_sum_over_box": m.get("voronoi_volume_sum", float(table.volume.sum()))
+                   / float(np.prod(box[:, 1] - box[:, 0]))},
+        "stress": {"all": st_all, "interior_midpoint": st_mid, "interior_both": st_both},
+        "p_over_P_wall": ({"all": st_all["p"] / p_wall,
+                           "interior_midpoint": st_mid["p"] / p_wall if st_mid else None}
+                          if p_wall else None),
+        "wall_stress": packing.meta.get("wall_stress"),
+        "packing_fraction": {
+            "interior_voronoi": float(v_grain[interior].sum() / table.volume[interior].sum())
+            if interior.any() else None,
+            "interior_box": float(v_grain[interior].sum() / v_int) if v_int > 0 else None,
+            "global": float(v_grain.sum() / np.prod(box[:, 1] - box[:, 0]))},
+        "contacts": {"mean_interior_all": mean(table.contacts[interior]),
+                     "mean_interior_nonrattlers": mean(table.contacts[good]),
+                     "mean_interior_nonrattlers_network": mean(z_net[good]),
+                     "mean_interior_listed": mean(table.contacts_all[interior])},
+        "faces": {"mean_interior_nonrattlers": mean(table.faces[good]),
+                  "mean_interior_nonrattlers_cut": mean(table.faces_cut[good]),
+                  "face_area_cut_d2": m.get("face_area_cut_d2")},
+        "fits": {"volume": vol_fit, "pressure": p_fit},
+        "paper": PAPER,
+        "rattler_sensitivity": sens,
+    }
+    return out
+
+
+def _fmt_fit(f, key):
+    mo = f.get("moments", {})
+    if "error" in mo:
+        return f"n={f['n']} ({mo['error']})"
+    ml = f.get("mle", {})
+    s = f"n={f['n']} moments k={mo['k']:.3g}±{mo['k_err']:.2g} {key}={mo[key]:.4g}"
+    if "k" in ml:
+        s += f"; MLE k={ml['k']:.3g} {key}={ml[key]:.4g}"
+    return s
+
+
+def format_summary(s: dict) -> str:
+    """A few lines of text for the terminal."""
+    st = s["stress"]["all"]
+    lines = [f"grains {s['packing']['n_grains']}, interior {s['counts']['interior']}, "
+             f"interior non-rattlers {s['counts']['interior_nonrattlers']} "
+             f"(rule {s['parameters']['rattler_rule']})",
+             f"stress (all contacts): p={st['p']:.5g} q/p={st['q_over_p']:.3g}"
+             + (f"  p/P_wall={s['p_over_P_wall']['all']:.4g}" if s["p_over_P_wall"] else "")]
+    mid = s["stress"]["interior_midpoint"]
+    if mid:
+        lines.append(f"stress (interior, midpoint): p={mid['p']:.5g} q/p={mid['q_over_p']:.3g}")
+    pf = s["packing_fraction"]
+    if pf["interior_voronoi"] is not None:
+        lines.append(f"interior phi: Voronoi {pf['interior_voronoi']:.4f}, box {pf['interior_box']:.4f}")
+    c = s["contacts"]
+    if c["mean_interior_all"] is not None:
+        lines.append(f"mean contacts (interior): all {c['mean_interior_all']:.3f}, non-rattlers "
+                     f"{c['mean_interior_nonrattlers'] or float('nan'):.3f}")
+    lines.append("volumes:  " + _fmt_fit(s["fits"]["volume"], "chi_over_d3")
+                 + f"   [paper k_v {PAPER['volumes']['k_v']}, chi/d^3 {PAPER['volumes']['chi_over_d3']}]")
+    lines.append("pressure: " + _fmt_fit(s["fits"]["pressure"], "alpha_inv")
+                 + f"   [paper k {PAPER['forces']['k']}, alpha^-1 {PAPER['forces']['alpha_inv_N']} N]")
+    lines.append("rattler rule sensitivity (pressure, moments):")
+    for row in s["rattler_sensitivity"]:
+        mo = row["pressure"].get("moments", {})
+        fit = (f"k={mo['k']:.3g} alpha^-1={mo['alpha_inv']:.4g}" if "k" in mo
+               else mo.get("error", ""))
+        lines.append(f"  {row['rule']:15s} n={row['n']:6d} z={row['mean_contacts'] or 0:.3f} {fit}")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- CLI
+def main_analyse(argv=None) -> int:
+    """``python -m dem_reference analyse DIR --csv OUT --json SUMMARY [options]``."""
+    ap = argparse.ArgumentParser(prog="python -m dem_reference analyse",
+                                 description="Analyse a finished run: per-grain CSV and JSON summary.")
+    ap.add_argument("dir", help="run directory (or its final/ folder), read with dem_reference.load")
+    ap.add_argument("--csv", help="write the per-grain table here")
+    ap.add_argument("--json", help="write the summary (with provenance) here")
+    ap.add_argument("--rattler-rule", choices=sorted(RATTLER_RULES), default="load")
+    ap.add_argument("--force-threshold", type=float, default=0.0,
+                    help="fraction of the mean normal force a contact must exceed (default 0)")
+    ap.add_argument("--face-area-cut", type=float, default=FACE_AREA_CUT,
+                    help=f"face-area cut for faces_cut, in d^2 (default {FACE_AREA_CUT})")
+    ap.add_argument("--interior-diameters", type=float, default=3.0)
+    ap.add_argument("--voronoi-backend", choices=("pyvoro2", "numba"), default="pyvoro2")
+    args = ap.parse_args(argv)
+    try:
+        from .readers import load
+        from ensembles.provenance import provenance, write_json_atomic
+        packing = load(args.dir)
+        table = analyse(packing, rattler_rule=args.rattler_rule, force_threshold=args.force_threshold,
+                        face_area_cut=args.face_area_cut, interior_diameters=args.interior_diameters,
+                        voronoi_backend=args.voronoi_backend)
+        s = summary(packing, table)
+        if args.csv:
+            table.to_csv(args.csv)
+        if args.json:
+            s["provenance"] = provenance(dir=str(args.dir), rattler_rule=args.rattler_rule,
+                                         force_threshold=args.force_threshold,
+                                         face_area_cut=args.face_area_cut,
+                                         interior_diameters=args.interior_diameters,
+                                         voronoi_backend=args.voronoi_backend)
+            write_json_atomic(args.json, s)
+    except EnsembleError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(format_summary(s))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main_analyse())
