@@ -1,0 +1,116 @@
+"""k-gamma fits per class: Voronoi volumes by face number s, grain pressures by contact number z.
+
+``fit_by_class`` fits every class with at least ``min_count`` members by each method and returns a
+``ClassFits`` table; smaller classes are listed with their counts but not fitted. The shape k of
+each class against the class label then gives the paper's linear laws k_v(s) and k_f(z)
+(``ClassFits.line``), and the scale theta its compactivity chi (volumes) or angoricity
+alpha^-1 (pressures) per class.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import FitError, InvalidInputError
+from .kgamma import KGammaFit, SmallSampleWarning
+from .kgamma_fit import fit_kgamma
+
+
+@dataclass
+class ClassFits:
+    """Per-class fits: ``fits[method][label]`` is a KGammaFit; ``counts[label]`` every class size."""
+
+    counts: dict
+    fits: dict = field(default_factory=dict)
+    min_count: int = 0
+    loc_per_unit_k: float | None = None
+
+    def labels(self, method):
+        return sorted(self.fits[method])
+
+    def column(self, method, name):
+        """(labels, values, errors) of a fitted parameter ('k' or 'theta') over the fitted classes."""
+        labels = self.labels(method)
+        vals = np.array([getattr(self.fits[method][s], name) for s in labels])
+        errs = np.array([getattr(self.fits[method][s], f"{name}_err") for s in labels])
+        return np.array(labels, dtype=float), vals, errs
+
+    def line(self, method="moments"):
+        """Weighted line k = a label + b through the fitted classes (``ensembles.joint.LineFit``)."""
+        from ..joint.link import linear_fit
+        x, k, e = self.column(method, "k")
+        return linear_fit(x, k, e)
+
+    def weighted_theta(self, method="moments"):
+        """Inverse-variance mean of theta over the fitted classes and its standard error."""
+        _, t, e = self.column(method, "theta")
+        w = 1.0 / e ** 2
+        return float(np.sum(w * t) / np.sum(w)), float(1.0 / np.sqrt(np.sum(w)))
+
+    def as_rows(self):
+        """One dict per (class, method) for CSV/JSON; unfitted classes with their count only."""
+        rows = []
+        for s in sorted(self.counts):
+            fitted = [m for m in self.fits if s in self.fits[m]]
+            if not fitted:
+                rows.append({"class": int(s), "count": int(self.counts[s]), "method": None})
+            for m in fitted:
+                f: KGammaFit = self.fits[m][s]
+                rows.append({"class": int(s), "count": int(self.counts[s]), "method": m,
+                             "k": f.k, "k_err": f.k_err, "theta": f.theta, "theta_err": f.theta_err,
+                             "loc": f.loc, "errors": f.errors})
+        return rows
+
+
+def fit_by_class(values, classes, *, methods=("moments", "mle", "lsq"), min_count: int = 50,
+                 loc=0.0, loc_per_unit_k: float | None = None) -> ClassFits:
+    """Fit each class of ``values`` grouped by integer ``classes``.
+
+    Location: ``loc`` (a number) for every class, or, for volumes, ``loc_per_unit_k`` = v_min so
+    that each class's location is k v_min (Eq. 3, V_min = k_v v_min): then the moments fit solves
+    k = (mean - k v_min)^2 / var self-consistently, and the MLE/LSQ fits use the moments' k for
+    the location.
+    """
+    v = np.asarray(values, dtype=float)
+    c = np.asarray(classes)
+    if v.ndim != 1 or v.shape != c.shape:
+        raise InvalidInputError(f"values and classes must be 1D of one length, got {v.shape}, {c.shape}")
+    if not np.all(np.isfinite(v)):
+        raise InvalidInputError("values contain NaN or inf; drop those grains first")
+    if int(min_count) < 3:
+        raise InvalidInputError(f"min_count must be >= 3, got {min_count}")
+    labels, counts = np.unique(c, return_counts=True)
+    out = ClassFits({int(s): int(n) for s, n in zip(labels, counts)}, {m: {} for m in methods},
+                    int(min_count), loc_per_unit_k)
+    for s, n in zip(labels, counts):
+        if n < min_count:
+            continue
+        x = v[c == s]
+        class_loc = loc if loc_per_unit_k is None else _self_consistent_loc(x, loc_per_unit_k)
+        for m in methods:
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", SmallSampleWarning)
+                    out.fits[m][int(s)] = fit_kgamma(x, method=m, loc=class_loc)
+            except FitError as err:
+                warnings.warn(f"class {s} ({n} values): {m} fit failed: {err}", RuntimeWarning)
+    return out
+
+
+def _self_consistent_loc(x, v_min):
+    """Location k v_min with k = (mean - k v_min)^2 / var (the moments fit of Eq. 4 with V_min = k v_min)."""
+    mean, var = float(np.mean(x)), float(np.var(x, ddof=1))
+    # k var = (mean - k v_min)^2  ->  v_min^2 k^2 - (2 mean v_min + var) k + mean^2 = 0, smaller root
+    a, b, cc = v_min ** 2, -(2 * mean * v_min + var), mean ** 2
+    if a == 0:
+        return 0.0
+    disc = b * b - 4 * a * cc
+    if disc < 0:
+        raise FitError("no self-consistent location k v_min for this class")
+    k = (-b - np.sqrt(disc)) / (2 * a)
+    loc = k * v_min
+    if loc >= x.min():
+        raise FitError(f"self-consistent location {loc:.6g} is above the smallest value {x.min():.6g}")
+    return loc
