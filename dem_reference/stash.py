@@ -1,0 +1,98 @@
+"""Carry unfinished LIGGGHTS runs between machines through the repository.
+
+    python -m dem_reference.stash save    [--runs /work/dem_runs] [--to dem_reference/in_progress]
+    python -m dem_reference.stash restore [--runs /work/dem_runs] [--from dem_reference/in_progress]
+
+A session ends (and its background runs with it) before a production packing is done. ``save``
+copies what a run needs to resume (run.json, its deck, the wall plates, relaxed.restart and the
+newest checkpoint, gzip-compressed, plus the tail of the newest log) into the repository;
+``restore`` lays them out again as run directories, and ``dem_reference/production.sh`` (or
+``python -m dem_reference run`` on the same directory) resumes from the newest checkpoint.
+Runs that finished (``final/`` written) are skipped: they are shipped as reference packings.
+"""
+from __future__ import annotations
+
+import argparse
+import gzip
+import shutil
+from pathlib import Path
+
+from .runner import checkpoints
+
+KEEP = ("run.json", "compress.in")
+
+
+def _gz(src: Path, dst: Path) -> None:
+    with open(src, "rb") as fi, gzip.open(dst, "wb", compresslevel=6) as fo:
+        shutil.copyfileobj(fi, fo)
+
+
+def _gunzip(src: Path, dst: Path) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with gzip.open(src, "rb") as fi, open(dst, "wb") as fo:
+        shutil.copyfileobj(fi, fo)
+
+
+def save(runs: Path, to: Path) -> list[str]:
+    saved = []
+    for run in sorted(p for p in runs.glob("P*") if (p / "run.json").exists()):
+        if (run / "final" / "atoms.dump").exists() or (run / "final" / "atoms.dump.gz").exists():
+            continue
+        dst = to / run.name
+        if dst.exists():
+            shutil.rmtree(dst)
+        (dst / "restart").mkdir(parents=True)
+        for name in KEEP:
+            if (run / name).exists():
+                shutil.copy2(run / name, dst / name)
+        if (run / "stl").is_dir():
+            shutil.copytree(run / "stl", dst / "stl")
+        if (run / "relaxed.restart").exists():
+            _gz(run / "relaxed.restart", dst / "relaxed.restart.gz")
+        ckpts = checkpoints(run)
+        if ckpts:
+            _gz(ckpts[-1][1], dst / "restart" / (ckpts[-1][1].name + ".gz"))
+        logs = sorted((run / "logs").glob("log.*"), key=lambda p: p.stat().st_mtime)
+        if logs:
+            tail = logs[-1].read_text(errors="replace").splitlines()[-200:]
+            (dst / "log_tail.txt").write_text("\n".join(tail) + "\n")
+        saved.append(run.name)
+    return saved
+
+
+def restore(runs: Path, src: Path) -> list[str]:
+    done = []
+    for run in sorted(p for p in src.glob("P*") if (p / "run.json").exists()):
+        dst = runs / run.name
+        if checkpoints(dst) if dst.exists() else False:
+            continue          # a local run is further along (or as far): keep it
+        dst.mkdir(parents=True, exist_ok=True)
+        for name in KEEP:
+            if (run / name).exists():
+                shutil.copy2(run / name, dst / name)
+        if (run / "stl").is_dir():
+            shutil.copytree(run / "stl", dst / "stl", dirs_exist_ok=True)
+        for sub in ("restart", "final", "logs"):
+            (dst / sub).mkdir(exist_ok=True)
+        if (run / "relaxed.restart.gz").exists():
+            _gunzip(run / "relaxed.restart.gz", dst / "relaxed.restart")
+        for gz in (run / "restart").glob("*.restart.gz"):
+            _gunzip(gz, dst / "restart" / gz.name[:-3])
+        done.append(run.name)
+    return done
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m dem_reference.stash", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("action", choices=("save", "restore"))
+    ap.add_argument("--runs", default="/work/dem_runs", type=Path)
+    ap.add_argument("--to", "--from", dest="repo", default=Path(__file__).parent / "in_progress", type=Path)
+    args = ap.parse_args(argv)
+    names = save(args.runs, args.repo) if args.action == "save" else restore(args.runs, args.repo)
+    print(f"{args.action}: {', '.join(names) if names else 'nothing to do'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
