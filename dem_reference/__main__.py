@@ -1,0 +1,93 @@
+"""Command line: ``python -m dem_reference run ...``, ``status DIR`` and ``analyse DIR``.
+
+  python -m dem_reference analyse DIR --csv OUT --json SUMMARY   (per-grain table and summary)
+
+  python -m dem_reference run --grains N --pressure P --out DIR [--ranks R] [--seed S]
+                              [--set NAME=VALUE ...] [--from RELAXED_DIR [--sequential]]
+                              [--nice K] [--progress bar|plain|none]
+
+``run`` starts LIGGGHTS on decks/compress.in, or resumes the run in DIR from its newest checkpoint.
+``--from`` compresses the relaxed state (end of stage 3) of another run at a new pressure;
+``--sequential`` continues from that run's final state instead. ``--set`` overrides any deck
+variable (e.g. ``--set t_max=30 --set mu_wall=0.5``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .errors import LiggghtsNotFoundError, LiggghtsRunError
+
+
+def _kv(text: str):
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"--set expects NAME=VALUE, got {text!r}")
+    k, v = text.split("=", 1)
+    return k.strip(), v.strip()
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "analyse":
+        from .analysis_summary import main_analyse
+        return main_analyse(argv[1:])
+    ap = argparse.ArgumentParser(prog="python -m dem_reference", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run or resume a LIGGGHTS compression")
+    r.add_argument("--grains", type=int, required=True)
+    r.add_argument("--pressure", type=float, required=True, help="P_wall in Pa")
+    r.add_argument("--out", required=True, help="run directory (resumed if it holds a run)")
+    r.add_argument("--ranks", type=int, default=1)
+    r.add_argument("--seed", type=int, default=1)
+    r.add_argument("--set", type=_kv, action="append", default=[], metavar="NAME=VALUE")
+    r.add_argument("--from", dest="source", help="run directory whose relaxed state is compressed")
+    r.add_argument("--sequential", action="store_true",
+                   help="with --from: start from its final state (P1 -> P2) instead")
+    r.add_argument("--nice", type=int, default=0, help="run LIGGGHTS under nice -n K")
+    r.add_argument("--progress", choices=("bar", "plain", "none"), default="bar",
+                   help="tqdm bar, a text line per minute (for log files), or nothing")
+    s = sub.add_parser("status", help="print the state of a run directory")
+    s.add_argument("dir")
+    args = ap.parse_args(argv)
+
+    if args.command == "status":
+        from pathlib import Path
+        from .runner import checkpoints
+        from .progress import STAGES, LogFollower
+        rec = json.loads((Path(args.dir) / "run.json").read_text())
+        ck = checkpoints(Path(args.dir))
+        now = {}
+        if rec.get("invocations"):
+            follow = LogFollower(rec["invocations"][-1]["log"], rec["parameters"], enabled=False)
+            follow.update()
+            now = dict(follow.last_check, stage=STAGES.get(follow.state.get("stage")),
+                       particle_steps_per_s=follow.summary()["particle_steps_per_s"])
+        print(json.dumps({"status": rec.get("status"), "pressure": rec.get("pressure"),
+                          "grains": rec.get("grains"), "latest": now, "final": rec.get("final"),
+                          "newest_checkpoint_step": ck[-1][0] if ck else None,
+                          "timings": rec.get("timings")}, indent=1))
+        return 0
+
+    from .runner import run
+    if args.sequential and not args.source:
+        ap.error("--sequential needs --from")
+    try:
+        rec = run(args.grains, args.pressure, args.out, ranks=args.ranks, seed=args.seed,
+                  overrides=dict(args.set), source=args.source, sequential=args.sequential,
+                  progress=args.progress, nice=args.nice)
+    except (LiggghtsNotFoundError, LiggghtsRunError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted: the run resumes from its newest checkpoint when started again",
+              file=sys.stderr)
+        return 130
+    print(json.dumps({"status": rec["status"], "final": rec.get("final"),
+                      "timings": rec.get("timings")}, indent=1))
+    return 0 if rec["status"] in ("converged", "max_time", "stopped") else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

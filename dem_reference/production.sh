@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Production LIGGGHTS packings for the reference data: N grains (default 10000), one rank each, one
+# run at a time. P_wall = 55.5 Pa runs all four stages; 13.9, 27.8, 111.1 and 222.2 Pa are
+# independent compressions of its relaxed state (end of stage 3), as in the paper.
+# Each run resumes from its newest checkpoint if its directory exists, so re-running this script
+# after a kill continues where it stopped. Start it detached, e.g.
+#   setsid nohup dem_reference/production.sh >> /work/dem_runs/production.log 2>&1 < /dev/null &
+# The code is snapshot once into $ROOT/code (later edits of the tree do not reach running runs;
+# remove that folder to take new code); every run also keeps its own copy of the deck.
+set -u
+HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+ROOT="${DEM_RUNS:-/work/dem_runs}"
+N="${N:-10000}"
+RANKS="${RANKS:-1}"
+NICE="${NICE:-10}"
+PY="${PYTHON:-python3}"
+PRESSURES_FROM_RELAXED="${PRESSURES:-13.9 27.8 111.1 222.2}"
+mkdir -p "$ROOT"
+if [ ! -d "$ROOT/code/dem_reference" ]; then
+    mkdir -p "$ROOT/code/ensembles"
+    cp -r "$HERE/dem_reference" "$ROOT/code/"
+    cp "$HERE/ensembles/errors.py" "$ROOT/code/ensembles/errors.py"
+    : > "$ROOT/code/ensembles/__init__.py"
+    rm -rf "$ROOT/code/dem_reference/__pycache__"
+fi
+export PYTHONPATH="$ROOT/code"
+echo "[$(date -Is)] production start: N=$N ranks=$RANKS pid=$$ code=$ROOT/code"
+
+one() {  # one pressure; extra arguments go to the runner
+    local P="$1"; shift
+    echo "[$(date -Is)] P=$P start"
+    "$PY" -m dem_reference run --grains "$N" --pressure "$P" --out "$ROOT/P$P" --ranks "$RANKS" \
+        --nice "$NICE" --progress plain "$@"
+    local rc=$?
+    echo "[$(date -Is)] P=$P end rc=$rc"
+    return $rc
+}
+
+one 55.5 || { echo "[$(date -Is)] P=55.5 failed: stopping (the others need its relaxed state)"; exit 1; }
+for P in $PRESSURES_FROM_RELAXED; do
+    one "$P" --from "$ROOT/P55.5" || echo "[$(date -Is)] P=$P failed, going on"
+done
+echo "[$(date -Is)] production done"

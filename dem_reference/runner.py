@@ -1,0 +1,353 @@
+"""Run decks/compress.in with LIGGGHTS: checkpoints, resumption, progress and provenance.
+
+A run directory holds ``run.json`` (parameters and provenance, written atomically), ``stl/`` (the six
+wall plates), ``restart/ckpt.<step>.restart`` (checkpoints every ``restart_every`` steps and at the end
+of stages 1-3), ``relaxed.restart`` (end of stage 3), ``logs/log.<k>.lammps`` (one per invocation),
+``final/`` (atoms.dump, pairs.dump, walls.dump, walls.txt) and ``final.restart``.
+
+Resumption: :func:`run` on a directory that already holds a run restarts LIGGGHTS from the newest
+checkpoint (the deck derives the stage from the time step), so a killed run loses at most one
+checkpoint interval. Physical parameters must be the same; run-control ones (``RUN_CONTROL``) may
+change, e.g. a larger ``t_max``. A checkpoint that LIGGGHTS cannot read (killed while writing) is
+renamed ``*.bad`` and the previous one is used.
+
+Several pressures from one relaxed state (as in the paper: independent compressions):
+``run(..., pressure=P2, source=DIR1)`` starts stage 4 at P2 from ``DIR1/relaxed.restart`` with the
+material and protocol of DIR1. ``sequential=True`` instead continues from ``DIR1/final.restart``
+(compress to P1, then to P2 from that state; the compression clock restarts there).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import re
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+from .errors import LiggghtsNotFoundError, LiggghtsRunError
+from .stl import write_plates
+
+DECK = Path(__file__).with_name("decks") / "compress.in"
+RUN_CONTROL = {"t_max", "stop_step", "restart_every", "thermo_every", "out", "stl", "resume",
+               "resume_file", "compress_start"}
+PHYSICS_FROM_SOURCE_EXCLUDED = {"P", "t_max", "stop_step"}
+_VAR = re.compile(r"^variable\s+(\w+)\s+index\s+(\S+)", re.M)
+_KEEP_CKPTS = 3
+
+
+def deck_defaults(deck=DECK) -> dict:
+    """``{name: default}`` of every ``variable NAME index DEFAULT`` of the deck (strings)."""
+    return dict(_VAR.findall(Path(deck).read_text()))
+
+
+def next_prime(n: int) -> int:
+    def is_prime(k):
+        return k > 1 and all(k % d for d in range(2, int(math.isqrt(k)) + 1))
+    while not is_prime(n):
+        n += 1
+    return n
+
+
+def seed_primes(seed: int) -> dict:
+    """The deck's three seeds (primes > 10000, as LIGGGHTS requires) derived from one integer."""
+    return {f"seed{k + 1}": str(next_prime(1_000_003 + 7919 * (3 * int(seed) + k))) for k in range(3)}
+
+
+def box_side(params: dict) -> float:
+    return float(params["L_ref"]) * (float(params["N"]) / float(params["N_ref"])) ** (1.0 / 3.0)
+
+
+def stage_steps(params: dict) -> dict:
+    dt = float(params["dt"])
+    s1 = round(float(params["t_insert"]) / dt)
+    s2 = s1 + round(float(params["t_grow"]) / dt)
+    s3 = s2 + round(float(params["t_relax"]) / dt)
+    return {"s1": s1, "s2": s2, "s3": s3}
+
+
+def find_liggghts(ranks: int = 1) -> list[str]:
+    """Command prefix that starts LIGGGHTS on ``ranks`` MPI ranks; LiggghtsNotFoundError if absent."""
+    exe = os.environ.get("DEM_LIGGGHTS") or shutil.which("liggghts")
+    if not exe or not os.access(exe, os.X_OK):
+        raise LiggghtsNotFoundError(
+            "LIGGGHTS is not installed: no `liggghts` on PATH. Install it with "
+            "`apt-get install -y liggghts` (Debian package, LIGGGHTS-PUBLIC 3.8.0) or set "
+            "DEM_LIGGGHTS=/path/to/liggghts.")
+    if ranks <= 1:
+        return [exe]
+    mpirun = shutil.which("mpirun")
+    if not mpirun:
+        raise LiggghtsNotFoundError(f"--ranks {ranks} needs `mpirun` (Open MPI) on PATH; install "
+                                    "openmpi-bin or run with --ranks 1.")
+    root = ["--allow-run-as-root"] if hasattr(os, "geteuid") and os.geteuid() == 0 else []
+    return [mpirun, *root, "-np", str(ranks), exe]
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=str) + "\n")
+    os.replace(tmp, path)
+
+
+def checkpoints(out: Path) -> list[tuple[int, Path]]:
+    """(step, path) of the checkpoints in out/restart, oldest first."""
+    found = []
+    for p in (out / "restart").glob("ckpt.*.restart"):
+        m = re.fullmatch(r"ckpt\.(\d+)\.restart", p.name)
+        if m:
+            found.append((int(m.group(1)), p))
+    return sorted(found)
+
+
+def _prune(out: Path, keep: int = _KEEP_CKPTS) -> None:
+    for _, p in checkpoints(out)[:-keep]:
+        p.unlink(missing_ok=True)
+
+
+def _versions() -> dict:
+    v = {"python": platform.python_version()}
+    for mod in ("numpy", "scipy", "tqdm"):
+        try:
+            v[mod] = __import__(mod).__version__
+        except Exception:  # noqa: BLE001 - absent optional package
+            v[mod] = None
+    try:
+        from importlib.metadata import version
+        v["granular-ensembles"] = version("granular-ensembles")
+    except Exception:  # noqa: BLE001
+        v["granular-ensembles"] = None
+    return v
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _raise_exit(signum, frame):
+    raise SystemExit(128 + signum)
+
+
+def _main_thread() -> bool:
+    import threading
+    return threading.current_thread() is threading.main_thread()
+
+
+def _lock(out: Path):
+    """``out/.lock`` holds the runner's and LIGGGHTS' process ids; refuse while one is alive."""
+    lock = out / ".lock"
+    if lock.exists():
+        for word in lock.read_text().split():
+            try:
+                pid = int(word)
+                os.kill(pid, 0)
+            except (ValueError, ProcessLookupError, PermissionError):
+                continue  # stale entry
+            raise LiggghtsRunError(f"{out} is in use by process {pid} (file {lock}); wait for it "
+                                   "or end that process before resuming.")
+    lock.write_text(f"{os.getpid()}\n")
+    return lock
+
+
+def _resolve_parameters(grains, pressure, seed, overrides, record, source_record, sequential):
+    defaults = deck_defaults()
+    params = dict(defaults)
+    if source_record:  # inherit material and protocol of the relaxed run
+        if int(source_record["parameters"]["N"]) != int(grains):
+            raise ValueError(f"--from run has {source_record['parameters']['N']} grains, not "
+                             f"{grains}")
+        params.update({k: v for k, v in source_record["parameters"].items()
+                       if k not in PHYSICS_FROM_SOURCE_EXCLUDED | RUN_CONTROL})
+        if sequential:
+            params["compress_start"] = str(source_record["final"]["step"])
+    else:
+        params.update(seed_primes(seed))
+    params["N"], params["P"] = str(int(grains)), repr(float(pressure))
+    for k, v in (overrides or {}).items():
+        if k not in defaults:
+            raise ValueError(f"unknown deck parameter {k!r}; known: {', '.join(sorted(defaults))}")
+        params[k] = str(v)
+    if record:
+        old = record["parameters"]
+        diff = {k: (old.get(k), v) for k, v in params.items()
+                if k not in RUN_CONTROL and old.get(k) != v}
+        if diff:
+            raise ValueError(f"the run directory holds a run with other parameters {diff}; "
+                             "use the same ones to resume, or another --out")
+        if "compress_start" not in (overrides or {}):
+            params["compress_start"] = old.get("compress_start", params["compress_start"])
+    return params
+
+
+def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overrides=None,
+        source=None, sequential: bool = False, progress="bar", nice: int = 0,
+        max_attempts: int = 3) -> dict:
+    """Run (or resume) the compression in ``out``; return the run record (also ``out/run.json``)."""
+    from .progress import LogFollower  # local import keeps tqdm optional for readers
+
+    cmd0 = find_liggghts(ranks)
+    out = Path(out).resolve()
+    for sub in ("restart", "final", "stl", "logs"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    rec_path = out / "run.json"
+    record = json.loads(rec_path.read_text()) if rec_path.exists() else None
+    if record and record.get("status") == "converged" and not overrides:
+        return record
+    src_rec, src_file = None, None
+    if source is not None:
+        source = Path(source).resolve()
+        src_rec = json.loads((source / "run.json").read_text())
+        src_file = source / ("final.restart" if sequential else "relaxed.restart")
+        if not src_file.exists():
+            raise LiggghtsRunError(f"{src_file} does not exist: the source run has not reached "
+                                   f"{'its final state' if sequential else 'the end of stage 3'}.")
+    params = _resolve_parameters(grains, pressure, seed, overrides, record, src_rec, sequential)
+    if record is None:
+        record = {"format": "dem_reference.run/1", "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                  "invocations": [], "seed": seed if source is None else src_rec.get("seed"),
+                  "source": None if source is None else {
+                      "run": str(source), "restart": str(src_file), "sequential": sequential,
+                      "pressure": src_rec["parameters"]["P"]}}
+    deck = out / "compress.in"  # the run keeps its own copy: later deck edits do not reach it
+    if not deck.exists():
+        origin = source / "compress.in" if source is not None else DECK
+        shutil.copyfile(origin if origin.exists() else DECK, deck)
+    params["out"], params["stl"] = str(out), str(out / "stl")
+    record.update({"grains": int(grains), "pressure": float(pressure), "ranks": ranks,
+                   "parameters": {k: v for k, v in params.items() if k not in ("resume",
+                                                                              "resume_file")},
+                   "deck": {"path": str(deck), "sha256": _sha256(deck), "origin": str(DECK)},
+                   "stage_steps": stage_steps(params), "box_side_initial_m": box_side(params),
+                   "choices": {"wall_friction": float(params["mu_wall"]),
+                               "ke_criterion": "translational kinetic energy per grain < "
+                                               f"{params['ke_tol']} * P d^3",
+                               "note": "frictionless walls by default: with wall friction the "
+                                       "walls carry shear and the grains' mean stress falls "
+                                       "below P_wall (shared/notes/liggghts.md)"},
+                   "packages": _versions(), "host": platform.node()})
+    if ranks > 1:
+        first = subprocess.run([cmd0[0], "--version"], capture_output=True, text=True).stdout
+        record["packages"]["mpirun"] = (first.splitlines() or [""])[0]
+    write_plates(out / "stl", box_side(params))
+    lock = _lock(out)
+    try:
+        for _attempt in range(max_attempts):
+            ckpts = checkpoints(out)
+            if ckpts:
+                resume_file = ckpts[-1][1]
+            elif src_file is not None:
+                resume_file = src_file
+            else:
+                resume_file = None
+            try:
+                status = _invoke(cmd0, deck, out, params, resume_file, record, progress, nice,
+                                 LogFollower)
+            finally:
+                write_json_atomic(rec_path, record)
+            if status != "bad_restart":
+                break
+            if resume_file.parent != out / "restart":
+                raise LiggghtsRunError(f"LIGGGHTS cannot read {resume_file}: "
+                                       f"{record['invocations'][-1].get('error')}")
+            resume_file.rename(resume_file.with_name(resume_file.name + ".bad"))
+        else:
+            raise LiggghtsRunError(f"{max_attempts} checkpoints in {out / 'restart'} could not "
+                                   "be read (renamed *.bad); see the logs")
+    finally:
+        lock.unlink(missing_ok=True)
+    record.pop("final", None)
+    if record["status"] in ("converged", "max_time"):
+        record["final"] = _final_summary(out, record)
+    write_json_atomic(rec_path, record)
+    return record
+
+
+def _invoke(cmd0, deck, out, params, resume_file, record, progress, nice, follower_cls) -> str:
+    k = len(record["invocations"]) + 1
+    log = out / "logs" / f"log.{k:03d}.lammps"
+    variables = dict(params, resume="1" if resume_file else "0",
+                     resume_file=str(resume_file) if resume_file else "none")
+    # (not -screen none: LIGGGHTS 3.8 then crashes reading the STL meshes, it prints to screen)
+    cmd = [*cmd0, "-in", str(deck), "-log", str(log), "-echo", "none", "-nocite"]
+    for name, value in variables.items():
+        cmd += ["-var", name, value]
+    if nice:
+        cmd = ["nice", "-n", str(int(nice)), *cmd]
+    inv = {"k": k, "log": str(log), "resume_file": str(resume_file) if resume_file else None,
+           "ranks": record["ranks"], "start": time.strftime("%Y-%m-%dT%H:%M:%S"),
+           "command": " ".join(cmd)}
+    record["invocations"].append(inv)
+    record["status"] = "running"
+    write_json_atomic(out / "run.json", record)
+    t0 = time.time()
+    screen = open(out / "logs" / f"screen.{k:03d}.txt", "w")
+    proc = subprocess.Popen(cmd, cwd=out, stdout=screen, stderr=subprocess.STDOUT)
+    (out / ".lock").write_text(f"{os.getpid()} {proc.pid}\n")
+    follower = follower_cls(log, params, enabled=progress)
+    old_term = signal.signal(signal.SIGTERM, _raise_exit) if _main_thread() else None
+    try:
+        while proc.poll() is None:
+            time.sleep(1.0)
+            follower.update()
+            _prune(out)
+    except (KeyboardInterrupt, SystemExit):
+        proc.terminate()  # the newest checkpoint is kept; the next run resumes from it
+        proc.wait(timeout=60)
+        inv["status"] = record["status"] = "interrupted"
+        raise
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+        follower.update()
+        follower.close()
+        screen.close()
+        inv.update({"end": time.strftime("%Y-%m-%dT%H:%M:%S"), "wall_s": time.time() - t0,
+                    "returncode": proc.returncode, **follower.summary()})
+        record["liggghts_version"] = follower.version or record.get("liggghts_version")
+        record["timings"] = _timings(record)
+        _prune(out)
+    state = follower.state
+    if state.get("status") in ("converged", "max_time", "stopped"):
+        inv["status"] = record["status"] = state["status"]
+        record.pop("error", None)
+        return state["status"]
+    error = follower.error or f"LIGGGHTS exited with code {proc.returncode} (see {log})"
+    unreadable = "restart" in error.lower() or follower.error is None  # read_restart or crash
+    if resume_file and not follower.stages_seen and unreadable:
+        inv["status"], inv["error"] = "bad_restart", error
+        return "bad_restart"
+    inv["status"] = record["status"] = "failed"
+    record["error"] = error
+    write_json_atomic(out / "run.json", record)
+    raise LiggghtsRunError(f"LIGGGHTS failed in {out}: {error} (log {log})")
+
+
+def _timings(record) -> dict:
+    invs = record["invocations"]
+    steps = sum(i.get("particle_steps", 0) for i in invs)
+    loop = sum(i.get("loop_s", 0.0) for i in invs)
+    return {"wall_s": sum(i.get("wall_s", 0.0) for i in invs), "loop_s": loop,
+            "particle_steps": steps, "particle_steps_per_s": steps / loop if loop else None}
+
+
+def _final_summary(out: Path, record) -> dict:
+    from .readers import read_wall_file
+    walls = read_wall_file(out / "final" / "walls.txt")
+    box = walls["box"]
+    vol = float((box[:, 1] - box[:, 0]).prod())
+    p = record["parameters"]
+    r = float(p["r"])
+    phi = int(p["N"]) * 4.0 / 3.0 * math.pi * r ** 3 / vol
+    s = walls["stress"]
+    sig = [0.5 * (s[0] + s[1]), 0.5 * (s[2] + s[3]), 0.5 * (s[4] + s[5])]
+    pw = sum(sig) / 3
+    q = math.sqrt(((sig[0] - sig[1]) ** 2 + (sig[1] - sig[2]) ** 2 + (sig[0] - sig[2]) ** 2) / 2)
+    last = record["invocations"][-1].get("last_check", {})
+    return {"step": walls["step"], "status": walls["status"], "box": box.tolist(),
+            "phi_walls": phi, "wall_stress_Pa": s.tolist(), "p_walls_Pa": pw, "q_over_p": q / pw,
+            "kin_over_Pd3": last.get("kin"), "compression_time_s": last.get("tc")}

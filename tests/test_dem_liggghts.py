@@ -1,0 +1,188 @@
+"""End-to-end LIGGGHTS run of decks/compress.in (300 grains, shortened stages, I = 5e-3).
+
+The run is interrupted twice without killing anything (``stop_step`` during growth, then a
+``t_max`` that ends the compression early) and resumed from its checkpoints until the static limit
+state. Then: every contact's force accounts for the grains' total forces, the contact list is the
+set of overlapping pairs, the wall contacts are the grains that overlap a wall, and the state
+meets the deck's stop criterion.
+"""
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+import dem_reference
+from dem_reference.errors import LiggghtsNotFoundError
+
+HAVE = shutil.which("liggghts") is not None
+
+
+def needs_liggghts(test):
+    skip = pytest.mark.skipif(not HAVE, reason="liggghts not on PATH (apt-get install -y liggghts)")
+    return pytest.mark.liggghts(skip(test))
+
+
+SHORT = {"t_grow": "0.05", "t_relax": "0.02", "I": "5e-3"}
+N, P = 300, 55.5
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    from dem_reference.runner import run
+    out = tmp_path_factory.mktemp("dem_e2e") / "run"
+    kw = dict(progress=False, nice=10)
+    first = run(N, P, out, overrides=dict(SHORT, stop_step="3000", t_max="0.3"), **kw)
+    assert first["status"] == "stopped"
+    second = run(N, P, out, overrides=dict(SHORT, t_max="0.3"), **kw)
+    assert second["status"] == "max_time"
+    third = run(N, P, out, overrides=dict(SHORT, t_max="8"), **kw)
+    return out, third
+
+
+def _balance(p):
+    """Per grain: (sum of contact forces, sum of |contact force|), grain-grain plus wall."""
+    F, S = np.zeros((p.n_grains, 3)), np.zeros(p.n_grains)
+    r = p.rows(p.pairs.ravel()).reshape(-1, 2)
+    m = np.linalg.norm(p.force, axis=1)
+    np.add.at(F, r[:, 0], p.force)
+    np.add.at(F, r[:, 1], -p.force)
+    np.add.at(S, r[:, 0], m)
+    np.add.at(S, r[:, 1], m)
+    rw = p.rows(p.wall_grain)
+    np.add.at(F, rw, p.wall_force)
+    np.add.at(S, rw, np.linalg.norm(p.wall_force, axis=1))
+    return F, S, r
+
+
+@needs_liggghts
+def test_resumed_run_reaches_static_state(tiny):
+    out, rec = tiny
+    assert rec["status"] == "converged"
+    invs = rec["invocations"]
+    assert [i["status"] for i in invs] == ["stopped", "max_time", "converged"]
+    assert invs[0]["stages"] == [1, 2] and invs[0]["resume_file"] is None
+    assert invs[1]["stages"] == [2, 3, 4] and "ckpt." in invs[1]["resume_file"]
+    assert invs[2]["stages"] == [4] and invs[2]["first_step"] >= invs[1]["end_step"] - 10
+    fin = rec["final"]
+    assert fin["q_over_p"] < 1e-2
+    assert all(abs(s / P - 1) < 1e-2 for s in fin["wall_stress_Pa"])
+    assert fin["kin_over_Pd3"] < float(rec["parameters"]["ke_tol"])
+    assert 0.45 < fin["phi_walls"] < 0.65
+    saved = json.loads((out / "run.json").read_text())
+    assert saved["liggghts_version"].startswith("LIGGGHTS-PUBLIC")
+    assert saved["parameters"]["mu_wall"] == "0.0" and saved["choices"]["wall_friction"] == 0.0
+    assert saved["timings"]["particle_steps_per_s"] > 0
+    assert (out / "relaxed.restart").exists() and (out / "final.restart").exists()
+
+
+def _consistency(p):
+    """|sum of contact forces - atom force| / sum |contact forces| per grain, and the residual
+    |sum F| / sum |F|, for grains with contacts, none of them sliding.
+
+    LIGGGHTS re-evaluates the contacts for the local dump; at a sliding contact (|Ft| = mu Fn) it
+    reports the uncapped tangential force, so grains touching one are left out (they are few).
+    """
+    F, S, r = _balance(p)
+    mu = float(p.meta["parameters"]["mu"])
+    ratio = np.linalg.norm(p.force_tangential, axis=1) / (
+        mu * np.linalg.norm(p.force_normal, axis=1) + 1e-300)
+    sliding = ratio > 1 - 1e-6
+    ok = S > 0
+    ok[r[sliding].ravel()] = False
+    rel = np.linalg.norm(F - p.meta["atom_force"], axis=1)[ok] / S[ok]
+    return rel, np.linalg.norm(F, axis=1)[ok] / S[ok], sliding.mean(), ok.mean()
+
+
+@needs_liggghts
+def test_force_balance(tiny):
+    out, _ = tiny
+    p = dem_reference.load(out)
+    rel, residual, sliding, kept = _consistency(p)
+    assert sliding < 0.05 and kept > 0.8
+    assert rel.max() <= 1e-6
+    F, S, _ = _balance(p)
+    assert np.all(p.meta["atom_force"][S == 0] == 0)  # grains without contacts feel no force
+    # static state: the net force on a grain is small against its contact forces
+    assert np.median(residual) < 1e-2
+
+
+@needs_liggghts
+def test_contacts_are_overlapping_pairs(tiny):
+    from scipy.spatial import cKDTree
+    out, _ = tiny
+    p = dem_reference.load(out)
+    pairs = cKDTree(p.positions).query_pairs(2 * p.radii.max(), output_type="ndarray")
+    dist = np.linalg.norm(p.positions[pairs[:, 0]] - p.positions[pairs[:, 1]], axis=1)
+    over = pairs[dist < p.radii[pairs[:, 0]] + p.radii[pairs[:, 1]]]
+    expect = {tuple(sorted(x)) for x in p.ids[over].tolist()}
+    listed = {tuple(sorted(x)) for x in p.pairs.tolist()}
+    assert len(listed) == p.n_contacts and listed == expect
+    walls = set()
+    for k in range(6):
+        a = k // 2
+        gap = p.positions[:, a] - p.box[a, 0] if k % 2 == 0 else p.box[a, 1] - p.positions[:, a]
+        walls |= {(k, int(i)) for i in p.ids[gap < p.radii]}
+    assert set(zip(p.wall_index.tolist(), p.wall_grain.tolist())) == walls
+    # branch vectors are as long as the sum of radii minus the overlap
+    assert np.all(np.linalg.norm(p.branch_vectors, axis=1) < 2 * p.radii.max())
+
+
+@needs_liggghts
+def test_bad_newest_checkpoint_is_skipped(tiny, tmp_path):
+    from dem_reference.runner import checkpoints, run
+    out, _ = tiny
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    step, newest = checkpoints(copy)[-1]
+    data = newest.read_bytes()
+    (copy / "restart" / f"ckpt.{step + 1000}.restart").write_bytes(data[: len(data) // 2])
+    rec = run(N, P, copy, overrides=dict(SHORT, t_max="8.5"), progress=False, nice=10)
+    assert rec["invocations"][-2]["status"] == "bad_restart"
+    assert rec["status"] == "converged"
+    assert (copy / "restart" / f"ckpt.{step + 1000}.restart.bad").exists()
+
+
+@needs_liggghts
+def test_other_parameters_refused(tiny, tmp_path):
+    from dem_reference.runner import run
+    out, _ = tiny
+    with pytest.raises(ValueError, match="other parameters"):
+        run(N, P, out, overrides=dict(SHORT, mu_wall="0.5", t_max="8"), progress=False)
+
+
+@pytest.mark.slow
+@needs_liggghts
+def test_other_pressure_from_relaxed_state(tiny, tmp_path):
+    from dem_reference.runner import run
+    out, first = tiny
+    rec = run(N, 111.1, tmp_path / "P111", source=out, progress=False, nice=10)
+    assert rec["status"] == "converged" and rec["source"]["restart"].endswith("relaxed.restart")
+    assert rec["parameters"]["I"] == "5e-3" and rec["parameters"]["seed1"] == \
+        first["parameters"]["seed1"]
+    assert abs(rec["final"]["p_walls_Pa"] / 111.1 - 1) < 1e-2
+    assert rec["invocations"][0]["stages"] == [4]
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_missing_liggghts(monkeypatch, tmp_path, ranks):
+    from dem_reference.runner import run
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.delenv("DEM_LIGGGHTS", raising=False)
+    with pytest.raises(LiggghtsNotFoundError, match="apt-get install -y liggghts"):
+        run(N, P, tmp_path / "x", ranks=ranks, progress=False)
+
+
+@needs_liggghts
+@pytest.mark.skipif(shutil.which("mpirun") is None, reason="needs mpirun for 2 ranks")
+def test_two_ranks_resume_and_output(tiny, tmp_path):
+    from dem_reference.runner import run
+    out, _ = tiny
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    rec = run(N, P, copy, ranks=2, overrides=dict(SHORT, t_max="8.5"), progress=False, nice=10)
+    assert rec["status"] == "converged" and rec["invocations"][-1]["ranks"] == 2
+    assert rec["invocations"][-1]["per_stage"]["compress"]["ranks"] == 2
+    p = dem_reference.load(copy)  # no duplicate contacts across the two subdomains
+    rel, _, _, kept = _consistency(p)
+    assert kept > 0.8 and rel.max() <= 1e-6
