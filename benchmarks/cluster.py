@@ -1,6 +1,7 @@
 """Cluster FNE performance: dof, set-up, ESS/s of per-grain pressures, memory, against size.
 
     python benchmarks/cluster.py --packing DIR [--sizes 10 100 1000] [--samples 2000] [--mu 0.5]
+    python benchmarks/cluster.py --synthetic 5000 ...      (a synthetic packing, geometry only)
 
 Clusters are contact shells around the grain nearest the packing's centre, grown until they
 reach each target size. Per cluster: grains, contacts, dof, set-up seconds (constraints, null
@@ -52,14 +53,20 @@ def run(packing, target, mu, samples, boundary):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--packing", required=True, help="a run directory or final-state folder")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--packing", help="a run directory or final-state folder")
+    src.add_argument("--synthetic", type=int, help="grains of a synthetic packing (free boundaries only)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000])
     ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--boundary", default="free")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    packing = dem_reference.load(args.packing)
+    if args.packing:
+        packing = dem_reference.load(args.packing)
+    else:
+        from dem_reference.synthetic import synthetic_packing
+        packing = synthetic_packing(args.synthetic, seed=1)
     rows = []
     print("| target | grains | contacts | dof | set-up s | sample s | ESS worst | ESS median | "
           "ESS/s worst | s per eff. sample (worst) | max RSS MB |")

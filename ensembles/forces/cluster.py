@@ -176,12 +176,15 @@ class Cluster(ForceEnsemble):
 
     @classmethod
     def from_packing(cls, packing, *, seed_grain=None, shells=1, grains=None, mu=0.5,
-                     boundary="free"):
+                     boundary="free", drop_unbalanceable=True):
         """Cluster of ``grains`` (atom ids), or of ``seed_grain`` plus ``shells`` contact shells.
 
-        ``boundary``: 'free', 'stress' or 'fixed' (see the module docstring). Raises
-        InvalidInputError for bad arguments and InfeasibleContactsError for a cluster whose
-        feasible set has no interior (or no degrees of freedom).
+        ``boundary``: 'free', 'stress' or 'fixed' (see the module docstring).
+        ``drop_unbalanceable``: first remove, repeatedly, cluster grains whose own contacts cannot
+        hold them with compressive forces inside the cones (rattlers, grains left with one or
+        two contacts by the cut); their ids are in ``dropped``. Raises InvalidInputError for bad
+        arguments and InfeasibleContactsError for a cluster whose feasible set has no interior
+        (or no degrees of freedom).
         """
         t0 = time.perf_counter()
         if boundary not in BOUNDARIES:
@@ -194,6 +197,9 @@ class Cluster(ForceEnsemble):
             grains = select_shells(packing, seed_grain, shells)
         self = cls()
         self.mu, self.boundary, self.f_max = float(mu), boundary, None
+        self.dropped = np.zeros(0, dtype=np.int64)
+        if drop_unbalanceable:
+            grains, self.dropped = _drop_unbalanceable(packing, grains, float(mu))
         rows, cc = cluster_contacts(packing, grains)
         self.grain_ids = packing.ids[rows]
         self.contacts = cc
@@ -246,7 +252,11 @@ class Cluster(ForceEnsemble):
             self.interior = slice_interior_point(self.cone, t_max=t_max)
         except InfeasibleContactsError as err:
             raise InfeasibleContactsError(
-                f"the cluster's feasible set (boundary={boundary}) has no interior: {err}",
+                f"the cluster's feasible set ({len(rows)} grains, {self.cone.z} contacts, "
+                f"boundary={boundary}) has no interior: no force network with every contact "
+                f"strictly compressive and strictly inside its friction cone (margin t* = "
+                f"{err.t_star:.3g}); with prescribed boundaries, contacts at the Coulomb limit "
+                "pin the DEM solution: try boundary='free' or a smaller cluster",
                 t_star=err.t_star) from None
         self._incidence = _incidence(cc, keep_c, len(rows))
         self._init_caches()
@@ -265,6 +275,31 @@ class Cluster(ForceEnsemble):
         samples = super()._package(x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck)
         samples.grain_pressure = (self._incidence @ samples.normal.T).T + self.fixed_pressure
         return samples
+
+
+def _drop_unbalanceable(packing, grains, mu):
+    """Remove (iteratively) grains whose contacts in the packing cannot hold them on their own."""
+    from .cone import build_cone
+    grains = np.unique(np.asarray(grains, dtype=np.int64))
+    dropped = []
+    while grains.size:
+        _, cc = cluster_contacts(packing, grains)
+        bad = []
+        for k, g in enumerate(grains):
+            n = np.concatenate([cc.normal[cc.a == k], -cc.normal[cc.b == k]])
+            try:
+                ok = len(n) >= 2 and slice_interior_point(build_cone(n, mu)).t_star > 0
+            except InfeasibleContactsError:
+                ok = False
+            if not ok:
+                bad.append(g)
+        if not bad:
+            break
+        dropped.extend(bad)
+        grains = np.setdiff1d(grains, bad)
+    if grains.size == 0:
+        raise InfeasibleContactsError("no grain of the cluster can be held by its contacts", t_star=0.0)
+    return grains, np.array(sorted(dropped), dtype=np.int64)
 
 
 def _moment_rows(cc, tang, mu):
