@@ -158,7 +158,7 @@ def _dikin_and_pilot(cone, x_start, basis, seed, max_rounds=6, samples_per_dim=1
     x, hw = analytic_centre(cone, x_start, basis)
     chol = _chol(np.linalg.inv(hw))
     seed_kernel_rng(seed)
-    n_pilot = max(100, samples_per_dim * q)
+    n_pilot = min(max(100, samples_per_dim * q), 1000)   # large clusters: cap the pilot cost
     pilot = None
     for _ in range(max_rounds):
         directions = (basis @ chol).T.copy()
