@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .corrections import project_wall_forces, repair_sliding
 from .errors import DumpFormatError
 from .packing import Packing
 
@@ -281,7 +282,7 @@ def _find(folder: Path, name: str) -> Path:
                           "... --out DIR resumes it)")
 
 
-def load(path, frictionless_walls=None) -> Packing:
+def load(path, frictionless_walls=None, repair=True) -> Packing:
     """Load a finished run: ``path`` is a run directory (holding final/) or the final folder.
 
     ``meta`` holds run.json (parameters, LIGGGHTS version, ...), the wall file's step, status,
@@ -290,6 +291,9 @@ def load(path, frictionless_walls=None) -> Packing:
     parameters, or ``frictionless_walls=True``): wall/gran/local reports the tangential damping
     term of a contact that LIGGGHTS does not apply (the Coulomb cap is 0), so ``wall_force`` keeps
     the component along the wall normal (the raw forces are in ``meta["wall_force_raw"]``).
+    ``repair``: the forces of sliding contacts, misreported by LIGGGHTS, are recovered from the
+    atom forces (``dem_reference.corrections``; ``meta["sliding_contacts"]``, ``"sliding_index"``,
+    ``"repair_residual"``, the reported values in ``meta["force_reported"]``).
     """
     path = Path(path)
     if not path.is_dir():
@@ -330,16 +334,25 @@ def load(path, frictionless_walls=None) -> Packing:
         frictionless_walls = float(params.get("mu_wall", "nan")) == 0.0
     if frictionless_walls and len(wall_force):
         meta["wall_force_raw"] = wall_force
-        axis = walls["wall_index"] // 2
-        wall_force = np.zeros_like(wall_force)
-        rows = np.arange(len(axis))
-        wall_force[rows, axis] = walls["wall_force"][rows, axis]
+        wall_force = project_wall_forces(walls["wall_index"], wall_force)
     meta["frictionless_walls"] = bool(frictionless_walls)
+    force, force_t = pairs["force"], pairs["force_tangential"]
+    if repair and "f" in atoms and "mu" in params and len(force):
+        order = np.argsort(atoms["ids"])
+        rows = order[np.searchsorted(atoms["ids"], pairs["pairs"].ravel(), sorter=order)]
+        wrows = order[np.searchsorted(atoms["ids"], walls["wall_grain"], sorter=order)]
+        force, force_t, info = repair_sliding(rows.reshape(-1, 2), force, pairs["force_normal"],
+                                              force_t, wrows, wall_force, atoms["f"],
+                                              float(params["mu"]))
+        if info["sliding_contacts"]:
+            meta["force_reported"] = pairs["force"]
+            meta["force_tangential_reported"] = pairs["force_tangential"]
+        meta.update({k: v for k, v in info.items()})
     for k, name in (("v", "velocity"), ("f", "force"), ("omega", "omega"), ("mass", "mass")):
         if k in atoms:  # per-grain arrays, rows as in Packing.ids
             meta["atom_" + name] = atoms[k]
     return Packing(ids=atoms["ids"], positions=atoms["positions"], radii=atoms["radii"],
-                   pairs=pairs["pairs"], force=pairs["force"], force_normal=pairs["force_normal"],
-                   force_tangential=pairs["force_tangential"], contact_point=pairs["contact_point"],
+                   pairs=pairs["pairs"], force=force, force_normal=pairs["force_normal"],
+                   force_tangential=force_t, contact_point=pairs["contact_point"],
                    wall_index=walls["wall_index"], wall_grain=walls["wall_grain"],
                    wall_force=wall_force, box=wfile["box"], meta=meta)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import dem_reference
+from dem_reference.corrections import sliding
 from dem_reference.errors import LiggghtsNotFoundError
 
 HAVE = shutil.which("liggghts") is not None
@@ -76,31 +77,29 @@ def test_resumed_run_reaches_static_state(tiny):
     assert (out / "relaxed.restart").exists() and (out / "final.restart").exists()
 
 
-def _consistency(p):
-    """|sum of contact forces - atom force| / sum |contact forces| per grain, and the residual
-    |sum F| / sum |F|, for grains with contacts, none of them sliding.
-
-    LIGGGHTS re-evaluates the contacts for the local dump; at a sliding contact (|Ft| = mu Fn) it
-    reports the uncapped tangential force, so grains touching one are left out (they are few).
-    """
+def _consistency(p, skip_sliding):
+    """|sum of contact forces - atom force| / sum |contact forces| per grain with contacts, and
+    the residual |sum F| / sum |F|; optionally without the grains that touch a sliding contact."""
     F, S, r = _balance(p)
-    mu = float(p.meta["parameters"]["mu"])
-    ratio = np.linalg.norm(p.force_tangential, axis=1) / (
-        mu * np.linalg.norm(p.force_normal, axis=1) + 1e-300)
-    sliding = ratio > 1 - 1e-6
     ok = S > 0
-    ok[r[sliding].ravel()] = False
+    if skip_sliding:
+        mu = float(p.meta["parameters"]["mu"])
+        ok[r[sliding(p.force_normal, p.force_tangential, mu)].ravel()] = False
     rel = np.linalg.norm(F - p.meta["atom_force"], axis=1)[ok] / S[ok]
-    return rel, np.linalg.norm(F, axis=1)[ok] / S[ok], sliding.mean(), ok.mean()
+    return rel, np.linalg.norm(F, axis=1)[ok] / S[ok], ok.mean()
 
 
 @needs_liggghts
 def test_force_balance(tiny):
     out, _ = tiny
+    # as dumped: grains whose contacts all stick (sliding ones are misreported by LIGGGHTS)
+    raw = dem_reference.load(out, repair=False)
+    rel, residual, kept = _consistency(raw, skip_sliding=True)
+    assert kept > 0.8 and rel.max() <= 1e-6
+    # with the sliding contacts recovered from the atom forces (dem_reference.corrections)
     p = dem_reference.load(out)
-    rel, residual, sliding, kept = _consistency(p)
-    assert sliding < 0.05 and kept > 0.8
-    assert rel.max() <= 1e-6
+    rel, residual, kept = _consistency(p, skip_sliding=False)
+    assert p.meta["repair_residual"] < 1e-9 and rel.max() <= 1e-6
     F, S, _ = _balance(p)
     assert np.all(p.meta["atom_force"][S == 0] == 0)  # grains without contacts feel no force
     # static state: the net force on a grain is small against its contact forces
@@ -184,5 +183,28 @@ def test_two_ranks_resume_and_output(tiny, tmp_path):
     assert rec["status"] == "converged" and rec["invocations"][-1]["ranks"] == 2
     assert rec["invocations"][-1]["per_stage"]["compress"]["ranks"] == 2
     p = dem_reference.load(copy)  # no duplicate contacts across the two subdomains
-    rel, _, _, kept = _consistency(p)
-    assert kept > 0.8 and rel.max() <= 1e-6
+    rel, _, _ = _consistency(p, skip_sliding=False)
+    assert rel.max() <= 1e-6
+
+
+def test_repair_sliding_recovers_applied_forces():
+    from dem_reference.corrections import project_wall_forces, repair_sliding
+    rng = np.random.default_rng(0)
+    rows = np.array([[0, 1], [1, 2], [2, 3], [0, 3]])
+    fn = rng.normal(size=(4, 3))
+    ft = 0.2 * rng.normal(size=(4, 3))
+    ft -= (np.sum(ft * fn, axis=1) / np.sum(fn * fn, axis=1))[:, None] * fn  # Ft ⟂ Fn
+    limit = 0.5 * np.linalg.norm(fn, axis=1) / np.linalg.norm(ft, axis=1)  # mu = 0.5
+    ft *= np.where(np.arange(4) == 1, 1.0, 0.3)[:, None] * limit[:, None]  # contact 1 slides
+    applied = fn + ft
+    atom = np.zeros((4, 3))
+    np.add.at(atom, rows[:, 0], applied)
+    np.add.at(atom, rows[:, 1], -applied)
+    wrong_t = ft.copy()
+    wrong_t[1] *= 3.0  # reported uncapped
+    force, force_t, info = repair_sliding(rows, fn + wrong_t, fn, wrong_t, np.zeros(0, int),
+                                          np.zeros((0, 3)), atom, 0.5)
+    assert info["sliding_contacts"] == 1 and info["repair_residual"] < 1e-12
+    assert np.allclose(force, applied) and np.allclose(force_t, ft)
+    w = project_wall_forces(np.array([0, 3, 5]), np.ones((3, 3)))
+    assert np.array_equal(w, [[1, 0, 0], [0, 1, 0], [0, 0, 1]])
