@@ -108,8 +108,8 @@ def main(argv=None):
         warm.sample(1.0, 1000, seed=0, method=m)            # numba load, outside the timings
     SingleGrain(random_grain(6, 3, rng=0)).sample(1.0, 1000, seed=0)
     rows = []
-    header = (f"| case | dof | t* z | variant | steps/s | ESS_p/s | ESS_u/s | set-up ms | "
-              f"k-hat err (sigma) | ESS_u/s vs hopsy |")
+    header = ("| case | dof | t* z | variant | steps/s | ESS_p/s | ESS_u/s | set-up ms | "
+              "k-hat err (sigma) | ESS_u/s vs hopsy |")
     print(header)
     print("|" + "---|" * 10)
     for name, z, d, mu, tz in CASES:

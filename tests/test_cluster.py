@@ -3,7 +3,6 @@ import numpy as np
 import pytest
 from scipy.linalg import null_space
 from scipy.optimize import linprog
-from scipy import stats
 
 from dem_reference.packing import Packing
 from ensembles.errors import InfeasibleContactsError, InvalidInputError

@@ -364,4 +364,5 @@ def test_no_warnings_on_clean_fit():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         for m in METHODS:
-            fit_kgamma(x, m)
+            fit = fit_kgamma(x, m)        # any warning raises here
+            assert np.isfinite(fit.k) and np.isfinite(fit.k_err)

@@ -30,7 +30,7 @@ from scipy.linalg import null_space
 
 from ..errors import InfeasibleContactsError, InvalidInputError, SamplerError
 from .cone import ForceCone
-from .ensemble import ForceEnsemble, ForceSamples
+from .ensemble import ForceEnsemble
 from .feasibility import slice_interior_point
 from .geometry import tangent_basis
 
