@@ -1,0 +1,145 @@
+"""Voronoi-volume analysis of the reference packings (paper Fig. 1 and Eq. 5).
+
+    python -m studies.volumes --out results/volumes [--packing DIR ...] [--min-count 100]
+
+Per packing (interior, non-rattler grains): global k-gamma fit of V_voro; fits per face class s by
+moments (Eq. 4), least squares on the histogram and maximum likelihood, with error bars; the law
+k_v = a s + b; chi per class; one-sample KS of every fitted class and a two-sample KS of the
+global distribution against the fitted per-class mixture. V_min: fixed V_min = 1.325 v_grain (the
+paper's references) and fitted (3-parameter MLE of the global distribution), both reported.
+Across packings: chi against phi and the constant A of chi = A (1/phi - V_min/v_grain) (Eq. 5).
+Writes volumes.json, volumes.md and fig1.png/pdf.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import warnings
+
+import numpy as np
+from scipy import stats
+
+import dem_reference
+from ensembles.provenance import provenance, write_json_atomic
+from ensembles.stats import KGamma, fit_by_class, fit_mle, fit_moments
+
+VMIN_OVER_VGRAIN = 1.3250
+PAPER = {"k_v": 14.0, "chi_over_d3": 0.0146, "per_s_chi_over_d3": 0.0085, "k_v_slope": 2.9,
+         "k_v_intercept": -19.0, "A_over_d3": 0.04481}
+
+
+def analyse_volumes(folder, min_count=100, seed=0):
+    pk = dem_reference.load(folder)
+    table = dem_reference.analyse(pk)
+    m = table.interior & ~table.rattler
+    v, s = table.volume[m], table.faces[m]
+    r = float(np.mean(table.radius))
+    d3, vg = (2 * r) ** 3, 4.0 / 3.0 * np.pi * r ** 3
+    vmins = {"fixed": VMIN_OVER_VGRAIN * vg}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        free = fit_mle(v, loc=None)
+    vmins["fitted"] = free.loc
+    phi = float(np.sum(4.0 / 3.0 * np.pi * table.radius[m] ** 3) / np.sum(v))
+    out = {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "n": int(m.sum()), "phi": phi,
+           "d3": d3, "v_grain": vg, "by_vmin": {}}
+    for name, vmin in vmins.items():
+        g = fit_moments(v, vmin)
+        fits = fit_by_class(v, s, methods=("moments", "lsq", "mle"), min_count=min_count, loc=vmin)
+        line = fits.line("moments")
+        chi, chi_err = fits.weighted_theta("moments")
+        ks = {}
+        rng = np.random.default_rng(seed)
+        mix = []
+        for c in fits.labels("moments"):
+            f = fits.fits["moments"][c]
+            x = v[s == c]
+            ks[c] = float(stats.kstest(x, KGamma(f.k, f.theta, f.loc).cdf).pvalue)
+            mix.append(KGamma(f.k, f.theta, f.loc).rvs(len(x), rng))
+        fitted = np.isin(s, fits.labels("moments"))
+        out["by_vmin"][name] = {
+            "V_min_over_v_grain": vmin / vg,
+            "global": {"k_v": g.k, "k_err": g.k_err, "chi_over_d3": g.theta / d3, "chi_err": g.theta_err / d3},
+            "k_v_of_s": {"slope": line.slope, "slope_err": line.slope_err,
+                         "intercept": line.intercept, "intercept_err": line.intercept_err},
+            "chi_per_class_over_d3": chi / d3, "chi_per_class_err": chi_err / d3,
+            "classes": [dict(row, theta_over_d3=row.get("theta", np.nan) / d3) if row["method"] else row
+                        for row in fits.as_rows()],
+            "ks_per_class_p": ks,
+            "ks_mixture_p": float(stats.ks_2samp(v[fitted], np.concatenate(mix)).pvalue),
+            "A_over_d3_from_eq5": (g.theta / d3) / (1.0 / phi - vmin / vg) if 1.0 / phi > vmin / vg else None,
+        }
+        out["by_vmin"][name]["_fits"] = fits
+    out["_v"], out["_s"] = v, s
+    return out
+
+
+def figure(res, path_base):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
+    sel = res["by_vmin"]["fixed"]
+    fits, v, s, d3 = sel["_fits"], res["_v"], res["_s"], res["d3"]
+    colors = plt.cm.viridis(np.linspace(0, 1, len(fits.labels("moments"))))
+    for col, c in zip(colors, fits.labels("moments")):
+        x = v[s == c] / d3
+        h, edges = np.histogram(x, bins=30, density=True)
+        mid = 0.5 * (edges[1:] + edges[:-1])
+        ax.plot(mid, h, "o", ms=3, color=col, label=f"s={c}")
+        grid = np.linspace(edges[0], edges[-1], 200)
+        for method, style in (("moments", "-"), ("lsq", ":")):
+            f = fits.fits[method].get(c)
+            if f is not None:
+                ax.plot(grid, KGamma(f.k, f.theta / d3, f.loc / d3).pdf(grid), style, color=col)
+    ax.set_xlabel(r"$V_{voro} / d^3$")
+    ax.set_ylabel("density")
+    ax.legend(fontsize=7)
+    x, k, e = fits.column("moments", "k")
+    bx.errorbar(x, k, e, fmt="o")
+    line = fits.line("moments")
+    bx.plot(x, line(x), "-", label=f"k_v = {line.slope:.2f}({line.slope_err:.2f}) s {line.intercept:+.1f}")
+    bx.plot(x, PAPER["k_v_slope"] * x + PAPER["k_v_intercept"], "--", label="paper: 2.9 s - 19")
+    bx.set_xlabel("faces s")
+    bx.set_ylabel(r"$k_v$")
+    bx.legend(fontsize=8)
+    fig.suptitle(f"P_wall = {res['P_wall']} Pa, {res['n']} interior grains, V_min = 1.325 v_grain")
+    fig.tight_layout()
+    for ext in ("png", "pdf"):
+        fig.savefig(f"{path_base}.{ext}", dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="results/volumes")
+    ap.add_argument("--packing", nargs="*", default=None, help="folders (default: the shipped packings)")
+    ap.add_argument("--min-count", type=int, default=100)
+    args = ap.parse_args(argv)
+    folders = args.packing or [dem_reference.reference(p) for p in dem_reference.available()]
+    os.makedirs(args.out, exist_ok=True)
+    results = [analyse_volumes(f, args.min_count) for f in folders]
+    lines = ["| P_wall | V_min | n | phi | k_v | chi/d^3 | k_v(s) slope | intercept | chi/d^3 per s | KS mixture p |",
+             "|---|---|---|---|---|---|---|---|---|---|",
+             f"| paper 55.5 | 1.325 | 80000 | - | {PAPER['k_v']} | {PAPER['chi_over_d3']} | 2.9(1) | -19(2) | 0.0085(4) | - |"]
+    for res in results:
+        figure(res, os.path.join(args.out, f"fig1_P{res['P_wall']}"))
+        for name, b in res["by_vmin"].items():
+            g, ln = b["global"], b["k_v_of_s"]
+            lines.append(f"| {res['P_wall']} | {name} ({b['V_min_over_v_grain']:.3f}) | {res['n']} | {res['phi']:.4f} | "
+                         f"{g['k_v']:.2f}({g['k_err']:.2f}) | {g['chi_over_d3']:.4f}({g['chi_err']:.4f}) | "
+                         f"{ln['slope']:.2f}({ln['slope_err']:.2f}) | {ln['intercept']:.1f}({ln['intercept_err']:.1f}) | "
+                         f"{b['chi_per_class_over_d3']:.4f}({b['chi_per_class_err']:.4f}) | {b['ks_mixture_p']:.3g} |")
+    with open(os.path.join(args.out, "volumes.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in results]
+    for r in clean:
+        r["by_vmin"] = {n: {k: v for k, v in b.items() if not k.startswith("_")} for n, b in r["by_vmin"].items()}
+    write_json_atomic(os.path.join(args.out, "volumes.json"), {"packings": clean, "paper": PAPER,
+                                                               "provenance": provenance(**vars(args))})
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
