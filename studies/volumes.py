@@ -23,6 +23,8 @@ import dem_reference
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import KGamma, fit_by_class, fit_mle, fit_moments
 
+from .plots import class_histograms
+
 VMIN_OVER_VGRAIN = 1.3250
 PAPER = {"k_v": 14.0, "chi_over_d3": 0.0146, "per_s_chi_over_d3": 0.0085, "k_v_slope": 2.9,
          "k_v_intercept": -19.0, "A_over_d3": 0.04481}
@@ -81,20 +83,8 @@ def figure(res, path_base):
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
     sel = res["by_vmin"]["fixed"]
     fits, v, s, d3 = sel["_fits"], res["_v"], res["_s"], res["d3"]
-    colors = plt.cm.viridis(np.linspace(0, 1, len(fits.labels("moments"))))
-    for col, c in zip(colors, fits.labels("moments")):
-        x = v[s == c] / d3
-        h, edges = np.histogram(x, bins=30, density=True)
-        mid = 0.5 * (edges[1:] + edges[:-1])
-        ax.plot(mid, h, "o", ms=3, color=col, label=f"s={c}")
-        grid = np.linspace(edges[0], edges[-1], 200)
-        for method, style in (("moments", "-"), ("lsq", ":")):
-            f = fits.fits[method].get(c)
-            if f is not None:
-                ax.plot(grid, KGamma(f.k, f.theta / d3, f.loc / d3).pdf(grid), style, color=col)
-    ax.set_xlabel(r"$V_{voro} / d^3$")
-    ax.set_ylabel("density")
-    ax.legend(fontsize=7)
+    class_histograms(ax, fits, v, s, d3)
+    ax.set_xlabel(r"$V_{voro} / d^3$ (legend: faces s)")
     x, k, e = fits.column("moments", "k")
     bx.errorbar(x, k, e, fmt="o")
     line = fits.line("moments")
