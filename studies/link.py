@@ -1,0 +1,127 @@
+"""The s-z link of the reference packings (paper Fig. 3) and the linear laws of Eq. 12.
+
+    python -m studies.link --out results/link [--packing DIR ...] [--n-boot 200]
+
+Per packing (interior, non-rattler grains): the joint distribution of faces s and contacts z, the
+mean s per z class with its error and the line s = a z + b; composed with k_v(s) (moments fits per
+face class, V_min = 1.325 v_grain) it gives k_v(z) = -M_v z + B, and k_f(z) = M_f z - D from the
+per-z pressure fits; M_v/M_f is the exponent of the equation of state (Eq. 14). Errors: first-order
+propagation of the fits, and a bootstrap over grains. Also the correlation of V_voro and p per
+grain (overall, and within z and s classes), which Eq. 11 assumes to vanish.
+Writes link.json, link.md and fig3_P*.png/pdf.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+
+import dem_reference
+from ensembles.joint import bootstrap, class_means, compose_kv_of_z, joint_counts, linear_fit
+from ensembles.provenance import provenance, write_json_atomic
+from ensembles.stats import fit_by_class
+
+VMIN_OVER_VGRAIN = 1.3250
+PAPER = {"s_of_z": (-0.30, 15.9), "M_v": 0.87, "B": 27, "M_f": 0.63, "D": 0.5, "M_v_over_M_f": 1.38}
+
+
+def laws(v, p, s, z, vmin, min_count):
+    """(M_v, B, M_f, D, s-line, k_v-line, k_f-line) from per-grain arrays."""
+    keys, mean_s, sem, _ = class_means(s, z, min_count=min_count)
+    s_line = linear_fit(keys, mean_s, np.maximum(sem, 1e-12))
+    kv = fit_by_class(v, s, methods=("moments",), min_count=min_count, loc=vmin).line()
+    kf = fit_by_class(p, z, methods=("moments",), min_count=min_count).line()
+    m_v, b, cov = compose_kv_of_z(kv, s_line)
+    return m_v, b, kf.slope, -kf.intercept, s_line, kv, kf, cov
+
+
+def analyse_link(folder, min_count=100, n_boot=200, seed=0):
+    pk = dem_reference.load(folder)
+    t = dem_reference.analyse(pk)
+    m = t.interior & ~t.rattler
+    v, p, s, z = t.volume[m], t.pressure[m], t.faces[m], t.contacts[m]
+    vmin = VMIN_OVER_VGRAIN * 4.0 / 3.0 * np.pi * float(np.mean(t.radius)) ** 3
+    m_v, b, m_f, d, s_line, kv, kf, cov = laws(v, p, s, z, vmin, min_count)
+    reps = bootstrap(lambda *a: np.array(laws(*a, vmin, min_count)[:4]), [v, p, s, z], n_boot, seed)
+    sv, zv, table = joint_counts(s, z)
+
+    def corr_within(cls):
+        out = {}
+        for c in np.unique(cls):
+            sel = cls == c
+            if sel.sum() >= min_count:
+                out[int(c)] = float(np.corrcoef(v[sel], p[sel])[0, 1])
+        return out
+
+    return {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "n": int(m.sum()),
+            "s_of_z": s_line.as_dict(), "k_v_of_s": kv.as_dict(), "k_f_of_z": kf.as_dict(),
+            "M_v": m_v, "B": b, "M_v_err": float(np.sqrt(cov[0, 0])), "B_err": float(np.sqrt(cov[1, 1])),
+            "M_f": m_f, "D": d, "M_f_err": kf.slope_err, "D_err": kf.intercept_err,
+            "M_v_over_M_f": m_v / m_f,
+            "bootstrap": {"n_boot": n_boot, "sd": dict(zip(("M_v", "B", "M_f", "D"), reps.std(axis=0, ddof=1).tolist())),
+                          "M_v_over_M_f_sd": float(np.std(reps[:, 0] / reps[:, 2], ddof=1))},
+            "corr_V_p": {"all": float(np.corrcoef(v, p)[0, 1]), "within_z": corr_within(z),
+                         "within_s": corr_within(s)},
+            "joint": {"s": sv.tolist(), "z": zv.tolist(), "counts": table.tolist()}}
+
+
+def figure(res, path_base):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
+    j = res["joint"]
+    ax.imshow(np.array(j["counts"]), origin="lower", aspect="auto", cmap="viridis",
+              extent=(min(j["z"]) - 0.5, max(j["z"]) + 0.5, min(j["s"]) - 0.5, max(j["s"]) + 0.5))
+    ax.set_xlabel("contacts z")
+    ax.set_ylabel("faces s")
+    ln = res["s_of_z"]
+    x = np.array(j["z"], float)
+    bx.plot(x, ln["slope"] * x + ln["intercept"], "-",
+            label=f"s = {ln['slope']:.3f}({ln['slope_err']:.3f}) z + {ln['intercept']:.2f}")
+    bx.plot(x, PAPER["s_of_z"][0] * x + PAPER["s_of_z"][1], "--", label="paper: -0.30 z + 15.9")
+    counts = np.array(j["counts"])
+    sv = np.array(j["s"], float)
+    with np.errstate(invalid="ignore"):
+        bx.plot(x, (sv[:, None] * counts).sum(0) / counts.sum(0), "o", label="mean s per z")
+    bx.set_xlabel("contacts z")
+    bx.set_ylabel("faces s")
+    bx.legend(fontsize=8)
+    fig.suptitle(f"P_wall = {res['P_wall']} Pa, {res['n']} interior grains")
+    fig.tight_layout()
+    for ext in ("png", "pdf"):
+        fig.savefig(f"{path_base}.{ext}", dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="results/link")
+    ap.add_argument("--packing", nargs="*", default=None, help="folders (default: the shipped packings)")
+    ap.add_argument("--min-count", type=int, default=100)
+    ap.add_argument("--n-boot", type=int, default=200)
+    args = ap.parse_args(argv)
+    folders = args.packing or [dem_reference.reference(p) for p in dem_reference.available()]
+    os.makedirs(args.out, exist_ok=True)
+    results = [analyse_link(f, args.min_count, args.n_boot) for f in folders]
+    lines = ["| P_wall | s(z) slope | intercept | M_v | B | M_f | D | M_v/M_f | corr(V, p) |",
+             "|---|---|---|---|---|---|---|---|---|",
+             "| paper | -0.30(1) | 15.9(9) | 0.87(8) | 27(7) | 0.63(9) | 0.5(3) | 1.38 | 0 assumed |"]
+    for r in results:
+        figure(r, os.path.join(args.out, f"fig3_P{r['P_wall']}"))
+        sz, bs = r["s_of_z"], r["bootstrap"]["sd"]
+        lines.append(f"| {r['P_wall']} | {sz['slope']:.3f}({sz['slope_err']:.3f}) | {sz['intercept']:.2f}({sz['intercept_err']:.2f}) | "
+                     f"{r['M_v']:.2f}({bs['M_v']:.2f}) | {r['B']:.1f}({bs['B']:.1f}) | {r['M_f']:.2f}({bs['M_f']:.2f}) | "
+                     f"{r['D']:.2f}({bs['D']:.2f}) | {r['M_v_over_M_f']:.2f}({r['bootstrap']['M_v_over_M_f_sd']:.2f}) | "
+                     f"{r['corr_V_p']['all']:.3f} |")
+    with open(os.path.join(args.out, "link.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n(errors in parentheses: bootstrap over grains)\n")
+    write_json_atomic(os.path.join(args.out, "link.json"), {"packings": results, "paper": PAPER,
+                                                            "provenance": provenance(**vars(args))})
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
