@@ -8,7 +8,9 @@ copies what a run needs to resume (run.json, its deck, the wall plates, relaxed.
 newest checkpoint, gzip-compressed, plus the tail of the newest log) into the repository;
 ``restore`` lays them out again as run directories, and ``dem_reference/production.sh`` (or
 ``python -m dem_reference run`` on the same directory) resumes from the newest checkpoint.
-Runs that finished (``final/`` written) are skipped: they are shipped as reference packings.
+A run that finished (``final/`` written; its packing is shipped in ``dem_reference/packings``)
+keeps only run.json, its deck and relaxed.restart: the runner then treats it as done, and the
+other pressures start from its relaxed state.
 """
 from __future__ import annotations
 
@@ -36,8 +38,7 @@ def _gunzip(src: Path, dst: Path) -> None:
 def save(runs: Path, to: Path) -> list[str]:
     saved = []
     for run in sorted(p for p in runs.glob("P*") if (p / "run.json").exists()):
-        if (run / "final" / "atoms.dump").exists() or (run / "final" / "atoms.dump.gz").exists():
-            continue
+        finished = (run / "final" / "atoms.dump").exists() or (run / "final" / "atoms.dump.gz").exists()
         dst = to / run.name
         if dst.exists():
             shutil.rmtree(dst)
@@ -49,11 +50,11 @@ def save(runs: Path, to: Path) -> list[str]:
             shutil.copytree(run / "stl", dst / "stl")
         if (run / "relaxed.restart").exists():
             _gz(run / "relaxed.restart", dst / "relaxed.restart.gz")
-        ckpts = checkpoints(run)
+        ckpts = [] if finished else checkpoints(run)
         if ckpts:
             _gz(ckpts[-1][1], dst / "restart" / (ckpts[-1][1].name + ".gz"))
         logs = sorted((run / "logs").glob("log.*"), key=lambda p: p.stat().st_mtime)
-        if logs:
+        if logs and not finished:
             tail = logs[-1].read_text(errors="replace").splitlines()[-200:]
             (dst / "log_tail.txt").write_text("\n".join(tail) + "\n")
         saved.append(run.name)
@@ -64,7 +65,7 @@ def restore(runs: Path, src: Path) -> list[str]:
     done = []
     for run in sorted(p for p in src.glob("P*") if (p / "run.json").exists()):
         dst = runs / run.name
-        if checkpoints(dst) if dst.exists() else False:
+        if dst.exists() and (checkpoints(dst) or (dst / "final").exists() and any((dst / "final").iterdir())):
             continue          # a local run is further along (or as far): keep it
         dst.mkdir(parents=True, exist_ok=True)
         for name in KEEP:
