@@ -2,6 +2,7 @@
 
     granular-ensembles grain --z 8 --mu 0.5 --alpha 2 --samples 100000 --seed 1 --json OUT
     granular-ensembles scan --out results/alpha_scan      (alpha^-1 scan, studies.alpha_scan)
+    granular-ensembles reproduce --out results            (paper table from the shipped packings)
 """
 from __future__ import annotations
 
@@ -90,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: Subcommands implemented by a study module's own ``main(argv)``.
-STUDIES = {"scan": "studies.alpha_scan"}
+STUDIES = {"scan": "studies.alpha_scan", "reproduce": "studies.reproduce_paper"}
 
 
 def main(argv=None) -> int:
