@@ -12,13 +12,12 @@ from __future__ import annotations
 import argparse
 import os
 
-import numpy as np
 from scipy import stats
 
-import dem_reference
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import KGamma, fit_by_class, fit_moments
 
+from . import data, plots
 from .plots import class_histograms
 
 PAPER = {"k": 1.78, "alpha_inv_N": 4.78e-3, "per_z_alpha_inv_N": 0.0036, "k_f_slope": 0.63,
@@ -26,8 +25,7 @@ PAPER = {"k": 1.78, "alpha_inv_N": 4.78e-3, "per_z_alpha_inv_N": 0.0036, "k_f_sl
 
 
 def analyse_forces(folder, min_count=100):
-    pk = dem_reference.load(folder)
-    table = dem_reference.analyse(pk)
+    pk, table = data.analysed(folder)
     m = table.interior & ~table.rattler
     p, z = table.pressure[m], table.contacts[m]
     g = fit_moments(p, 0.0)
@@ -45,10 +43,7 @@ def analyse_forces(folder, min_count=100):
 
 
 def figure(res, path_base):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax, bx) = plots.figure(2, (11, 4.2))
     fits = res["_fits"]
     class_histograms(ax, fits, res["_p"], res["_z"], 1.0)
     ax.set_xlabel("p (N) (legend: contacts z)")
@@ -60,10 +55,7 @@ def figure(res, path_base):
     bx.set_xlabel("contacts z")
     bx.legend(fontsize=8)
     fig.suptitle(f"P_wall = {res['P_wall']} Pa, {res['n']} interior grains")
-    fig.tight_layout()
-    for ext in ("png", "pdf"):
-        fig.savefig(f"{path_base}.{ext}", dpi=120)
-    plt.close(fig)
+    plots.save(fig, path_base)
 
 
 def main(argv=None) -> int:
@@ -72,7 +64,7 @@ def main(argv=None) -> int:
     ap.add_argument("--packing", nargs="*", default=None, help="folders (default: the shipped packings)")
     ap.add_argument("--min-count", type=int, default=100)
     args = ap.parse_args(argv)
-    folders = args.packing or [dem_reference.reference(p) for p in dem_reference.available()]
+    folders = data.folders(args.packing)
     os.makedirs(args.out, exist_ok=True)
     results = [analyse_forces(f, args.min_count) for f in folders]
     lines = ["| P_wall | n | k | alpha^-1 (N) | k_f(z) slope | intercept | alpha^-1 per z (N) |",

@@ -17,9 +17,10 @@ import os
 
 import numpy as np
 
-import dem_reference
 from ensembles.joint import bootstrap, class_means, compose_kv_of_z, joint_counts, linear_fit
 from ensembles.provenance import provenance, write_json_atomic
+
+from . import data, plots
 from ensembles.stats import fit_by_class
 
 VMIN_OVER_VGRAIN = 1.3250
@@ -37,8 +38,7 @@ def laws(v, p, s, z, vmin, min_count):
 
 
 def analyse_link(folder, min_count=100, n_boot=200, seed=0):
-    pk = dem_reference.load(folder)
-    t = dem_reference.analyse(pk)
+    pk, t = data.analysed(folder)
     m = t.interior & ~t.rattler
     v, p, s, z = t.volume[m], t.pressure[m], t.faces[m], t.contacts[m]
     vmin = VMIN_OVER_VGRAIN * 4.0 / 3.0 * np.pi * float(np.mean(t.radius)) ** 3
@@ -67,10 +67,7 @@ def analyse_link(folder, min_count=100, n_boot=200, seed=0):
 
 
 def figure(res, path_base):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (ax, bx) = plots.figure(2, (10, 4))
     j = res["joint"]
     ax.imshow(np.array(j["counts"]), origin="lower", aspect="auto", cmap="viridis",
               extent=(min(j["z"]) - 0.5, max(j["z"]) + 0.5, min(j["s"]) - 0.5, max(j["s"]) + 0.5))
@@ -89,10 +86,7 @@ def figure(res, path_base):
     bx.set_ylabel("faces s")
     bx.legend(fontsize=8)
     fig.suptitle(f"P_wall = {res['P_wall']} Pa, {res['n']} interior grains")
-    fig.tight_layout()
-    for ext in ("png", "pdf"):
-        fig.savefig(f"{path_base}.{ext}", dpi=120)
-    plt.close(fig)
+    plots.save(fig, path_base)
 
 
 def main(argv=None) -> int:
@@ -102,7 +96,7 @@ def main(argv=None) -> int:
     ap.add_argument("--min-count", type=int, default=100)
     ap.add_argument("--n-boot", type=int, default=200)
     args = ap.parse_args(argv)
-    folders = args.packing or [dem_reference.reference(p) for p in dem_reference.available()]
+    folders = data.folders(args.packing)
     os.makedirs(args.out, exist_ok=True)
     results = [analyse_link(f, args.min_count, args.n_boot) for f in folders]
     lines = ["| P_wall | s(z) slope | intercept | M_v | B | M_f | D | M_v/M_f | corr(V, p) |",

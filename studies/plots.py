@@ -25,3 +25,20 @@ def class_histograms(ax, fits, values, classes, scale=1.0, bins=30):
     ax.set_ylim(0, 1.3 * top)          # a k < 1 fit diverges at its location
     ax.set_ylabel("density")
     ax.legend(fontsize=7)
+
+
+def figure(ncols=2, size=(11, 4.2)):
+    """A headless matplotlib figure with ``ncols`` panels."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt.subplots(1, ncols, figsize=size)
+
+
+def save(fig, path_base):
+    """Write ``path_base``.png and .pdf and close the figure."""
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    for ext in ("png", "pdf"):
+        fig.savefig(f"{path_base}.{ext}", dpi=120)
+    plt.close(fig)

@@ -19,10 +19,10 @@ import warnings
 import numpy as np
 from scipy import stats
 
-import dem_reference
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import KGamma, fit_by_class, fit_mle, fit_moments
 
+from . import data, plots
 from .plots import class_histograms
 
 VMIN_OVER_VGRAIN = 1.3250
@@ -31,8 +31,7 @@ PAPER = {"k_v": 14.0, "chi_over_d3": 0.0146, "per_s_chi_over_d3": 0.0085, "k_v_s
 
 
 def analyse_volumes(folder, min_count=100, seed=0):
-    pk = dem_reference.load(folder)
-    table = dem_reference.analyse(pk)
+    pk, table = data.analysed(folder)
     m = table.interior & ~table.rattler
     v, s = table.volume[m], table.faces[m]
     r = float(np.mean(table.radius))
@@ -77,10 +76,7 @@ def analyse_volumes(folder, min_count=100, seed=0):
 
 
 def figure(res, path_base):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax, bx) = plots.figure(2, (11, 4.2))
     sel = res["by_vmin"]["fixed"]
     fits, v, s, d3 = sel["_fits"], res["_v"], res["_s"], res["d3"]
     class_histograms(ax, fits, v, s, d3)
@@ -94,10 +90,7 @@ def figure(res, path_base):
     bx.set_ylabel(r"$k_v$")
     bx.legend(fontsize=8)
     fig.suptitle(f"P_wall = {res['P_wall']} Pa, {res['n']} interior grains, V_min = 1.325 v_grain")
-    fig.tight_layout()
-    for ext in ("png", "pdf"):
-        fig.savefig(f"{path_base}.{ext}", dpi=120)
-    plt.close(fig)
+    plots.save(fig, path_base)
 
 
 def main(argv=None) -> int:
@@ -106,7 +99,7 @@ def main(argv=None) -> int:
     ap.add_argument("--packing", nargs="*", default=None, help="folders (default: the shipped packings)")
     ap.add_argument("--min-count", type=int, default=100)
     args = ap.parse_args(argv)
-    folders = args.packing or [dem_reference.reference(p) for p in dem_reference.available()]
+    folders = data.folders(args.packing)
     os.makedirs(args.out, exist_ok=True)
     results = [analyse_volumes(f, args.min_count) for f in folders]
     lines = ["| P_wall | V_min | n | phi | k_v | chi/d^3 | k_v(s) slope | intercept | chi/d^3 per s | KS mixture p |",
