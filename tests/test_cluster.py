@@ -173,3 +173,31 @@ def test_frictionless_model_on_a_frictional_packing():
     cl0 = Cluster.from_packing(two_grains(7), grains=[1, 2], mu=0.0)
     cl5 = Cluster.from_packing(two_grains(7), grains=[1, 2], mu=0.5)
     assert cl0.dof == 9 - 6 and cl5.dof == 27 - 12
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.5])
+def test_local_moves_same_law_as_dense_factorised_chain(mu):
+    """4 fcc grains (a centre and 3 neighbours) with free boundaries: the local-move sampler
+    (sparse null vectors of each grain's own contacts + rounded rows) and the dense factorised
+    chain agree on per-grain pressures and slice ratios. (On the 13-grain ball the dense chains
+    reach ESS 3-80 in 20000 samples, local moves ~1800: no reference there.)"""
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=mu)
+    cl.local_radius = 0        # radius 1 would cover the whole 4-grain cluster
+    lm = cl.local_moves()
+    assert lm.n > 0 and lm.mean_support < cl.cone.z      # sparse: fewer contacts than the cluster
+    a = cl.sample(1.0, 20000, seed=5, chains=2, method="local")
+    b = cl.sample(1.0, 20000, seed=6, chains=2, method="factorised")
+    assert a.method == "local"
+    assert_mean(a.pressure, cl.dof, chains=2, what="total p")
+    for g in (0, 2):      # the centre grain, and one of its neighbours
+        assert_same_law(a.grain_pressure[:, g], b.grain_pressure[:, g], chains=2, reference_iid=False,
+                        reference_chains=2, what=f"p of grain {g}")
+    for c in (0, 7):
+        assert_same_law(a.ratios[:, c], b.ratios[:, c], chains=2, reference_iid=False,
+                        reference_chains=2, what=f"f_{c}/p")
+
+
+def test_local_method_is_for_clusters():
+    g = SingleGrain(random_grain(6, 3, rng=np.random.default_rng(2)), mu=0.5)
+    with pytest.raises(InvalidInputError, match="local sampler is for clusters"):
+        g.sample(1.0, 100, method="local")

@@ -33,6 +33,7 @@ from .cone import ForceCone
 from .ensemble import ForceEnsemble
 from .feasibility import slice_interior_point
 from .geometry import tangent_basis
+from .local_moves import LocalDirections, local_directions
 
 BOUNDARIES = ("free", "stress", "fixed")
 #: Largest number of force variables for the dense null-space basis.
@@ -259,9 +260,21 @@ class Cluster(ForceEnsemble):
                 "pin the DEM solution: try boundary='free' or a smaller cluster",
                 t_star=err.t_star) from None
         self._incidence = _incidence(cc, keep_c, len(rows))
+        self._ends = (cc.a[keep_c], cc.b[keep_c])
+        self.local_radius = 2
         self._init_caches()
+        self._local = None
         self.setup_seconds = time.perf_counter() - t0
         return self
+
+    def local_moves(self) -> LocalDirections:
+        """Sparse local move directions (``local_moves``) of radius ``local_radius``, built once."""
+        if self._local is None or self._local.radius != self.local_radius:
+            t0 = time.perf_counter()
+            self._local = local_directions(self.cone, *self._ends, self.n_grains, self.interior.x,
+                                           radius=self.local_radius, on_slice=not self.cone.affine)
+            self.setup_seconds += time.perf_counter() - t0
+        return self._local
 
     @property
     def n_grains(self) -> int:

@@ -14,6 +14,9 @@ kernel (``kernels.run_chain``):
 - ``rounded`` (default with a cap f_j <= f_max, or on an affine set): hit-and-run on the cone in
   coordinates (p, p w), w the rounded slice coordinates (the slice's rounding extended
   radially); on an affine set, in its Dikin-rounded coordinates.
+- ``local`` (default for clusters): the factorised sampler (free boundaries) or the rounded
+  affine chain (prescribed boundaries) with, in every sweep, moves along sparse local null
+  vectors of each grain's neighbourhood before the dense rounded rows (``local_moves``).
 - ``plain``: hit-and-run in orthonormal null-space coordinates (the textbook method; it
   stagnates on near-degenerate grains and is kept as a reference).
 
@@ -32,10 +35,10 @@ from tqdm.auto import tqdm
 from ..errors import InvalidInputError, SamplerError
 from ..stats.mcmc import ess as _ess
 from .exact import EXACT_MAX_DIM, SliceTriangulation
-from .kernels import run_chain, seed_kernel_rng
+from .kernels import run_chain, run_local_chain, seed_kernel_rng
 from .rounding import round_affine, round_slice
 
-METHODS = ("auto", "exact", "factorised", "rounded", "plain")
+METHODS = ("auto", "exact", "factorised", "rounded", "local", "plain")
 _CHUNK = 1 << 15
 
 
@@ -138,12 +141,20 @@ class ForceEnsemble:
     def _resolve_method(self, method):
         if method not in METHODS:
             raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
+        if method == "local" and self.cone.single:
+            raise InvalidInputError("the local sampler is for clusters; a single grain's moves "
+                                    "are all local already (use method='auto')")
         if method == "auto":
+            if not self.cone.single and self.f_max is None:
+                return "local"
             if self.f_max is not None or self.cone.affine:
                 return "rounded"
             small = (self.cone.single and not self.cone.frictional
                      and self.dof - 1 <= EXACT_MAX_DIM)
             return "exact" if small else "factorised"
+        if method in ("exact", "factorised", "local") and self.f_max is not None:
+            raise InvalidInputError(f"the {method} sampler does not take a force cap; use "
+                                    "method='rounded' or 'plain'")
         if method in ("exact", "factorised") and (self.f_max is not None or self.cone.affine):
             raise InvalidInputError(f"the {method} sampler needs scale invariance (no cap, no "
                                     "prescribed forces); use method='rounded' or 'plain'")
@@ -157,7 +168,8 @@ class ForceEnsemble:
                direction: str = "coordinate") -> ForceSamples:
         """Draw ``n`` samples (split equally over ``chains``) at angoricity 1/``alpha``.
 
-        ``thin``: steps between stored samples (default: one sweep, dof steps). ``burn``: stored
+        ``thin``: steps between stored samples (default: one sweep, dof steps; for the local
+        sampler: sweeps, default 1). ``burn``: stored
         samples discarded per chain (default: 10% of n per chain, at least 50). ``direction``:
         'coordinate' (a random rounded coordinate per step) or 'gaussian' (random direction).
         Same seed, same arguments: bitwise the same samples.
@@ -185,7 +197,14 @@ class ForceEnsemble:
         fmax = np.inf if self.f_max is None else self.f_max * alpha
         cone = self.cone
         pweights = np.zeros(0)
-        if method == "factorised":
+        local = None
+        if method == "local":
+            local = self.local_moves()
+            directions = q_dirs
+            rates = q_dirs @ cone.c if cone.affine else np.zeros(len(q_dirs))
+            if not cone.affine:
+                pweights = cone.c[:cone.z].copy()
+        elif method == "factorised":
             directions, rates, pweights = q_dirs, np.zeros(len(q_dirs)), cone.c[:cone.z].copy()
         elif method == "rounded" and not cone.affine:
             u0 = self.interior.x
@@ -197,11 +216,13 @@ class ForceEnsemble:
             directions = cone.null.T.copy()
             rates = directions @ cone.c
         anchor = cone.anchor * alpha if cone.affine else np.zeros(cone.m)
-        thin = max(1, len(directions)) if thin is None else int(thin)
+        if thin is None:
+            thin = 1 if local is not None else max(1, len(directions))
         burn = max(50, per_chain // 10) if burn is None else int(burn)
         setup = time.perf_counter() - t_setup
         t0 = time.perf_counter()
-        rng_p = np.random.default_rng(ss.spawn(1)[0]) if method == "factorised" else None
+        scale_free = method == "factorised" or (local is not None and not cone.affine)
+        rng_p = np.random.default_rng(ss.spawn(1)[0]) if scale_free else None
         stored = np.empty((n, self.cone.m))
         stuck = 0
         bar = tqdm(total=n, disable=not progress, desc=f"{method} dof={k}", unit="sample")
@@ -211,6 +232,14 @@ class ForceEnsemble:
             block = stored[c * per_chain:(c + 1) * per_chain]
             todo = [(None, burn)] + [(i, min(_CHUNK, per_chain - i)) for i in range(0, per_chain, _CHUNK)]
             for start, size in todo:
+                if local is not None:
+                    out = np.empty((size, self.cone.m)) if start is None else block[start:start + size]
+                    stuck += run_local_chain(x, local.cptr, local.con, local.blk, local.rates,
+                                             directions, rates, cone.z, max(cone.d - 1, 1), cone.mu,
+                                             fmax, size, thin, cone.null, anchor, pweights, out)
+                    if start is not None:
+                        bar.update(size)
+                    continue
                 if len(directions) == 0:   # dof 1: the slice is one point
                     if start is not None:
                         block[start:start + size] = x
@@ -222,7 +251,7 @@ class ForceEnsemble:
                 if start is not None:
                     bar.update(size)
         bar.close()
-        if method == "factorised":
+        if scale_free:
             p = rng_p.gamma(k, 1.0, size=n)
             stored *= p[:, None]
         if not np.all(np.isfinite(stored)):
@@ -230,6 +259,8 @@ class ForceEnsemble:
         stored /= alpha
         seconds = time.perf_counter() - t0
         steps = (burn + per_chain) * thin * chains
+        if local is not None:
+            steps *= local.n + len(directions)
         return self._package(stored, chains, seconds, self.setup_seconds + setup, method, alpha,
                              thin, steps, seed, stuck)
 
@@ -256,7 +287,7 @@ class ForceEnsemble:
         x = pilot[(len(pilot) - 1 - chain * max(1, len(pilot) // 8)) % len(pilot)].copy()
         if self.cone.affine:
             return x * alpha
-        if method != "factorised":
+        if method not in ("factorised", "local"):
             fmax_x = x[:self.z].max()
             x *= min(float(k), 0.5 * fmax / fmax_x) if np.isfinite(fmax) else float(k)
         return x

@@ -196,3 +196,83 @@ def _reproject(x, basis, anchor, pweights):
             p += pweights[j] * x[j]
         for a in range(m):
             x[a] /= p
+
+
+@njit(cache=True)
+def sparse_chord(x, cptr, con, blk, i, z, dm1, mu, fmax):
+    """chord() for sparse direction i: contacts con[cptr[i]:cptr[i+1]], with (f, tau) components
+    blk[k, 0] and blk[k, 1:] on contact con[k]; only those contacts can bound the chord."""
+    lo = -INF
+    hi = INF
+    mu2 = mu * mu
+    for k in range(cptr[i], cptr[i + 1]):
+        j = con[k]
+        f = x[j]
+        b = blk[k, 0]
+        if mu > 0.0:
+            a = mu2 * b * b
+            h = mu2 * f * b
+            c = mu2 * f * f
+            k0 = z + j * dm1
+            for t in range(dm1):
+                a -= blk[k, 1 + t] * blk[k, 1 + t]
+                h -= x[k0 + t] * blk[k, 1 + t]
+                c -= x[k0 + t] * x[k0 + t]
+            lo, hi = soc_interval(a, h, c, f, b, lo, hi)
+        else:
+            lo, hi = _halfspace(f, b, lo, hi)
+        if fmax < INF:
+            lo, hi = _halfspace(fmax - f, -b, lo, hi)
+    if lo > 0.0:
+        lo = 0.0
+    if hi < 0.0:
+        hi = 0.0
+    return lo, hi
+
+
+@njit(cache=True)
+def run_local_chain(x, cptr, con, blk, local_rates, directions, rates, z, dm1, mu, fmax, n_keep,
+                    sweeps, project, anchor, pweights, out):
+    """Hit-and-run with sparse (local) and dense directions: one sweep moves along every sparse
+    direction, then every dense row, in turn (systematic scan, each move exact along its line).
+
+    Sparse directions (clusters: null vectors of the balance rows of a few grains' contacts) cost
+    only their support per move, so they keep local forces mixing while the dense (rounded, global)
+    rows move the modes no local vector spans. ``sweeps`` sweeps between stored samples; drift is
+    projected out as in run_chain. Returns the number of zero-length chords.
+    """
+    q_local = cptr.shape[0] - 1
+    q, m = directions.shape
+    inverse = np.empty((q, z))
+    for i in range(q):
+        for j in range(z):
+            inverse[i, j] = 1.0 / directions[i, j] if directions[i, j] != 0.0 else INF
+    stuck = 0
+    steps = 0
+    for it in range(n_keep):
+        for _ in range(sweeps):
+            for i in range(q_local):
+                lo, hi = sparse_chord(x, cptr, con, blk, i, z, dm1, mu, fmax)
+                if hi - lo <= 0.0:
+                    stuck += 1
+                s = chord_step(lo, hi, local_rates[i], np.random.random())
+                for k in range(cptr[i], cptr[i + 1]):
+                    j = con[k]
+                    x[j] += s * blk[k, 0]
+                    if mu > 0.0:
+                        for t in range(dm1):
+                            x[z + j * dm1 + t] += s * blk[k, 1 + t]
+            for i in range(q):
+                u = directions[i]
+                lo, hi = chord(x, u, inverse[i], z, dm1, mu, fmax)
+                if hi - lo <= 0.0:
+                    stuck += 1
+                s = chord_step(lo, hi, rates[i], np.random.random())
+                for a in range(m):
+                    x[a] += s * u[a]
+            steps += 1
+            if steps & 15 == 0:
+                _reproject(x, project, anchor, pweights)
+        for a in range(m):
+            out[it, a] = x[a]
+    return stuck
