@@ -1,13 +1,15 @@
 """Cluster FNE performance: dof, set-up, ESS/s of per-grain pressures, memory, against size.
 
     python benchmarks/cluster.py --packing DIR [--sizes 10 100 1000] [--samples 2000] [--mu 0.5]
+                                 [--methods local rounded]
     python benchmarks/cluster.py --synthetic 5000 ...      (a synthetic packing, geometry only)
 
 Clusters are contact shells around the grain nearest the packing's centre, grown until they
 reach each target size. Per cluster: grains, contacts, dof, set-up seconds (constraints, null
 space, interior point, rounding), sampling seconds, ESS of every grain's pressure (worst and
-median) and the cost per effective sample of the worst grain; then the fitted exponent of that
-cost against the number of grains. One process, one core; read ratios, not absolute times.
+median) and the cost per effective sample of the worst grain, for each sampler method on the same
+cluster (side by side, same process); then the fitted exponent of that cost against the number of
+grains per method. One process, one core; read ratios, not absolute times.
 """
 from __future__ import annotations
 
@@ -34,16 +36,18 @@ def grains_near(packing, target):
     return seed, shells, ids
 
 
-def run(packing, target, mu, samples, boundary):
+def run(packing, target, mu, samples, boundary, method):
     seed, shells, ids = grains_near(packing, target)
     t0 = time.perf_counter()
     cl = Cluster.from_packing(packing, grains=ids, mu=mu, boundary=boundary)
     cl.rounding(0)
+    if method == "local":
+        cl.local_moves()
     setup = time.perf_counter() - t0
     f_dem = -np.sum(cl.contacts.dem_force * cl.contacts.normal, axis=1)
-    s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2)   # alpha ~ DEM scale
+    s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, method=method)
     e = np.array([ess(s.per_chain(s.grain_pressure[:, i])) for i in range(cl.n_grains)])
-    return {"target": target, "grains": cl.n_grains, "shells": shells, "contacts": cl.cone.z,
+    return {"method": method, "target": target, "grains": cl.n_grains, "shells": shells, "contacts": cl.cone.z,
             "dof": cl.dof, "setup_s": setup, "sample_s": s.seconds, "steps": s.steps,
             "ess_worst": float(e.min()), "ess_median": float(np.median(e)),
             "ess_per_s_worst": float(e.min() / s.seconds), "ess_per_s_median": float(np.median(e) / s.seconds),
@@ -60,6 +64,7 @@ def main(argv=None):
     ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--boundary", default="free")
+    ap.add_argument("--methods", nargs="+", default=["local", "rounded"])
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     if args.packing:
@@ -68,22 +73,25 @@ def main(argv=None):
         from dem_reference.synthetic import synthetic_packing
         packing = synthetic_packing(args.synthetic, seed=1)
     rows = []
-    print("| target | grains | contacts | dof | set-up s | sample s | ESS worst | ESS median | "
-          "ESS/s worst | s per eff. sample (worst) | max RSS MB |")
-    print("|" + "---|" * 11)
+    print("| method | target | grains | contacts | dof | set-up s | sample s | ESS worst | ESS median | "
+          "ESS/s worst | ESS/s median | s per eff. sample (worst) | max RSS MB |")
+    print("|" + "---|" * 13)
     for target in args.sizes:
-        r = run(packing, target, args.mu, args.samples, args.boundary)
-        rows.append(r)
-        print(f"| {target} | {r['grains']} | {r['contacts']} | {r['dof']} | {r['setup_s']:.2f} | "
-              f"{r['sample_s']:.2f} | {r['ess_worst']:.0f} | {r['ess_median']:.0f} | "
-              f"{r['ess_per_s_worst']:.3g} | {r['s_per_effective_sample']:.3g} | {r['max_rss_mb']:.0f} |",
-              flush=True)
-    if len(rows) > 1:
-        g = np.log([r["grains"] for r in rows])
-        c = np.log([r["s_per_effective_sample"] for r in rows])
-        print(f"cost per effective sample ~ grains^{np.polyfit(g, c, 1)[0]:.2f}")
-    if args.json:
-        write_json_atomic(args.json, {"rows": rows, "provenance": provenance(**vars(args))})
+        for method in args.methods:
+            r = run(packing, target, args.mu, args.samples, args.boundary, method)
+            rows.append(r)
+            print(f"| {method} | {target} | {r['grains']} | {r['contacts']} | {r['dof']} | "
+                  f"{r['setup_s']:.2f} | {r['sample_s']:.2f} | {r['ess_worst']:.0f} | "
+                  f"{r['ess_median']:.0f} | {r['ess_per_s_worst']:.3g} | {r['ess_per_s_median']:.3g} | "
+                  f"{r['s_per_effective_sample']:.3g} | {r['max_rss_mb']:.0f} |", flush=True)
+            if args.json:
+                write_json_atomic(args.json, {"rows": rows, "provenance": provenance(**vars(args))})
+    for method in args.methods:
+        mine = [r for r in rows if r["method"] == method]
+        if len(mine) > 1:
+            g = np.log([r["grains"] for r in mine])
+            c = np.log([r["s_per_effective_sample"] for r in mine])
+            print(f"{method}: cost per effective sample (worst grain) ~ grains^{np.polyfit(g, c, 1)[0]:.2f}")
 
 
 if __name__ == "__main__":

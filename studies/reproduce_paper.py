@@ -5,8 +5,9 @@
 Runs the volume (Fig. 1), pressure (Fig. 2) and s-z link (Fig. 3) studies on every shipped
 packing, then writes ``paper_table.csv`` / ``paper_table.md`` / ``reproduce.json``: each number
 the paper reports at P_wall = 55.5 Pa with its 1-sigma error, ours with ours, and whether they agree
-within 2 combined sigma. Numbers that need all five pressures (the entropy variation and the
-slope of Fig. 4) are listed as pending until those packings are shipped.
+within 2 combined sigma. The entropy study (Fig. 4, Eqs. 12-14) runs on the same results; numbers
+that need several pressures (the entropy variation and the slope of Fig. 4) are computed over the
+shipped pressures, and listed as pending while only one is shipped.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import os
 import dem_reference
 from ensembles.provenance import provenance, write_json_atomic
 
-from . import forces, link, volumes
+from . import entropy, forces, link, volumes
 
 #: the paper's section-4 values (value, 1-sigma or None), from shared/paper_targets.json
 PAPER = {
@@ -66,22 +67,32 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="results")
     ap.add_argument("--n-boot", type=int, default=200)
     args = ap.parse_args(argv)
-    sub = {name: os.path.join(args.out, name) for name in ("volumes", "forces", "link")}
+    sub = {name: os.path.join(args.out, name) for name in ("volumes", "forces", "link", "entropy")}
     volumes.main(["--out", sub["volumes"]])
     forces.main(["--out", sub["forces"]])
     link.main(["--out", sub["link"], "--n-boot", str(args.n_boot)])
+    entropy.main(["--out", sub["entropy"]] + [a for name in ("volumes", "forces", "link")
+                                              for a in (f"--{name}", os.path.join(sub[name], f"{name}.json"))])
+    ent = json.load(open(os.path.join(sub["entropy"], "entropy.json")))
     load = lambda name: json.load(open(os.path.join(sub[name], f"{name}.json")))["packings"]  # noqa: E731
     per_p = {r["P_wall"]: r for r in load("volumes")}
     frc = {r["P_wall"]: r for r in load("forces")}
     lnk = {r["P_wall"]: r for r in load("link")}
     at = 55.5 if 55.5 in per_p else sorted(per_p)[0]
     mine = ours(per_p[at], frc[at], lnk[at])
+    if ent["variation"] is not None:
+        mine["entropy variation over pressures"] = (ent["variation"], None)
+    if ent["fig4_slope"]:
+        mine["Fig. 4 slope (log alpha^-1 vs log chi)"] = (ent["fig4_slope"]["slope"], ent["fig4_slope"]["slope_err"])
     rows = []
     for key, (pv, pe) in PAPER.items():
         if key in mine:
             ov, oe = mine[key]
+            across = key in PENDING
             rows.append({"quantity": key, "paper": pv, "paper_err": pe, "ours": ov, "ours_err": oe,
-                         "P_wall": at, "agree_2sigma": agree(pv, pe, ov, oe)})
+                         "P_wall": "all" if across else at,
+                         "agree_2sigma": None if oe is None and pe is None else agree(pv, pe, ov, oe),
+                         "note": f"across {ent['pressures']} Pa" if across else ""})
         else:
             rows.append({"quantity": key, "paper": pv, "paper_err": pe, "ours": None, "ours_err": None,
                          "P_wall": None, "agree_2sigma": None,
@@ -95,7 +106,8 @@ def main(argv=None) -> int:
     md = ["| quantity | paper | ours | agree (2 sigma) |", "|---|---|---|---|"]
     for r in rows:
         paper = f"{r['paper']:.4g}" + (f" +- {r['paper_err']:.2g}" if r["paper_err"] else "")
-        mine_s = "pending" if r["ours"] is None else f"{r['ours']:.4g} +- {r['ours_err']:.2g}"
+        mine_s = ("pending" if r["ours"] is None else f"{r['ours']:.4g}"
+                  + (f" +- {r['ours_err']:.2g}" if r["ours_err"] is not None else ""))
         md.append(f"| {r['quantity']} | {paper} | {mine_s} | {'' if r['agree_2sigma'] is None else ('yes' if r['agree_2sigma'] else 'no')} |")
     with open(os.path.join(args.out, "paper_table.md"), "w") as fh:
         fh.write(f"Shipped packings at P_wall = {dem_reference.available()} Pa; table at {at} Pa.\n\n")

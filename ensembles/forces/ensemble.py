@@ -14,7 +14,7 @@ kernel (``kernels.run_chain``):
 - ``rounded`` (default with a cap f_j <= f_max, or on an affine set): hit-and-run on the cone in
   coordinates (p, p w), w the rounded slice coordinates (the slice's rounding extended
   radially); on an affine set, in its Dikin-rounded coordinates.
-- ``local`` (default for clusters): the factorised sampler (free boundaries) or the rounded
+- ``local`` (default for clusters larger than a few neighbourhoods): the factorised sampler (free boundaries) or the rounded
   affine chain (prescribed boundaries) with, in every sweep, moves along sparse local null
   vectors of each grain's neighbourhood before the dense rounded rows (``local_moves``).
 - ``plain``: hit-and-run in orthonormal null-space coordinates (the textbook method; it
@@ -138,6 +138,13 @@ class ForceEnsemble:
             self.setup_seconds += time.perf_counter() - t0
         return self._triangulation
 
+    def _local_pays(self) -> bool:
+        """Clusters: local moves pay when a grain's neighbourhood is a small part of the cluster
+        (on a 15-grain cluster the dense rows alone gave 2.6x the worst-grain ESS/s, on 86 grains
+        local moves gave 9x; benchmarks/cluster.py)."""
+        lm = self.local_moves()
+        return lm.n > 0 and lm.mean_support < 0.25 * self.cone.z
+
     def _resolve_method(self, method):
         if method not in METHODS:
             raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
@@ -145,7 +152,7 @@ class ForceEnsemble:
             raise InvalidInputError("the local sampler is for clusters; a single grain's moves "
                                     "are all local already (use method='auto')")
         if method == "auto":
-            if not self.cone.single and self.f_max is None:
+            if not self.cone.single and self.f_max is None and self._local_pays():
                 return "local"
             if self.f_max is not None or self.cone.affine:
                 return "rounded"

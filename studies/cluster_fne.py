@@ -1,0 +1,204 @@
+"""The cluster force network ensemble against the DEM (paper Fig. 2, from the sampler's side).
+
+    python -m studies.cluster_fne --out results/cluster [--packing DIR ...] [--shells 5]
+                                  [--boundary free stress] [--samples 4000] [--seed 1]
+
+Per packing: a cluster of the grain nearest the packing's centre plus ``shells`` contact shells,
+sampled with each boundary condition at the DEM's angoricity (alpha from the global k-gamma fit
+of the DEM's interior pressures). Its inner grains (no contact leaving the cluster) are grouped by
+their DEM contact number z; per class, k and alpha^-1 of the sampled pressures (all inner grains of
+the class, all samples pooled; errors from batch means over the chains) beside the DEM's own fits
+(the whole interior, and the same inner grains). With free boundaries the cone makes forces scale
+as 1/alpha exactly, so the second choice of alpha (sampled mean p of the inner grains = the DEM's)
+only rescales alpha^-1: it is reported from the same samples. With fixed boundary stress the
+scale is set by the boundary, and alpha changes the shape: only the DEM alpha is sampled.
+Also: the correlation, grain by grain, of the DEM pressure with the sampled mean pressure.
+Writes cluster_fne.json, cluster_fne.md and fig2_sampler_P*.png/pdf.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from ensembles.forces import Cluster
+from ensembles.forces.cluster import select_shells
+from ensembles.provenance import provenance, write_json_atomic
+from ensembles.stats import ess as _ess, fit_by_class, fit_moments
+
+from . import data, plots
+
+PAPER = {"k_f_slope": 0.63, "k_f_intercept": -0.5, "per_z_alpha_inv_N": 0.0036}
+BATCHES = 10      # per chain, for the error of pooled per-class fits
+
+
+def centre_grain(pk, table):
+    """Id of the interior non-rattler grain nearest the packing's centre."""
+    m = table.interior & ~table.rattler
+    ids = table.id[m]
+    pos = pk.positions[pk.rows(ids)]
+    return int(ids[np.argmin(np.linalg.norm(pos - pk.box.mean(axis=1), axis=1))])
+
+
+def pooled_class_fits(p, z, chains, min_grains=3):
+    """Moments fits (k, alpha^-1) per class of the pooled samples p (n, grains), classes z (grains,);
+    standard errors from the spread of the fit over ``BATCHES`` consecutive batches per chain."""
+    out = {}
+    n = p.shape[0]
+    for c in np.unique(z):
+        cols = np.flatnonzero(z == c)
+        if cols.size < min_grains:
+            continue
+        vals = p[:, cols]
+        k, theta = _kt(vals.ravel())
+        batches = vals.reshape(chains * BATCHES, n // (chains * BATCHES), cols.size)
+        kb = np.array([_kt(b.ravel()) for b in batches])
+        se = kb.std(axis=0, ddof=1) / np.sqrt(len(kb))
+        out[int(c)] = {"grains": int(cols.size), "k": k, "k_err": float(se[0]), "alpha_inv": theta,
+                       "alpha_inv_err": float(se[1]), "mean_p": float(vals.mean())}
+    return out
+
+
+def _kt(x):
+    m, v = x.mean(), x.var(ddof=1)
+    return m * m / v, v / m
+
+
+def run_cluster(folder, shells, boundary, samples, seed, chains=2):
+    pk, table = data.analysed(folder)
+    m = table.interior & ~table.rattler
+    g = fit_moments(table.pressure[m], 0.0)
+    alpha = 1.0 / g.theta
+    ids = select_shells(pk, centre_grain(pk, table), shells)
+    cl = Cluster.from_packing(pk, grains=ids, mu=float(pk.meta.get("parameters", {}).get("mu", 0.5)), boundary=boundary)
+    t0 = time.perf_counter()
+    s = cl.sample(alpha, samples, seed=seed, chains=chains)
+    seconds = time.perf_counter() - t0
+    cc = cl.contacts
+    inner = np.ones(cl.n_grains, bool)
+    inner[cc.a[cc.boundary]] = False
+    rows = {int(i): k for k, i in enumerate(table.id)}
+    trow = np.array([rows[int(i)] for i in cl.grain_ids])
+    z = table.contacts[trow]
+    ok = inner & ~table.rattler[trow]
+    p_s = s.grain_pressure[:, ok]
+    z_in = z[ok]
+    sampled = pooled_class_fits(p_s, z_in, chains)
+    dem_p = table.pressure[trow][ok]
+    dem_same = fit_by_class(dem_p, z_in, methods=("moments",), min_count=10)
+    dem_all = fit_by_class(table.pressure[m], table.contacts[m], methods=("moments",), min_count=100)
+    mean_sampled = s.grain_pressure[:, ok].mean(axis=0)
+    scale = float(dem_p.mean() / mean_sampled.mean())      # free: alpha_mean = alpha / scale
+    ess = [_ess(s.per_chain(s.grain_pressure[:, j])) for j in np.flatnonzero(ok)]
+    res = {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "boundary": boundary,
+           "shells": shells, "grains": cl.n_grains, "inner_grains": int(ok.sum()),
+           "contacts": cl.cone.z, "dof": cl.dof, "dropped": len(cl.dropped),
+           "dem_residual": cl.dem_residual, "alpha": alpha, "samples": samples, "chains": chains,
+           "seed": seed, "setup_s": cl.setup_seconds, "sample_s": seconds,
+           "ess_worst": float(min(ess)), "ess_median": float(np.median(ess)),
+           "sampled": sampled,
+           "dem_same_grains": {int(c): {"grains": int(dem_same.counts[c]), "k": f.k, "k_err": f.k_err,
+                                        "alpha_inv": f.theta, "alpha_inv_err": f.theta_err}
+                               for c, f in dem_same.fits["moments"].items()},
+           "dem_interior": {int(c): {"grains": int(dem_all.counts[c]), "k": f.k, "k_err": f.k_err,
+                                     "alpha_inv": f.theta, "alpha_inv_err": f.theta_err}
+                            for c, f in dem_all.fits["moments"].items()},
+           "mean_p_ratio_dem_over_sampled": scale,
+           "corr_dem_p_vs_sampled_mean": float(np.corrcoef(dem_p, mean_sampled)[0, 1])}
+    if boundary == "free":
+        res["alpha_matching_mean_p"] = alpha / scale
+    lines = [c for c in sampled if sampled[c]["grains"] >= 5]
+    if len(lines) >= 2:
+        from ensembles.joint.link import linear_fit
+        x = np.array(lines, float)
+        res["k_f_of_z_sampled"] = linear_fit(x, np.array([sampled[c]["k"] for c in lines]),
+                                             np.array([sampled[c]["k_err"] for c in lines])).as_dict()
+    res["k_f_of_z_dem"] = dem_all.line("moments").as_dict()
+    res["_p"], res["_z"], res["_dem_p"] = p_s, z_in, dem_p
+    return res
+
+
+def figure(results, path_base):
+    fig, (ax, bx) = plots.figure(2, (11, 4.2))
+    import matplotlib.pyplot as plt
+    res0 = results[0]
+    classes = sorted(c for c in res0["sampled"] if res0["sampled"][c]["grains"] >= 5)
+    for col, c in zip(plt.cm.viridis(np.linspace(0, 1, max(len(classes), 1))), classes):
+        x = res0["_p"][:, res0["_z"] == c].ravel()
+        h, e = np.histogram(x, bins=40, density=True)
+        ax.plot(0.5 * (e[1:] + e[:-1]), h, "-", color=col, label=f"z={c} sampled ({res0['boundary']})")
+        d = res0["_dem_p"][res0["_z"] == c]
+        ax.plot(d, np.zeros_like(d) - 0.02 * h.max() * (1 + classes.index(c) * 0.3), "|", color=col)
+    ax.set_xlabel("p (N); ticks: DEM pressures of the same grains")
+    ax.set_ylabel("density")
+    ax.legend(fontsize=7)
+    for res, fmt in zip(results, ("o", "s", "^")):
+        cs = sorted(res["sampled"])
+        bx.errorbar(cs, [res["sampled"][c]["k"] for c in cs], [res["sampled"][c]["k_err"] for c in cs],
+                    fmt=fmt, label=f"sampler, {res['boundary']} boundary")
+    dem = res0["dem_interior"]
+    cs = sorted(dem)
+    bx.errorbar(cs, [dem[c]["k"] for c in cs], [dem[c]["k_err"] for c in cs], fmt="kD",
+                label="DEM, whole interior")
+    x = np.array(cs, float)
+    bx.plot(x, PAPER["k_f_slope"] * x + PAPER["k_f_intercept"], "k--", label="paper: 0.63 z - 0.5")
+    bx.set_xlabel("contacts z")
+    bx.set_ylabel("k")
+    bx.set_yscale("log")
+    bx.legend(fontsize=7)
+    fig.suptitle(f"P_wall = {res0['P_wall']} Pa: cluster of {res0['grains']} grains "
+                 f"({res0['inner_grains']} inner) at the DEM's alpha")
+    plots.save(fig, path_base)
+
+
+def table_lines(results):
+    lines = ["| P_wall | boundary | grains (inner) | dof | z | grains in class | k sampled | k DEM (same grains) | "
+             "k DEM (interior) | alpha^-1 sampled (N) | alpha^-1 DEM (interior) (N) |",
+             "|" + "---|" * 11]
+    for r in results:
+        for c in sorted(r["sampled"]):
+            s = r["sampled"][c]
+            d1, d2 = r["dem_same_grains"].get(c), r["dem_interior"].get(c)
+            f1 = f"{d1['k']:.2f}({d1['k_err']:.2f})" if d1 else "-"
+            f2 = f"{d2['k']:.2f}({d2['k_err']:.2f})" if d2 else "-"
+            a2 = f"{d2['alpha_inv']:.2e}" if d2 else "-"
+            lines.append(f"| {r['P_wall']} | {r['boundary']} | {r['grains']} ({r['inner_grains']}) | "
+                         f"{r['dof']} | {c} | {s['grains']} | {s['k']:.2f}({s['k_err']:.2f}) | {f1} | "
+                         f"{f2} | {s['alpha_inv']:.2e}({s['alpha_inv_err']:.0e}) | {a2} |")
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="results/cluster")
+    ap.add_argument("--packing", nargs="*", default=None, help="folders (default: the shipped packings)")
+    ap.add_argument("--shells", type=int, default=5)
+    ap.add_argument("--boundary", nargs="+", default=["free", "stress"])
+    ap.add_argument("--samples", type=int, default=4000)
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args(argv)
+    os.makedirs(args.out, exist_ok=True)
+    everything = []
+    for folder in data.folders(args.packing):
+        results = [run_cluster(folder, args.shells, b, args.samples, args.seed) for b in args.boundary]
+        figure(results, os.path.join(args.out, f"fig2_sampler_P{results[0]['P_wall']}"))
+        everything.extend(results)
+    lines = table_lines(everything)
+    for r in everything:
+        lines.append(f"\nP_wall {r['P_wall']}, {r['boundary']}: corr(DEM p_i, sampled <p_i>) = "
+                     f"{r['corr_dem_p_vs_sampled_mean']:.3f}; <p> DEM / sampled = "
+                     f"{r['mean_p_ratio_dem_over_sampled']:.3f}; ESS worst {r['ess_worst']:.0f}, median "
+                     f"{r['ess_median']:.0f}; set-up {r['setup_s']:.1f} s, sampling {r['sample_s']:.1f} s")
+    with open(os.path.join(args.out, "cluster_fne.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in everything]
+    write_json_atomic(os.path.join(args.out, "cluster_fne.json"),
+                      {"clusters": clean, "paper": PAPER, "provenance": provenance(**vars(args))})
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,174 @@
+"""Joint entropy across pressures and the equation of state (paper Fig. 4, Eqs. 12-14).
+
+    python -m studies.entropy --out results/entropy --volumes V.json --forces F.json --link L.json
+
+Reads the outputs of the volume, pressure and link studies (``reproduce`` runs them first). Per
+packing: S_total/N of Eq. 12 at the packing's mean contact number <z> (interior, non-rattler
+grains), with chi and alpha^-1 the inverse-variance means over its face and contact classes,
+M_v, B, M_f, D its own laws, Lambda = 0.301 d (footnote 1) and p0 = e alpha_iso^-1 (footnote 2).
+The paper does not say how alpha_iso is measured; our choice: the angoricity of the packing's
+isostatic class, z = d + 1 = 4 grains (option ``--iso-class``). Across packings: the variation of
+S/N (max - min over |mean|; paper ~3%), Fig. 4 left (S/N against <z>) and right (log alpha^-1 of
+each contact class z against log chi of the face class nearest s(z) = a z + b, every pressure in
+one fit; paper slope 2.94 +- 1.21 beside the expected M_v/M_f), and the alpha^-1 that Eq. 14
+predicts from each packing's chi beside the measured one.
+Writes entropy.json, entropy.md and fig4.png/pdf.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+
+import numpy as np
+
+from ensembles.joint.entropy import (LAMBDA_OVER_D, entropy_per_grain, eos_alpha_inv,
+                                     force_entropy_per_dof, reference_pressure,
+                                     volume_entropy_per_cell)
+from ensembles.provenance import provenance, write_json_atomic
+
+from . import plots
+
+PAPER = {"variation": 0.03, "slope": (2.94, 1.21), "M_v_over_M_f": 1.38}
+
+
+def _class_theta(rows, scale=1.0):
+    """{class: (theta, err)} of the moments fits in a study's class rows, theta / scale."""
+    return {int(r["class"]): (r["theta"] / scale, r["theta_err"] / scale)
+            for r in rows if r.get("method") == "moments"}
+
+
+def per_packing(vol, frc, lnk, iso_class=4):
+    """S/N and its parts for one packing (study JSON records of the same P_wall)."""
+    v = vol["by_vmin"]["fixed"]
+    chi = v["chi_per_class_over_d3"]                         # units of d^3
+    alpha_inv = frc["alpha_inv_per_class"]
+    counts = {int(r["class"]): r["count"] for r in frc["classes"]}
+    z_mean = sum(c * n for c, n in counts.items()) / sum(counts.values())
+    per_z = _class_theta(frc["classes"])
+    if iso_class not in per_z:
+        raise ValueError(f"P_wall {frc['P_wall']}: no fitted z = {iso_class} class for alpha_iso")
+    p0 = reference_pressure(per_z[iso_class][0])
+    lam = LAMBDA_OVER_D                                      # in units of d
+    laws = {k: lnk[k] for k in ("M_v", "B", "M_f", "D")}
+    s_n = float(entropy_per_grain(z_mean, chi, alpha_inv, Lambda=lam, p0=p0, **laws))
+    return {"P_wall": frc["P_wall"], "z_mean": z_mean, "chi_over_d3": chi, "alpha_inv": alpha_inv,
+            "alpha_iso_inv": per_z[iso_class][0], "p0": p0, **laws, "S_over_N": s_n,
+            "volume_term": float((-laws["M_v"] * z_mean + laws["B"]) * volume_entropy_per_cell(chi, lam)),
+            "force_term": float((laws["M_f"] * z_mean - laws["D"]) * force_entropy_per_dof(alpha_inv, p0)),
+            "eos_alpha_inv": float(eos_alpha_inv(chi, laws["M_v"], laws["M_f"], lam, p0)),
+            "M_v_over_M_f": laws["M_v"] / laws["M_f"]}
+
+
+def fig4_points(vol, frc, lnk):
+    """(log chi_s, err, log alpha^-1_z, err) pairing each contact class z with the face class
+    nearest s(z) of the packing's own line."""
+    chi = _class_theta(vol["by_vmin"]["fixed"]["classes"], vol["d3"])
+    ainv = _class_theta(frc["classes"])
+    a, b = lnk["s_of_z"]["slope"], lnk["s_of_z"]["intercept"]
+    pts = []
+    for z, (t, te) in sorted(ainv.items()):
+        s = int(round(a * z + b))
+        if s in chi:
+            c, ce = chi[s]
+            pts.append((math.log(c), ce / c, math.log(t), te / t, z, s))
+    return pts
+
+
+def slope_fit(x, sx, y, sy, iters=20):
+    """Straight line through points with errors in x and y (effective variance), slope and error."""
+    slope = np.polyfit(x, y, 1)[0] if len(x) > 1 else np.nan
+    for _ in range(iters):
+        w = 1.0 / (sy ** 2 + (slope * sx) ** 2)
+        a = np.vstack([x, np.ones_like(x)]).T
+        cov = np.linalg.inv(a.T @ (w[:, None] * a))
+        slope, icpt = cov @ a.T @ (w * y)
+    return float(slope), float(np.sqrt(cov[0, 0])), float(icpt)
+
+
+def analyse(vols, frcs, lnks, iso_class=4):
+    by_p = lambda rs: {r["P_wall"]: r for r in rs}  # noqa: E731
+    vols, frcs, lnks = by_p(vols), by_p(frcs), by_p(lnks)
+    pressures = sorted(set(vols) & set(frcs) & set(lnks))
+    rows = [per_packing(vols[p], frcs[p], lnks[p], iso_class) for p in pressures]
+    s = np.array([r["S_over_N"] for r in rows])
+    out = {"pressures": pressures, "iso_class": iso_class, "per_packing": rows,
+           "variation": float((s.max() - s.min()) / abs(s.mean())) if len(s) > 1 else None}
+    pts = [(p, *q) for p in pressures for q in fig4_points(vols[p], frcs[p], lnks[p])]
+    out["fig4_points"] = [dict(zip(("P_wall", "log_chi", "log_chi_err", "log_alpha_inv",
+                                    "log_alpha_inv_err", "z", "s"), q)) for q in pts]
+    if len(pts) >= 3 and len(pressures) >= 2:
+        arr = np.array([q[1:5] for q in pts])
+        slope, err, icpt = slope_fit(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3])
+        out["fig4_slope"] = {"slope": slope, "slope_err": err, "intercept": icpt, "points": len(pts)}
+    else:
+        out["fig4_slope"] = None
+    return out
+
+
+def figure(res, path_base):
+    fig, (ax, bx) = plots.figure(2, (10, 4))
+    rows = res["per_packing"]
+    ax.plot([r["z_mean"] for r in rows], [r["S_over_N"] for r in rows], "o-")
+    for r in rows:
+        ax.annotate(f"{r['P_wall']} Pa", (r["z_mean"], r["S_over_N"]), fontsize=7)
+    ax.set_xlabel("<z>")
+    ax.set_ylabel("S_total / N (Eq. 12)")
+    for p in res["pressures"]:
+        q = [d for d in res["fig4_points"] if d["P_wall"] == p]
+        bx.errorbar([d["log_chi"] for d in q], [d["log_alpha_inv"] for d in q],
+                    [d["log_alpha_inv_err"] for d in q], [d["log_chi_err"] for d in q], fmt="o",
+                    label=f"{p} Pa")
+    f = res["fig4_slope"]
+    if f:
+        x = np.array([d["log_chi"] for d in res["fig4_points"]])
+        xs = np.linspace(x.min(), x.max(), 10)
+        bx.plot(xs, f["slope"] * xs + f["intercept"], "-",
+                label=f"slope {f['slope']:.2f} +- {f['slope_err']:.2f}")
+    bx.set_xlabel("log chi_s (chi in d^3)")
+    bx.set_ylabel("log alpha^-1_z (N)")
+    bx.legend(fontsize=7)
+    plots.save(fig, path_base)
+
+
+def report(res):
+    lines = ["| P_wall | <z> | chi/d^3 | alpha^-1 (N) | alpha_iso^-1 (N) | S/N | volume term | force term | "
+             "alpha^-1 from Eq. 14 (N) | M_v/M_f |", "|" + "---|" * 10]
+    for r in res["per_packing"]:
+        lines.append(f"| {r['P_wall']} | {r['z_mean']:.3f} | {r['chi_over_d3']:.4g} | {r['alpha_inv']:.3e} | "
+                     f"{r['alpha_iso_inv']:.3e} | {r['S_over_N']:.4g} | {r['volume_term']:.4g} | "
+                     f"{r['force_term']:.4g} | {r['eos_alpha_inv']:.3e} | {r['M_v_over_M_f']:.2f} |")
+    v = res["variation"]
+    lines.append(f"\nVariation of S/N over pressures: {'needs >= 2 packings' if v is None else f'{v:.3f}'}"
+                 f" (paper ~{PAPER['variation']}).")
+    f = res["fig4_slope"]
+    lines.append("Fig. 4 slope: " + ("needs >= 2 packings" if f is None else
+                 f"{f['slope']:.2f} +- {f['slope_err']:.2f} from {f['points']} (z, s(z)) classes")
+                 + f" (paper {PAPER['slope'][0]} +- {PAPER['slope'][1]}, expected M_v/M_f).")
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="results/entropy")
+    ap.add_argument("--volumes", required=True)
+    ap.add_argument("--forces", required=True)
+    ap.add_argument("--link", required=True)
+    ap.add_argument("--iso-class", type=int, default=4)
+    args = ap.parse_args(argv)
+    load = lambda path: json.load(open(path))["packings"]  # noqa: E731
+    res = analyse(load(args.volumes), load(args.forces), load(args.link), args.iso_class)
+    os.makedirs(args.out, exist_ok=True)
+    figure(res, os.path.join(args.out, "fig4"))
+    lines = report(res)
+    with open(os.path.join(args.out, "entropy.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    write_json_atomic(os.path.join(args.out, "entropy.json"),
+                      {**res, "paper": PAPER, "provenance": provenance(**vars(args))})
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

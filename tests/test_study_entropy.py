@@ -1,0 +1,61 @@
+"""Entropy study (Fig. 4, Eqs. 12-14) on hand-made study records."""
+import math
+
+import numpy as np
+import pytest
+
+from studies import entropy
+
+
+def records(P, chi, ainv, slope_true=1.5, M=(0.8, 24.0, 1.0, 1.0)):
+    """Study records of one packing: face classes 11..15 with chi_s, contact classes 3..6 with
+    alpha^-1_z on log alpha^-1 = slope_true log chi_{s(z)} + const, s(z) = 17 - z."""
+    d3 = 8.0
+    chis = {s: chi * (1 + 0.05 * (s - 13)) for s in range(11, 16)}
+    vol_rows = [{"class": s, "count": 500, "method": "moments", "theta": c * d3, "theta_err": 0.01 * c * d3}
+                for s, c in chis.items()]
+    const = math.log(2.3e-3) - slope_true * math.log(0.0103)     # one line for every pressure
+    frc_rows = [{"class": z, "count": 400 + 100 * z, "method": "moments",
+                 "theta": math.exp(const + slope_true * math.log(chis[17 - z])),
+                 "theta_err": 0.01 * ainv} for z in range(3, 7)]
+    vol = {"P_wall": P, "d3": d3, "by_vmin": {"fixed": {"chi_per_class_over_d3": chi, "classes": vol_rows}}}
+    frc = {"P_wall": P, "alpha_inv_per_class": ainv, "classes": frc_rows}
+    lnk = {"P_wall": P, "M_v": M[0], "B": M[1], "M_f": M[2], "D": M[3],
+           "s_of_z": {"slope": -1.0, "intercept": 17.0}}
+    return vol, frc, lnk
+
+
+def test_entropy_per_packing_by_hand():
+    vol, frc, lnk = records(55.5, 0.0103, 2.3e-3)
+    r = entropy.per_packing(vol, frc, lnk)
+    counts = {z: 400 + 100 * z for z in range(3, 7)}
+    z_mean = sum(z * n for z, n in counts.items()) / sum(counts.values())
+    a_iso = frc["classes"][1]["theta"]                       # the z = 4 class
+    lam3 = 0.301 ** 3
+    expect = ((-0.8 * z_mean + 24.0) * (1 + math.log(0.0103 / lam3))
+              + (1.0 * z_mean - 1.0) * (1 + math.log(2.3e-3 / (math.e * a_iso))))
+    assert r["z_mean"] == pytest.approx(z_mean)
+    assert r["S_over_N"] == pytest.approx(expect, rel=1e-12)
+    assert r["volume_term"] + r["force_term"] == pytest.approx(expect, rel=1e-12)
+
+
+def test_fig4_slope_recovered_across_pressures_and_variation():
+    recs = [records(P, chi, ainv) for P, chi, ainv in
+            [(13.9, 0.012, 3e-3), (55.5, 0.0103, 2.3e-3), (222.2, 0.009, 1.9e-3)]]
+    res = entropy.analyse(*[[r[i] for r in recs] for i in range(3)])
+    assert len(res["fig4_points"]) == 12
+    assert res["fig4_slope"]["slope"] == pytest.approx(1.5, abs=1e-6)
+    s = np.array([r["S_over_N"] for r in res["per_packing"]])
+    assert res["variation"] == pytest.approx((s.max() - s.min()) / abs(s.mean()))
+
+
+def test_one_packing_leaves_cross_pressure_numbers_empty():
+    res = entropy.analyse(*[[x] for x in records(55.5, 0.0103, 2.3e-3)])
+    assert res["variation"] is None and res["fig4_slope"] is None
+    assert "needs >= 2 packings" in "\n".join(entropy.report(res))
+
+
+def test_missing_isostatic_class_is_a_clear_error():
+    vol, frc, lnk = records(55.5, 0.0103, 2.3e-3)
+    with pytest.raises(ValueError, match="no fitted z = 9 class"):
+        entropy.per_packing(vol, frc, lnk, iso_class=9)
