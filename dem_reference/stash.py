@@ -2,6 +2,7 @@
 
     python -m dem_reference.stash save    [--runs /work/dem_runs] [--to dem_reference/in_progress]
     python -m dem_reference.stash restore [--runs /work/dem_runs] [--from dem_reference/in_progress]
+    python -m dem_reference.stash ship    [--runs /work/dem_runs] [--to dem_reference/packings]
 
 A session ends (and its background runs with it) before a production packing is done. ``save``
 copies what a run needs to resume (run.json, its deck, the wall plates, relaxed.restart and the
@@ -10,7 +11,9 @@ newest checkpoint, gzip-compressed, plus the tail of the newest log) into the re
 ``python -m dem_reference run`` on the same directory) resumes from the newest checkpoint.
 A run that finished (``final/`` written; its packing is shipped in ``dem_reference/packings``)
 keeps only run.json, its deck and relaxed.restart: the runner then treats it as done, and the
-other pressures start from its relaxed state.
+other pressures start from its relaxed state. ``ship`` copies every converged run that is not
+shipped yet into ``dem_reference/packings/P<P>/``: its final dumps gzip -9, run.json, the deck and
+a log excerpt (head of the first log, tail of the last).
 """
 from __future__ import annotations
 
@@ -83,14 +86,43 @@ def restore(runs: Path, src: Path) -> list[str]:
     return done
 
 
+FINAL = ("atoms.dump", "pairs.dump", "walls.dump", "walls.txt")
+
+
+def ship(runs: Path, to: Path) -> list[str]:
+    import json
+    shipped = []
+    for run in sorted(p for p in runs.glob("P*") if (p / "run.json").exists()):
+        meta = json.loads((run / "run.json").read_text())
+        dst = to / run.name
+        if meta.get("status") != "converged" or not (run / "final" / "atoms.dump").exists() or dst.exists():
+            continue
+        dst.mkdir(parents=True)
+        for name in FINAL:
+            with open(run / "final" / name, "rb") as fi, gzip.open(dst / f"{name}.gz", "wb", 9) as fo:
+                shutil.copyfileobj(fi, fo)
+        for name in KEEP:
+            shutil.copy2(run / name, dst / name)
+        logs = sorted((run / "logs").glob("log.*"))
+        head = logs[0].read_text(errors="replace").splitlines()[:30]
+        tail = logs[-1].read_text(errors="replace").splitlines()[-60:]
+        (dst / "log_excerpt.txt").write_text("\n".join(head + ["..."] + tail) + "\n")
+        shipped.append(run.name)
+    return shipped
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m dem_reference.stash", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("action", choices=("save", "restore"))
+    ap.add_argument("action", choices=("save", "restore", "ship"))
     ap.add_argument("--runs", default="/work/dem_runs", type=Path)
     ap.add_argument("--to", "--from", dest="repo", default=Path(__file__).parent / "in_progress", type=Path)
     args = ap.parse_args(argv)
-    names = save(args.runs, args.repo) if args.action == "save" else restore(args.runs, args.repo)
+    if args.action == "ship":
+        repo = args.repo if args.repo != Path(__file__).parent / "in_progress" else Path(__file__).parent / "packings"
+        names = ship(args.runs, repo)
+    else:
+        names = save(args.runs, args.repo) if args.action == "save" else restore(args.runs, args.repo)
     print(f"{args.action}: {', '.join(names) if names else 'nothing to do'}")
     return 0
 

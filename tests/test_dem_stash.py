@@ -1,0 +1,41 @@
+"""dem_reference.stash: carry unfinished runs through the repository and ship finished ones."""
+import gzip
+import json
+
+from dem_reference import stash
+
+
+def fake_run(root, name, status, step=None):
+    run = root / name
+    for sub in ("final", "logs", "restart", "stl"):
+        (run / sub).mkdir(parents=True)
+    (run / "run.json").write_text(json.dumps({"status": status}))
+    (run / "compress.in").write_text("# deck\n")
+    (run / "logs" / "log.001.lammps").write_text("\n".join(f"line {i}" for i in range(200)))
+    if status == "converged":
+        for name_ in stash.FINAL:
+            (run / "final" / name_).write_text(f"{name_} contents\n")
+    if step is not None:
+        (run / "restart" / f"ckpt.{step}.restart").write_bytes(b"restart bytes")
+    return run
+
+
+def test_ship_copies_converged_runs_only_and_once(tmp_path):
+    runs, packings = tmp_path / "runs", tmp_path / "packings"
+    fake_run(runs, "P13.9", "converged")
+    fake_run(runs, "P27.8", "running", step=1000)
+    assert stash.ship(runs, packings) == ["P13.9"]
+    dst = packings / "P13.9"
+    for name in stash.FINAL:
+        assert gzip.open(dst / f"{name}.gz").read().decode() == f"{name} contents\n"
+    excerpt = (dst / "log_excerpt.txt").read_text().splitlines()
+    assert excerpt[0] == "line 0" and excerpt[30] == "..." and excerpt[-1] == "line 199"
+    assert stash.ship(runs, packings) == []            # already shipped
+
+
+def test_save_then_restore_round_trip(tmp_path):
+    runs, repo, back = tmp_path / "runs", tmp_path / "repo", tmp_path / "back"
+    fake_run(runs, "P27.8", "running", step=1000)
+    assert stash.save(runs, repo) == ["P27.8"]
+    assert stash.restore(back, repo) == ["P27.8"]
+    assert (back / "P27.8" / "restart" / "ckpt.1000.restart").read_bytes() == b"restart bytes"
