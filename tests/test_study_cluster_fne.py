@@ -1,0 +1,27 @@
+"""studies.cluster_fne on a small cluster of the shipped 55.5 Pa packing."""
+import json
+
+import numpy as np
+
+from studies import cluster_fne
+
+
+def test_pooled_class_fits_recover_gamma_shape():
+    rng = np.random.default_rng(0)
+    p = np.concatenate([rng.gamma(3.0, 0.5, size=(4000, 6)), rng.gamma(8.0, 0.5, size=(4000, 4))], axis=1)
+    z = np.array([4] * 6 + [6] * 4)
+    fits = cluster_fne.pooled_class_fits(p, z, chains=2)
+    for c, k in ((4, 3.0), (6, 8.0)):
+        assert abs(fits[c]["k"] - k) < 5 * fits[c]["k_err"]
+        assert abs(fits[c]["alpha_inv"] - 0.5) < 5 * fits[c]["alpha_inv_err"]
+    assert cluster_fne.pooled_class_fits(p[:, :2], z[:2], chains=2) == {}     # < 3 grains: not fitted
+
+
+def test_cluster_study_writes_table_json_and_figure(tmp_path):
+    assert cluster_fne.main(["--out", str(tmp_path), "--shells", "2", "--samples", "400",
+                             "--boundary", "free"]) == 0
+    res = json.load(open(tmp_path / "cluster_fne.json"))["clusters"][0]
+    assert res["boundary"] == "free" and res["dof"] > 0 and res["inner_grains"] > 0
+    assert -1 <= res["corr_dem_p_vs_sampled_mean"] <= 1
+    assert all(np.isfinite(v["k"]) and v["k"] > 0 for v in res["sampled"].values())
+    assert (tmp_path / "fig2_sampler_P55.5.png").stat().st_size > 0
