@@ -201,3 +201,39 @@ def test_local_method_is_for_clusters():
     g = SingleGrain(random_grain(6, 3, rng=np.random.default_rng(2)), mu=0.5)
     with pytest.raises(InvalidInputError, match="local sampler is for clusters"):
         g.sample(1.0, 100, method="local")
+
+
+def test_cluster_with_no_interior_point_is_reported():
+    """Frictionless contacts along +-x, +-y and +z: the +z force cannot be balanced, so every
+    network has f_z = 0 (t* = 0): with the automatic removal off, a clear 'no interior' error;
+    with it on, the grain is removed and nothing is left."""
+    n = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]])
+    with pytest.raises(InfeasibleContactsError, match="has no interior"):
+        Cluster.from_packing(star(n), grains=[1], mu=0.0, drop_unbalanceable=False)
+    with pytest.raises(InfeasibleContactsError, match="no grain of the cluster can be held"):
+        Cluster.from_packing(star(n), grains=[1], mu=0.0)
+
+
+def test_grains_left_with_too_few_contacts_are_removed_and_listed():
+    """Grain 2 touches grain 1 and one outside grain only: two frictionless contacts cannot hold
+    it, so it is dropped (``dropped``) and the cluster is grain 1 with free boundary contacts."""
+    n1 = random_grain(6, 3, rng=np.random.default_rng(8))
+    c2 = 2 * R * n1[0]
+    centres = np.vstack([[0, 0, 0], 2 * R * n1, c2 + 2 * R * np.array([0, 0, 1.0])])
+    pairs = [(1, k + 2) for k in range(6)] + [(2, 8)]
+    cl = Cluster.from_packing(make_packing(centres, pairs), grains=[1, 2], mu=0.0)
+    assert cl.dropped.tolist() == [2] and cl.grain_ids.tolist() == [1]
+    assert cl.dof == SingleGrain(n1, mu=0.0).dof
+
+
+def test_isostatic_grain_dof_one():
+    """z = d + 1 frictionless contacts: an isostatic grain, dof 1; the force ratios are fixed
+    (the unique balanced network) and total p ~ Gamma(1) = exponential."""
+    n = random_grain(4, 3, rng=np.random.default_rng(11))
+    cl = Cluster.from_packing(star(n), grains=[1], mu=0.0)
+    assert cl.dof == 1
+    s = cl.sample(2.0, 4000, seed=1, chains=2)
+    ref = null_space(n.T)[:, 0]
+    ref = ref / ref.sum()
+    np.testing.assert_allclose(s.ratios, np.broadcast_to(ref, s.ratios.shape), atol=1e-9)
+    assert_mean(2.0 * s.pressure, 1.0, chains=2)
