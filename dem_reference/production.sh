@@ -24,6 +24,10 @@ if [ ! -d "$ROOT/code/dem_reference" ]; then
     rm -rf "$ROOT/code/dem_reference/__pycache__"
 fi
 export PYTHONPATH="$ROOT/code"
+# nice alone does not reach across sessions: with the kernel's autogroup scheduling a detached
+# (setsid) job is its own group and gets an equal share against the interactive session (two runs
+# took two thirds of the 2 cores from a 2-worker benchmark here). Lower the whole group instead.
+if [ -w /proc/self/autogroup ]; then echo "${AUTOGROUP_NICE:-19}" > /proc/self/autogroup 2>/dev/null || true; fi
 echo "[$(date -Is)] production start: N=$N ranks=$RANKS pid=$$ code=$ROOT/code"
 
 one() {  # one pressure; extra arguments go to the runner
