@@ -1,6 +1,7 @@
 """alpha^-1 scan of single grains: k-hat/dof and alpha <p> against the angoricity.
 
     granular-ensembles scan --out results/alpha_scan [--workers 2] [--scheduler ADDRESS|local]
+    granular-ensembles scan --clusters [--shells 2] ...      (clusters: studies.cluster_scan)
 
 One task per (alpha^-1, geometry, seed): random steric grains with z = 4..12 in 3D, frictionless
 and frictional (mu = 0.5), with and without a force cap f_max = 1. Without a cap the ensemble is
@@ -106,7 +107,23 @@ def main(argv=None) -> int:
                     help="dask.distributed scheduler address, or 'local' for a LocalCluster")
     ap.add_argument("--samples", type=int, default=20000)
     ap.add_argument("--quick", action="store_true", help="a small grid (z = 4, 8; 3 alphas)")
+    ap.add_argument("--clusters", action="store_true",
+                    help="scan clusters of the shipped packings instead (studies.cluster_scan)")
+    ap.add_argument("--shells", type=int, default=2, help="cluster size in contact shells (--clusters)")
     args = ap.parse_args(argv)
+    if args.clusters:
+        from . import cluster_scan, data
+        tasks = [t for f in data.folders(None) for t in cluster_scan.make_tasks(
+            f, shells=args.shells, samples=args.samples,
+            factors=(0.1, 1.0, 10.0) if args.quick else tuple(np.logspace(-2, 2, 5)))]
+        os.makedirs(args.out, exist_ok=True)
+        write_json_atomic(os.path.join(args.out, "scan.json"),
+                          {"n_tasks": len(tasks), "provenance": provenance(**vars(args))})
+        results = run_tasks(cluster_scan.run_task, tasks, args.out, workers=args.workers,
+                            scheduler=args.scheduler)
+        cluster_scan.summarise(results, args.out)
+        print(f"{len(results)} cluster tasks; summary in {args.out}/cluster_summary.csv, figure cluster_scan.png")
+        return 0
     if args.quick:
         tasks = make_tasks(z_values=(4, 8), alpha_inv=(1e-2, 1e-1, 1.0), geometries=1, samples=args.samples)
     else:
