@@ -159,8 +159,8 @@ class ForceEnsemble:
             small = (self.cone.single and not self.cone.frictional
                      and self.dof - 1 <= EXACT_MAX_DIM)
             return "exact" if small else "factorised"
-        if method in ("exact", "factorised", "local") and self.f_max is not None:
-            raise InvalidInputError(f"the {method} sampler does not take a force cap; use "
+        if method == "local" and self.f_max is not None:
+            raise InvalidInputError("the local sampler needs scale invariance (no force cap); use "
                                     "method='rounded' or 'plain'")
         if method in ("exact", "factorised") and (self.f_max is not None or self.cone.affine):
             raise InvalidInputError(f"the {method} sampler needs scale invariance (no cap, no "
