@@ -94,7 +94,10 @@ def analyse(vols, frcs, lnks, iso_class=4):
     rows = [per_packing(vols[p], frcs[p], lnks[p], iso_class) for p in pressures]
     s = np.array([r["S_over_N"] for r in rows])
     out = {"pressures": pressures, "iso_class": iso_class, "per_packing": rows,
-           "variation": float((s.max() - s.min()) / abs(s.mean())) if len(s) > 1 else None}
+           "variation": float((s.max() - s.min()) / abs(s.mean())) if len(s) > 1 else None,
+           "spread": float(s.max() - s.min()) if len(s) > 1 else None,
+           "dof_per_grain": float(np.mean([r["B"] - r["M_v"] * r["z_mean"] + r["M_f"] * r["z_mean"] - r["D"]
+                                           for r in rows]))}
     pts = [(p, *q) for p in pressures for q in fig4_points(vols[p], frcs[p], lnks[p])]
     out["fig4_points"] = [dict(zip(("P_wall", "log_chi", "log_chi_err", "log_alpha_inv",
                                     "log_alpha_inv_err", "z", "s"), q)) for q in pts]
@@ -110,7 +113,7 @@ def analyse(vols, frcs, lnks, iso_class=4):
 def figure(res, path_base):
     fig, (ax, bx) = plots.figure(2, (10, 4))
     rows = res["per_packing"]
-    ax.plot([r["z_mean"] for r in rows], [r["S_over_N"] for r in rows], "o-")
+    ax.plot([r["z_mean"] for r in rows], [r["S_over_N"] for r in rows], "o")
     for r in rows:
         ax.annotate(f"{r['P_wall']} Pa", (r["z_mean"], r["S_over_N"]), fontsize=7)
     ax.set_xlabel("<z>")
@@ -141,7 +144,11 @@ def report(res):
                      f"{r['force_term']:.4g} | {r['eos_alpha_inv']:.3e} | {r['M_v_over_M_f']:.2f} |")
     v = res["variation"]
     lines.append(f"\nVariation of S/N over pressures: {'needs >= 2 packings' if v is None else f'{v:.3f}'}"
-                 f" (paper ~{PAPER['variation']}).")
+                 f" (max - min over |mean|; paper ~{PAPER['variation']})"
+                 + ("." if v is None else f"; max - min = {res['spread']:.3f} per grain, against "
+                    f"k_v + k_f = {res['dof_per_grain']:.1f} degrees of freedom per grain: the entropy "
+                    "per degree of freedom is near zero (chi near chi_RCP = Lambda^3/e, alpha^-1 near "
+                    "alpha_iso^-1), so S/N is small and its relative variation large."))
     f = res["fig4_slope"]
     lines.append("Fig. 4 slope: " + ("needs >= 2 packings" if f is None else
                  f"{f['slope']:.2f} +- {f['slope_err']:.2f} from {f['points']} (z, s(z)) classes")
