@@ -32,8 +32,10 @@ PAPER = {
     "M_v": (0.87, 0.08), "B": (27, 7), "M_f": (0.63, 0.09), "D": (0.5, 0.3),
     "M_v/M_f": (1.38, None), "entropy variation over pressures": (0.03, None),
     "Fig. 4 slope (log alpha^-1 vs log chi)": (2.94, 1.21),
+    "Eq. 5 A/d^3 (the paper's references)": (0.04481, None),
 }
-PENDING = ("entropy variation over pressures", "Fig. 4 slope (log alpha^-1 vs log chi)")
+PENDING = ("entropy variation over pressures", "Fig. 4 slope (log alpha^-1 vs log chi)",
+           "Eq. 5 A/d^3 (the paper's references)")
 
 
 def ours(vol, frc, lnk):
@@ -82,6 +84,9 @@ def main(argv=None) -> int:
     mine = ours(per_p[at], frc[at], lnk[at])
     if ent["variation"] is not None:
         mine["entropy variation over pressures"] = (ent["variation"], None)
+    eos = json.load(open(os.path.join(sub["volumes"], "volumes.json")))["eos"]
+    if "A_over_d3" in eos:
+        mine["Eq. 5 A/d^3 (the paper's references)"] = (eos["A_over_d3"], eos["A_err"])
     if ent["fig4_slope"]:
         mine["Fig. 4 slope (log alpha^-1 vs log chi)"] = (ent["fig4_slope"]["slope"], ent["fig4_slope"]["slope_err"])
     rows = []

@@ -93,6 +93,39 @@ def figure(res, path_base):
     plots.save(fig, path_base)
 
 
+def equation_of_state(results):
+    """Eq. 5 across packings (V_min = 1.325 v_grain): per packing A = chi / (1/phi - V_min/v_grain)
+    from the global fit; one A through every packing (weighted, through the origin) and its chi^2,
+    which says whether a single A describes them."""
+    rows = []
+    for r in results:
+        b = r["by_vmin"]["fixed"]["global"]
+        x = 1.0 / r["phi"] - VMIN_OVER_VGRAIN
+        rows.append({"P_wall": r["P_wall"], "phi": r["phi"], "x": x, "chi_over_d3": b["chi_over_d3"],
+                     "chi_err": b["chi_err"], "A_over_d3": b["chi_over_d3"] / x, "A_err": b["chi_err"] / x})
+    out = {"rows": rows, "paper_A_over_d3": PAPER["A_over_d3"]}
+    if len(rows) >= 2:
+        x = np.array([r["x"] for r in rows])
+        y = np.array([r["chi_over_d3"] for r in rows])
+        w = 1.0 / np.array([r["chi_err"] for r in rows]) ** 2
+        a = float(np.sum(w * x * y) / np.sum(w * x * x))
+        out.update(A_over_d3=a, A_err=float(1.0 / np.sqrt(np.sum(w * x * x))),
+                   chi2=float(np.sum(w * (y - a * x) ** 2)), ndof=len(rows) - 1)
+    return out
+
+
+def eos_lines(eos):
+    lines = ["\nEquation of state (Eq. 5, V_min = 1.325 v_grain, global chi):", "",
+             "| P_wall | phi | 1/phi - V_min/v_grain | chi/d^3 | A/d^3 |", "|---|---|---|---|---|"]
+    for r in eos["rows"]:
+        lines.append(f"| {r['P_wall']} | {r['phi']:.4f} | {r['x']:.4f} | {r['chi_over_d3']:.4f}({r['chi_err']:.4f}) | "
+                     f"{r['A_over_d3']:.4f}({r['A_err']:.4f}) |")
+    if "A_over_d3" in eos:
+        lines.append(f"\nOne A through all packings: {eos['A_over_d3']:.4f}({eos['A_err']:.4f}) d^3, chi^2 = "
+                     f"{eos['chi2']:.2f} for {eos['ndof']} dof (paper: {eos['paper_A_over_d3']} d^3).")
+    return lines
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="results/volumes")
@@ -113,12 +146,14 @@ def main(argv=None) -> int:
                          f"{g['k_v']:.2f}({g['k_err']:.2f}) | {g['chi_over_d3']:.4f}({g['chi_err']:.4f}) | "
                          f"{ln['slope']:.2f}({ln['slope_err']:.2f}) | {ln['intercept']:.1f}({ln['intercept_err']:.1f}) | "
                          f"{b['chi_per_class_over_d3']:.4f}({b['chi_per_class_err']:.4f}) | {b['ks_mixture_p']:.3g} |")
+    eos = equation_of_state(results)
+    lines += eos_lines(eos)
     with open(os.path.join(args.out, "volumes.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in results]
     for r in clean:
         r["by_vmin"] = {n: {k: v for k, v in b.items() if not k.startswith("_")} for n, b in r["by_vmin"].items()}
-    write_json_atomic(os.path.join(args.out, "volumes.json"), {"packings": clean, "paper": PAPER,
+    write_json_atomic(os.path.join(args.out, "volumes.json"), {"packings": clean, "paper": PAPER, "eos": eos,
                                                                "provenance": provenance(**vars(args))})
     print("\n".join(lines))
     return 0

@@ -11,7 +11,7 @@ def test_reproduce_writes_the_paper_table(tmp_path):
     by = {r["quantity"]: r for r in rows}
     several = len(dem_reference.available()) >= 2
     slope = by["Fig. 4 slope (log alpha^-1 vs log chi)"]["ours"]
-    assert len(rows) == 19 and by["M_v"]["ours"] and (slope != "" if several else slope == "")
+    assert len(rows) == 20 and by["M_v"]["ours"] and (slope != "" if several else slope == "")
     assert by["s(z) slope"]["agree_2sigma"] in ("True", "False")
     for fig in ("volumes/fig1_P55.5.png", "forces/fig2_P55.5.png", "link/fig3_P55.5.png", "entropy/fig4.png"):
         assert (tmp_path / fig).stat().st_size > 0

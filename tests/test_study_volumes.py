@@ -14,3 +14,15 @@ def test_volume_study_on_shipped_packing(tmp_path):
         assert b["ks_mixture_p"] > 1e-3                                  # the class laws fit the data
         assert min(b["ks_per_class_p"].values()) > 1e-4
     assert (tmp_path / "fig1_P55.5.png").stat().st_size > 0
+
+
+def test_equation_of_state_recovers_A_across_packings():
+    from studies.volumes import VMIN_OVER_VGRAIN, equation_of_state
+    A = 0.045
+    recs = [{"P_wall": P, "phi": phi,
+             "by_vmin": {"fixed": {"global": {"chi_over_d3": A * (1 / phi - VMIN_OVER_VGRAIN), "chi_err": 1e-4}}}}
+            for P, phi in ((13.9, 0.58), (55.5, 0.60), (222.2, 0.62))]
+    eos = equation_of_state(recs)
+    assert abs(eos["A_over_d3"] - A) < 1e-12 and eos["chi2"] < 1e-12 and eos["ndof"] == 2
+    assert all(abs(r["A_over_d3"] - A) < 1e-12 for r in eos["rows"])
+    assert "A_over_d3" not in equation_of_state(recs[:1])        # one packing: no common A
