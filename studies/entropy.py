@@ -8,7 +8,8 @@ grains), with chi and alpha^-1 the inverse-variance means over its face and cont
 M_v, B, M_f, D its own laws, Lambda = 0.301 d (footnote 1) and p0 = e alpha_iso^-1 (footnote 2).
 The paper does not say how alpha_iso is measured; our choice: the angoricity of the packing's
 isostatic class, z = d + 1 = 4 grains (option ``--iso-class``). Across packings: the variation of
-S/N (max - min over |mean|; paper ~3%), Fig. 4 left (S/N against <z>) and right (log alpha^-1 of
+S/N (max - min over |mean|; paper ~3%; errors: the link study's bootstrap over grains, replicates
+paired across the independent packings, 16-84% half-width; and a chi^2 test of a constant S/N), Fig. 4 left (S/N against <z>) and right (log alpha^-1 of
 each contact class z against log chi of the face class nearest s(z) = a z + b, every pressure in
 one fit; paper slope 2.94 +- 1.21 beside the expected M_v/M_f), and the alpha^-1 that Eq. 14
 predicts from each packing's chi beside the measured one.
@@ -53,8 +54,10 @@ def per_packing(vol, frc, lnk, iso_class=4):
     lam = LAMBDA_OVER_D                                      # in units of d
     laws = {k: lnk[k] for k in ("M_v", "B", "M_f", "D")}
     s_n = float(entropy_per_grain(z_mean, chi, alpha_inv, Lambda=lam, p0=p0, **laws))
+    boot = lnk.get("bootstrap", {})
     return {"P_wall": frc["P_wall"], "z_mean": z_mean, "chi_over_d3": chi, "alpha_inv": alpha_inv,
             "alpha_iso_inv": per_z[iso_class][0], "p0": p0, **laws, "S_over_N": s_n,
+            "S_over_N_err": boot.get("S_over_N_sd"), "_reps": boot.get("S_over_N_reps"),
             "volume_term": float((-laws["M_v"] * z_mean + laws["B"]) * volume_entropy_per_cell(chi, lam)),
             "force_term": float((laws["M_f"] * z_mean - laws["D"]) * force_entropy_per_dof(alpha_inv, p0)),
             "eos_alpha_inv": float(eos_alpha_inv(chi, laws["M_v"], laws["M_f"], lam, p0)),
@@ -93,8 +96,25 @@ def analyse(vols, frcs, lnks, iso_class=4):
     pressures = sorted(set(vols) & set(frcs) & set(lnks))
     rows = [per_packing(vols[p], frcs[p], lnks[p], iso_class) for p in pressures]
     s = np.array([r["S_over_N"] for r in rows])
+    reps = [r.pop("_reps") for r in rows]
+    var_err = None
+    if len(rows) > 1 and all(x is not None for x in reps) and len({len(x) for x in reps}) == 1:
+        b = np.array(reps)                  # (packings, replicates): independent packings, paired
+        ratio = (b.max(axis=0) - b.min(axis=0)) / np.abs(b.mean(axis=0))
+        q16, q84 = np.nanpercentile(ratio, [16, 84])     # robust: the ratio explodes as the mean -> 0
+        var_err = float(0.5 * (q84 - q16))
+    const = None
+    errs = [r["S_over_N_err"] for r in rows]
+    if len(rows) > 1 and all(e is not None and e > 0 for e in errs):
+        w = 1.0 / np.array(errs) ** 2
+        mean_w = float(np.sum(w * s) / np.sum(w))
+        chi2 = float(np.sum(w * (s - mean_w) ** 2))
+        from scipy import stats
+        const = {"weighted_mean": mean_w, "chi2": chi2, "ndof": len(rows) - 1,
+                 "p_value": float(stats.chi2.sf(chi2, len(rows) - 1))}
     out = {"pressures": pressures, "iso_class": iso_class, "per_packing": rows,
            "variation": float((s.max() - s.min()) / abs(s.mean())) if len(s) > 1 else None,
+           "variation_err": var_err, "constancy": const,
            "spread": float(s.max() - s.min()) if len(s) > 1 else None,
            "dof_per_grain": float(np.mean([r["B"] - r["M_v"] * r["z_mean"] + r["M_f"] * r["z_mean"] - r["D"]
                                            for r in rows]))}
@@ -139,16 +159,22 @@ def report(res):
     lines = ["| P_wall | <z> | chi/d^3 | alpha^-1 (N) | alpha_iso^-1 (N) | S/N | volume term | force term | "
              "alpha^-1 from Eq. 14 (N) | M_v/M_f |", "|" + "---|" * 10]
     for r in res["per_packing"]:
+        err = "" if r.get("S_over_N_err") is None else f" +- {r['S_over_N_err']:.2g}"
         lines.append(f"| {r['P_wall']} | {r['z_mean']:.3f} | {r['chi_over_d3']:.4g} | {r['alpha_inv']:.3e} | "
-                     f"{r['alpha_iso_inv']:.3e} | {r['S_over_N']:.4g} | {r['volume_term']:.4g} | "
+                     f"{r['alpha_iso_inv']:.3e} | {r['S_over_N']:.4g}{err} | {r['volume_term']:.4g} | "
                      f"{r['force_term']:.4g} | {r['eos_alpha_inv']:.3e} | {r['M_v_over_M_f']:.2f} |")
     v = res["variation"]
-    lines.append(f"\nVariation of S/N over pressures: {'needs >= 2 packings' if v is None else f'{v:.3f}'}"
+    ve = "" if res.get("variation_err") is None else f" +- {res['variation_err']:.2f}"
+    lines.append(f"\nVariation of S/N over pressures: {'needs >= 2 packings' if v is None else f'{v:.3f}{ve}'}"
                  f" (max - min over |mean|; paper ~{PAPER['variation']})"
                  + ("." if v is None else f"; max - min = {res['spread']:.3f} per grain, against "
                     f"k_v + k_f = {res['dof_per_grain']:.1f} degrees of freedom per grain: the entropy "
                     "per degree of freedom is near zero (chi near chi_RCP = Lambda^3/e, alpha^-1 near "
                     "alpha_iso^-1), so S/N is small and its relative variation large."))
+    c = res.get("constancy")
+    if c:
+        lines.append(f"S/N constant across pressures? weighted mean {c['weighted_mean']:.3f}, chi^2 = "
+                     f"{c['chi2']:.2f} for {c['ndof']} dof (p = {c['p_value']:.2f}).")
     f = res["fig4_slope"]
     lines.append("Fig. 4 slope: " + ("needs >= 2 packings" if f is None else
                  f"{f['slope']:.2f} +- {f['slope_err']:.2f} from {f['points']} (z, s(z)) classes")

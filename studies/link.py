@@ -18,6 +18,7 @@ import os
 import numpy as np
 
 from ensembles.joint import bootstrap, class_means, compose_kv_of_z, joint_counts, linear_fit
+from ensembles.joint.entropy import LAMBDA_OVER_D, entropy_per_grain, reference_pressure
 from ensembles.provenance import provenance, write_json_atomic
 
 from . import data, plots
@@ -27,14 +28,30 @@ VMIN_OVER_VGRAIN = 1.3250
 PAPER = {"s_of_z": (-0.30, 15.9), "M_v": 0.87, "B": 27, "M_f": 0.63, "D": 0.5, "M_v_over_M_f": 1.38}
 
 
-def laws(v, p, s, z, vmin, min_count):
-    """(M_v, B, M_f, D, s-line, k_v-line, k_f-line) from per-grain arrays."""
+def laws(v, p, s, z, vmin, min_count, fits=False):
+    """(M_v, B, M_f, D, s-line, k_v-line, k_f-line, cov) from per-grain arrays; with ``fits``
+    also the per-class volume and pressure ClassFits."""
     keys, mean_s, sem, _ = class_means(s, z, min_count=min_count)
     s_line = linear_fit(keys, mean_s, np.maximum(sem, 1e-12))
-    kv = fit_by_class(v, s, methods=("moments",), min_count=min_count, loc=vmin).line()
-    kf = fit_by_class(p, z, methods=("moments",), min_count=min_count).line()
+    kv_fits = fit_by_class(v, s, methods=("moments",), min_count=min_count, loc=vmin)
+    kf_fits = fit_by_class(p, z, methods=("moments",), min_count=min_count)
+    kv, kf = kv_fits.line(), kf_fits.line()
     m_v, b, cov = compose_kv_of_z(kv, s_line)
-    return m_v, b, kf.slope, -kf.intercept, s_line, kv, kf, cov
+    out = (m_v, b, kf.slope, -kf.intercept, s_line, kv, kf, cov)
+    return out + (kv_fits, kf_fits) if fits else out
+
+
+def entropy_statistic(v, p, s, z, vmin, d3, min_count, iso_class=4):
+    """(M_v, B, M_f, D, S/N) of one (re)sample: S/N of Eq. 12 at the mean z with chi and alpha^-1
+    the inverse-variance means over the classes (chi in d^3), Lambda = 0.301 d and p0 = e times
+    the alpha^-1 of the z = ``iso_class`` grains (as ``studies.entropy``)."""
+    m_v, b, m_f, d, *_, kv_fits, kf_fits = laws(v, p, s, z, vmin, min_count, fits=True)
+    chi = kv_fits.weighted_theta()[0] / d3
+    ainv = kf_fits.weighted_theta()[0]
+    iso = kf_fits.fits["moments"].get(iso_class)
+    s_n = np.nan if iso is None else float(entropy_per_grain(
+        z.mean(), chi, ainv, m_v, b, m_f, d, LAMBDA_OVER_D, reference_pressure(iso.theta)))
+    return np.array([m_v, b, m_f, d, s_n])
 
 
 def analyse_link(folder, min_count=100, n_boot=200, seed=0):
@@ -43,7 +60,8 @@ def analyse_link(folder, min_count=100, n_boot=200, seed=0):
     v, p, s, z = t.volume[m], t.pressure[m], t.faces[m], t.contacts[m]
     vmin = VMIN_OVER_VGRAIN * 4.0 / 3.0 * np.pi * float(np.mean(t.radius)) ** 3
     m_v, b, m_f, d, s_line, kv, kf, cov = laws(v, p, s, z, vmin, min_count)
-    reps = bootstrap(lambda *a: np.array(laws(*a, vmin, min_count)[:4]), [v, p, s, z], n_boot, seed)
+    d3 = (2 * float(np.mean(t.radius))) ** 3
+    reps = bootstrap(lambda *a: entropy_statistic(*a, vmin, d3, min_count), [v, p, s, z], n_boot, seed)
     sv, zv, table = joint_counts(s, z)
 
     def corr_within(cls):
@@ -59,8 +77,10 @@ def analyse_link(folder, min_count=100, n_boot=200, seed=0):
             "M_v": m_v, "B": b, "M_v_err": float(np.sqrt(cov[0, 0])), "B_err": float(np.sqrt(cov[1, 1])),
             "M_f": m_f, "D": d, "M_f_err": kf.slope_err, "D_err": kf.intercept_err,
             "M_v_over_M_f": m_v / m_f,
-            "bootstrap": {"n_boot": n_boot, "sd": dict(zip(("M_v", "B", "M_f", "D"), reps.std(axis=0, ddof=1).tolist())),
-                          "M_v_over_M_f_sd": float(np.std(reps[:, 0] / reps[:, 2], ddof=1))},
+            "bootstrap": {"n_boot": n_boot, "sd": dict(zip(("M_v", "B", "M_f", "D"), reps[:, :4].std(axis=0, ddof=1).tolist())),
+                          "M_v_over_M_f_sd": float(np.std(reps[:, 0] / reps[:, 2], ddof=1)),
+                          "S_over_N_sd": float(np.nanstd(reps[:, 4], ddof=1)),
+                          "S_over_N_reps": reps[:, 4].tolist(), "seed": seed},
             "corr_V_p": {"all": float(np.corrcoef(v, p)[0, 1]), "within_z": corr_within(z),
                          "within_s": corr_within(s)},
             "joint": {"s": sv.tolist(), "z": zv.tolist(), "counts": table.tolist()}}

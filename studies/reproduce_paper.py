@@ -83,7 +83,7 @@ def main(argv=None) -> int:
     at = 55.5 if 55.5 in per_p else sorted(per_p)[0]
     mine = ours(per_p[at], frc[at], lnk[at])
     if ent["variation"] is not None:
-        mine["entropy variation over pressures"] = (ent["variation"], None)
+        mine["entropy variation over pressures"] = (ent["variation"], ent.get("variation_err"))
     eos = json.load(open(os.path.join(sub["volumes"], "volumes.json")))["eos"]
     if "A_over_d3" in eos:
         mine["Eq. 5 A/d^3 (the paper's references)"] = (eos["A_over_d3"], eos["A_err"])

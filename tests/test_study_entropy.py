@@ -59,3 +59,22 @@ def test_missing_isostatic_class_is_a_clear_error():
     vol, frc, lnk = records(55.5, 0.0103, 2.3e-3)
     with pytest.raises(ValueError, match="no fitted z = 9 class"):
         entropy.per_packing(vol, frc, lnk, iso_class=9)
+
+
+def test_link_bootstrap_statistic_matches_the_entropy_study():
+    """The link study's bootstrap statistic, on the full sample, gives the entropy study's S/N."""
+    import dem_reference
+    from studies import forces, link, volumes
+    from studies.data import analysed
+    folder = dem_reference.reference(55.5)
+    vol, frc = volumes.analyse_volumes(folder), forces.analyse_forces(folder)
+    lnk = link.analyse_link(folder, n_boot=3)
+    s_n = entropy.per_packing(vol, frc, lnk)["S_over_N"]
+    _, t = analysed(folder)
+    m = t.interior & ~t.rattler
+    r = float(np.mean(t.radius))
+    vmin = link.VMIN_OVER_VGRAIN * 4.0 / 3.0 * np.pi * r ** 3
+    stat = link.entropy_statistic(t.volume[m], t.pressure[m], t.faces[m], t.contacts[m], vmin,
+                                  (2 * r) ** 3, 100)
+    assert stat[4] == pytest.approx(s_n, rel=1e-9)
+    assert len(lnk["bootstrap"]["S_over_N_reps"]) == 3 and lnk["bootstrap"]["S_over_N_sd"] > 0
