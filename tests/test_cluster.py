@@ -237,3 +237,18 @@ def test_isostatic_grain_dof_one():
     ref = ref / ref.sum()
     np.testing.assert_allclose(s.ratios, np.broadcast_to(ref, s.ratios.shape), atol=1e-9)
     assert_mean(2.0 * s.pressure, 1.0, chains=2)
+
+
+def test_microcanonical_fixed_total_pressure():
+    """Fixed total p: every sample has it exactly, and the slice shares f_j/p keep the canonical
+    law (the canonical ensemble factorises into p and the uniform slice)."""
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5)
+    cl.local_radius = 0
+    a = cl.sample(1.0, 10000, seed=2, chains=2, method="local", total_pressure=3.5)
+    np.testing.assert_allclose(a.pressure, 3.5, rtol=1e-9)
+    b = cl.sample(1.0, 10000, seed=3, chains=2, method="local")
+    for c in (0, 7):
+        assert_same_law(a.ratios[:, c], b.ratios[:, c], chains=2, reference_iid=False,
+                        reference_chains=2, what=f"f_{c}/p")
+    with pytest.raises(InvalidInputError, match="fixed total pressure needs"):
+        cl.sample(1.0, 100, method="rounded", total_pressure=1.0)

@@ -172,8 +172,12 @@ class ForceEnsemble:
 
     def sample(self, alpha: float, n: int, *, seed=None, chains: int = 1, progress: bool = False,
                method: str = "auto", thin: int | None = None, burn: int | None = None,
-               direction: str = "coordinate") -> ForceSamples:
+               direction: str = "coordinate", total_pressure: float | None = None) -> ForceSamples:
         """Draw ``n`` samples (split equally over ``chains``) at angoricity 1/``alpha``.
+
+        ``total_pressure``: microcanonical at fixed total p instead (cones without a cap or
+        prescribed forces, sampled by the factorised or local samplers: the uniform slice scaled
+        to p; alpha then only sets the units of the chain).
 
         ``thin``: steps between stored samples (default: one sweep, dof steps; for the local
         sampler: sweeps, default 1). ``burn``: stored
@@ -192,6 +196,12 @@ class ForceEnsemble:
                 (burn is not None and (int(burn) != burn or burn < 0)):
             raise InvalidInputError(f"thin must be >= 1 and burn >= 0 (integers), got thin={thin}, burn={burn}")
         method = self._resolve_method(method)
+        if total_pressure is not None:
+            total_pressure = _check_positive("total_pressure", total_pressure)
+            if method not in ("factorised", "local") or self.cone.affine:
+                raise InvalidInputError("fixed total pressure needs the factorised or local sampler "
+                                        "on a cone (no cap, no prescribed boundary forces); got "
+                                        f"method={method!r}")
         n, chains = int(n), int(chains)
         per_chain = n // chains
         ss = np.random.SeedSequence(seed)
@@ -259,7 +269,7 @@ class ForceEnsemble:
                     bar.update(size)
         bar.close()
         if scale_free:
-            p = rng_p.gamma(k, 1.0, size=n)
+            p = rng_p.gamma(k, 1.0, size=n) if total_pressure is None else np.full(n, total_pressure * alpha)
             stored *= p[:, None]
         if not np.all(np.isfinite(stored)):
             raise SamplerError("hit-and-run produced non-finite forces; report this grain's normals")
