@@ -252,3 +252,7 @@ def test_microcanonical_fixed_total_pressure():
                         reference_chains=2, what=f"f_{c}/p")
     with pytest.raises(InvalidInputError, match="fixed total pressure needs"):
         cl.sample(1.0, 100, method="rounded", total_pressure=1.0)
+    with pytest.raises(InvalidInputError, match="total_pressure must be finite and > 0"):
+        cl.sample(1.0, 100, method="local", total_pressure=-1.0)
+    with pytest.raises(InvalidInputError, match="use direction='coordinate'"):
+        cl.sample(1.0, 100, method="local", direction="gaussian")

@@ -196,6 +196,9 @@ class ForceEnsemble:
                 (burn is not None and (int(burn) != burn or burn < 0)):
             raise InvalidInputError(f"thin must be >= 1 and burn >= 0 (integers), got thin={thin}, burn={burn}")
         method = self._resolve_method(method)
+        if method == "local" and direction != "coordinate":
+            raise InvalidInputError("the local sampler moves along its sparse directions in turn: "
+                                    "use direction='coordinate' (the default)")
         if total_pressure is not None:
             total_pressure = _check_positive("total_pressure", total_pressure)
             if method not in ("factorised", "local") or self.cone.affine:
