@@ -133,7 +133,8 @@ def analyse(vols, frcs, lnks, iso_class=4):
 def figure(res, path_base):
     fig, (ax, bx) = plots.figure(2, (10, 4))
     rows = res["per_packing"]
-    ax.plot([r["z_mean"] for r in rows], [r["S_over_N"] for r in rows], "o")
+    ax.errorbar([r["z_mean"] for r in rows], [r["S_over_N"] for r in rows],
+                [r["S_over_N_err"] or 0.0 for r in rows], fmt="o")
     for r in rows:
         ax.annotate(f"{r['P_wall']} Pa", (r["z_mean"], r["S_over_N"]), fontsize=7)
     ax.set_xlabel("<z>")
