@@ -133,7 +133,8 @@ def figure(results, path_base):
         ax.plot(d, np.zeros_like(d) - 0.02 * h.max() * (1 + classes.index(c) * 0.3), "|", color=col)
     ax.set_xlabel("p (N); ticks: DEM pressures of the same grains")
     ax.set_ylabel("density")
-    ax.legend(fontsize=7)
+    if classes:
+        ax.legend(fontsize=7)
     for res, fmt in zip(results, ("o", "s", "^")):
         cs = sorted(res["sampled"])
         bx.errorbar(cs, [res["sampled"][c]["k"] for c in cs], [res["sampled"][c]["k_err"] for c in cs],

@@ -63,7 +63,7 @@ def run_task(task: dict) -> dict:
 def summarise(results, outdir):
     """cluster_summary.csv and a figure of per-grain k-hat and alpha <p> against alpha^-1."""
     import csv
-    cols = ["boundary", "factor", "grains", "inner", "dof", "k_total_over_dof", "k_total_err",
+    cols = ["folder", "boundary", "factor", "grains", "inner", "dof", "k_total_over_dof", "k_total_err",
             "k_grain_mean", "k_grain_median", "alpha_mean_p_inner", "ess_worst_inner", "seconds"]
     path = os.path.join(outdir, "cluster_summary.csv")
     with open(path + ".tmp", "w", newline="") as fh:
@@ -75,17 +75,22 @@ def summarise(results, outdir):
     os.replace(path + ".tmp", path)
     from . import plots
     fig, (ax, bx) = plots.figure(2, (10, 4))
-    for b, fmt in (("free", "o-"), ("stress", "s-")):
-        rows = sorted((r for r in results if r["task"]["boundary"] == b), key=lambda r: r["task"]["factor"])
-        if rows:
-            x = [r["task"]["factor"] for r in rows]
-            ax.plot(x, [r["k_grain_mean"] for r in rows], fmt, label=f"{b}: mean per-grain k")
-            ax.plot(x, [r["k_total_over_dof"] for r in rows], fmt.replace("-", ":"), label=f"{b}: k(total p)/dof")
-            bx.plot(x, [r["alpha_mean_p_inner"] for r in rows], fmt, label=b)
+    folders = sorted({r["task"]["folder"] for r in results})
+    for folder in folders:
+        name = os.path.basename(folder)
+        for b, fmt in (("free", "o-"), ("stress", "s-")):
+            rows = sorted((r for r in results if r["task"]["boundary"] == b and r["task"]["folder"] == folder),
+                          key=lambda r: r["task"]["factor"])
+            if rows:
+                x = [r["task"]["factor"] for r in rows]
+                ax.plot(x, [r["k_grain_mean"] for r in rows], fmt, label=f"{name} {b}: mean per-grain k")
+                ax.plot(x, [r["k_total_over_dof"] for r in rows], fmt.replace("-", ":"),
+                        label=f"{name} {b}: k(total p)/dof")
+                bx.plot(x, [r["alpha_mean_p_inner"] for r in rows], fmt, label=f"{name} {b}")
     for a in (ax, bx):
         a.set_xscale("log")
         a.set_xlabel(r"$\alpha^{-1}$ / DEM $\alpha^{-1}$")
-        a.legend(fontsize=7)
+        a.legend(fontsize=5, ncol=2)
     ax.set_yscale("log")
     bx.set_ylabel(r"$\alpha \langle p \rangle$ (inner grains)")
     plots.save(fig, os.path.join(outdir, "cluster_scan"))

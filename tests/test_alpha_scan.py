@@ -51,19 +51,24 @@ def test_capped_k_leaves_dof_at_large_angoricity(tmp_path):
 
 
 def test_cluster_scan_free_boundary_is_scale_invariant(tmp_path):
-    """Clusters of the shipped packing: free boundaries give k(total p) = dof at every alpha^-1;
-    fixed boundary stress pins the scale (alpha <p> proportional to alpha)."""
+    """Clusters of every shipped packing: free boundaries give k(total p) = dof at every alpha^-1;
+    fixed boundary stress pins the total pressure whatever alpha."""
     import csv
 
     from studies.alpha_scan import main
     assert main(["--clusters", "--quick", "--out", str(tmp_path), "--workers", "1",
                  "--samples", "2000"]) == 0
+    import dem_reference
     rows = list(csv.DictReader(open(tmp_path / "cluster_summary.csv")))
-    free = [r for r in rows if r["boundary"] == "free"]
-    stress = sorted((r for r in rows if r["boundary"] == "stress"), key=lambda r: float(r["factor"]))
-    assert len(free) == 3 and len(stress) == 3
-    for r in free:
-        assert abs(float(r["k_total_over_dof"]) - 1.0) < 5 * float(r["k_total_err"])
-    ap = [float(r["alpha_mean_p_inner"]) * float(r["factor"]) for r in stress]
-    assert max(ap) / min(ap) < 1.05          # <p> fixed by the boundary, whatever alpha
+    folders = sorted({r["folder"] for r in rows})
+    assert len(folders) == len(dem_reference.available())          # every shipped packing
+    for folder in folders:
+        mine = [r for r in rows if r["folder"] == folder]
+        free = [r for r in mine if r["boundary"] == "free"]
+        stress = sorted((r for r in mine if r["boundary"] == "stress"), key=lambda r: float(r["factor"]))
+        assert len(free) == 3 and len(stress) == 3
+        for r in free:
+            assert abs(float(r["k_total_over_dof"]) - 1.0) < 5 * float(r["k_total_err"])
+        for r in stress:                     # total p pinned by the boundary stress (virial):
+            assert float(r["k_total_over_dof"]) > 1e4      # relative spread < 1e-2 / sqrt(dof)
     assert (tmp_path / "cluster_scan.png").stat().st_size > 0
