@@ -8,6 +8,7 @@ k_v = a s + b; chi per class; one-sample KS of every fitted class and a two-samp
 global distribution against the fitted per-class mixture. V_min: fixed V_min = 1.325 v_grain (the
 paper's references) and fitted (3-parameter MLE of the global distribution), both reported.
 Across packings: chi against phi and the constant A of chi = A (1/phi - V_min/v_grain) (Eq. 5).
+The KS p-values (mixture and smallest per class) are against the sampler's draws.
 Writes volumes.json, volumes.md and fig1.png/pdf.
 """
 from __future__ import annotations
@@ -21,6 +22,7 @@ from scipy import stats
 
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import KGamma, fit_by_class, fit_mle, fit_moments
+from ensembles.volumes import VoronoiCellModel
 
 from . import data, plots
 from .plots import class_histograms
@@ -52,11 +54,17 @@ def analyse_volumes(folder, min_count=100, seed=0):
         ks = {}
         rng = np.random.default_rng(seed)
         mix = []
+        ks2 = {}
         for c in fits.labels("moments"):
             f = fits.fits["moments"][c]
             x = v[s == c]
             ks[c] = float(stats.kstest(x, KGamma(f.k, f.theta, f.loc).cdf).pvalue)
-            mix.append(KGamma(f.k, f.theta, f.loc).rvs(len(x), rng))
+            # the elementary-cell sampler at the class's fit: k_v(s) cells of excess volume chi
+            # each, v_min = V_min / k_v(s) so that the location k_v v_min is the fixed V_min
+            model = VoronoiCellModel({int(c): f.k}, f.theta, f.loc / f.k)
+            draw = model.sample(np.full(len(x), int(c)), rng)
+            ks2[c] = float(stats.ks_2samp(x, draw).pvalue)
+            mix.append(draw)
         fitted = np.isin(s, fits.labels("moments"))
         out["by_vmin"][name] = {
             "V_min_over_v_grain": vmin / vg,
@@ -66,7 +74,7 @@ def analyse_volumes(folder, min_count=100, seed=0):
             "chi_per_class_over_d3": chi / d3, "chi_per_class_err": chi_err / d3,
             "classes": [dict(row, theta_over_d3=row.get("theta", np.nan) / d3) if row["method"] else row
                         for row in fits.as_rows()],
-            "ks_per_class_p": ks,
+            "ks_per_class_p": ks, "ks2_sampler_per_class_p": ks2,
             "ks_mixture_p": float(stats.ks_2samp(v[fitted], np.concatenate(mix)).pvalue),
             "A_over_d3_from_eq5": (g.theta / d3) / (1.0 / phi - vmin / vg) if 1.0 / phi > vmin / vg else None,
         }
@@ -135,9 +143,10 @@ def main(argv=None) -> int:
     folders = data.folders(args.packing)
     os.makedirs(args.out, exist_ok=True)
     results = [analyse_volumes(f, args.min_count) for f in folders]
-    lines = ["| P_wall | V_min | n | phi | k_v | chi/d^3 | k_v(s) slope | intercept | chi/d^3 per s | KS mixture p |",
-             "|---|---|---|---|---|---|---|---|---|---|",
-             f"| paper 55.5 | 1.325 | 80000 | - | {PAPER['k_v']} | {PAPER['chi_over_d3']} | 2.9(1) | -19(2) | 0.0085(4) | - |"]
+    lines = ["| P_wall | V_min | n | phi | k_v | chi/d^3 | k_v(s) slope | intercept | chi/d^3 per s | "
+             "KS mixture p | smallest per-class KS p |",
+             "|---|---|---|---|---|---|---|---|---|---|---|",
+             f"| paper 55.5 | 1.325 | 80000 | - | {PAPER['k_v']} | {PAPER['chi_over_d3']} | 2.9(1) | -19(2) | 0.0085(4) | - | - |"]
     for res in results:
         figure(res, os.path.join(args.out, f"fig1_P{res['P_wall']}"))
         for name, b in res["by_vmin"].items():
@@ -145,7 +154,8 @@ def main(argv=None) -> int:
             lines.append(f"| {res['P_wall']} | {name} ({b['V_min_over_v_grain']:.3f}) | {res['n']} | {res['phi']:.4f} | "
                          f"{g['k_v']:.2f}({g['k_err']:.2f}) | {g['chi_over_d3']:.4f}({g['chi_err']:.4f}) | "
                          f"{ln['slope']:.2f}({ln['slope_err']:.2f}) | {ln['intercept']:.1f}({ln['intercept_err']:.1f}) | "
-                         f"{b['chi_per_class_over_d3']:.4f}({b['chi_per_class_err']:.4f}) | {b['ks_mixture_p']:.3g} |")
+                         f"{b['chi_per_class_over_d3']:.4f}({b['chi_per_class_err']:.4f}) | {b['ks_mixture_p']:.3g} | "
+                         f"{min(b['ks2_sampler_per_class_p'].values()):.3g} |")
     eos = equation_of_state(results)
     lines += eos_lines(eos)
     with open(os.path.join(args.out, "volumes.md"), "w") as fh:
