@@ -13,7 +13,8 @@ paired across the independent packings, 16-84% half-width; and a chi^2 test of a
 each contact class z against log chi of the face class nearest s(z) = a z + b, every pressure in
 one fit; paper slope 2.94 +- 1.21 beside the expected M_v/M_f), and the alpha^-1 that Eq. 14
 predicts from each packing's chi beside the measured one.
-Writes entropy.json, entropy.md and fig4.png/pdf.
+dS/dz (Eq. 13) per packing says how far the packing is from the entropy maximum in z (zero on
+the equation of state). Writes entropy.json, entropy.md and fig4.png/pdf.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ import os
 
 import numpy as np
 
-from ensembles.joint.entropy import (LAMBDA_OVER_D, entropy_per_grain, eos_alpha_inv,
+from ensembles.joint.entropy import (LAMBDA_OVER_D, entropy_per_grain, entropy_slope, eos_alpha_inv,
                                      force_entropy_per_dof, reference_pressure,
                                      volume_entropy_per_cell)
 from ensembles.provenance import provenance, write_json_atomic
@@ -61,6 +62,8 @@ def per_packing(vol, frc, lnk, iso_class=4):
             "volume_term": float((-laws["M_v"] * z_mean + laws["B"]) * volume_entropy_per_cell(chi, lam)),
             "force_term": float((laws["M_f"] * z_mean - laws["D"]) * force_entropy_per_dof(alpha_inv, p0)),
             "eos_alpha_inv": float(eos_alpha_inv(chi, laws["M_v"], laws["M_f"], lam, p0)),
+            "dS_dz": float(entropy_slope(chi, alpha_inv, laws["M_v"], laws["M_f"], lam, p0)),
+            "dS_dz_err": boot.get("dS_dz_sd"),
             "M_v_over_M_f": laws["M_v"] / laws["M_f"]}
 
 
@@ -158,12 +161,14 @@ def figure(res, path_base):
 
 def report(res):
     lines = ["| P_wall | <z> | chi/d^3 | alpha^-1 (N) | alpha_iso^-1 (N) | S/N | volume term | force term | "
-             "alpha^-1 from Eq. 14 (N) | M_v/M_f |", "|" + "---|" * 10]
+             "dS/dz (Eq. 13) | alpha^-1 from Eq. 14 (N) | M_v/M_f |", "|" + "---|" * 11]
     for r in res["per_packing"]:
         err = "" if r.get("S_over_N_err") is None else f" +- {r['S_over_N_err']:.2g}"
         lines.append(f"| {r['P_wall']} | {r['z_mean']:.3f} | {r['chi_over_d3']:.4g} | {r['alpha_inv']:.3e} | "
                      f"{r['alpha_iso_inv']:.3e} | {r['S_over_N']:.4g}{err} | {r['volume_term']:.4g} | "
-                     f"{r['force_term']:.4g} | {r['eos_alpha_inv']:.3e} | {r['M_v_over_M_f']:.2f} |")
+                     f"{r['force_term']:.4g} | {r['dS_dz']:.3f}"
+                     + ("" if r.get("dS_dz_err") is None else f" +- {r['dS_dz_err']:.2g}")
+                     + f" | {r['eos_alpha_inv']:.3e} | {r['M_v_over_M_f']:.2f} |")
     v = res["variation"]
     ve = "" if res.get("variation_err") is None else f" +- {res['variation_err']:.2f}"
     lines.append(f"\nVariation of S/N over pressures: {'needs >= 2 packings' if v is None else f'{v:.3f}{ve}'}"

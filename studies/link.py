@@ -18,7 +18,7 @@ import os
 import numpy as np
 
 from ensembles.joint import bootstrap, class_means, compose_kv_of_z, joint_counts, linear_fit
-from ensembles.joint.entropy import LAMBDA_OVER_D, entropy_per_grain, reference_pressure
+from ensembles.joint.entropy import LAMBDA_OVER_D, entropy_per_grain, entropy_slope, reference_pressure
 from ensembles.provenance import provenance, write_json_atomic
 
 from . import data, plots
@@ -42,16 +42,18 @@ def laws(v, p, s, z, vmin, min_count, fits=False):
 
 
 def entropy_statistic(v, p, s, z, vmin, d3, min_count, iso_class=4):
-    """(M_v, B, M_f, D, S/N) of one (re)sample: S/N of Eq. 12 at the mean z with chi and alpha^-1
+    """(M_v, B, M_f, D, S/N, dS/dz) of one (re)sample: S/N of Eq. 12 (and its slope, Eq. 13) at the mean z with chi and alpha^-1
     the inverse-variance means over the classes (chi in d^3), Lambda = 0.301 d and p0 = e times
     the alpha^-1 of the z = ``iso_class`` grains (as ``studies.entropy``)."""
     m_v, b, m_f, d, *_, kv_fits, kf_fits = laws(v, p, s, z, vmin, min_count, fits=True)
     chi = kv_fits.weighted_theta()[0] / d3
     ainv = kf_fits.weighted_theta()[0]
     iso = kf_fits.fits["moments"].get(iso_class)
-    s_n = np.nan if iso is None else float(entropy_per_grain(
-        z.mean(), chi, ainv, m_v, b, m_f, d, LAMBDA_OVER_D, reference_pressure(iso.theta)))
-    return np.array([m_v, b, m_f, d, s_n])
+    if iso is None:
+        return np.array([m_v, b, m_f, d, np.nan, np.nan])
+    p0 = reference_pressure(iso.theta)
+    s_n = float(entropy_per_grain(z.mean(), chi, ainv, m_v, b, m_f, d, LAMBDA_OVER_D, p0))
+    return np.array([m_v, b, m_f, d, s_n, float(entropy_slope(chi, ainv, m_v, m_f, LAMBDA_OVER_D, p0))])
 
 
 def analyse_link(folder, min_count=100, n_boot=200, seed=0):
@@ -80,7 +82,8 @@ def analyse_link(folder, min_count=100, n_boot=200, seed=0):
             "bootstrap": {"n_boot": n_boot, "sd": dict(zip(("M_v", "B", "M_f", "D"), reps[:, :4].std(axis=0, ddof=1).tolist())),
                           "M_v_over_M_f_sd": float(np.std(reps[:, 0] / reps[:, 2], ddof=1)),
                           "S_over_N_sd": float(np.nanstd(reps[:, 4], ddof=1)),
-                          "S_over_N_reps": reps[:, 4].tolist(), "seed": seed},
+                          "S_over_N_reps": reps[:, 4].tolist(), "dS_dz_sd": float(np.nanstd(reps[:, 5], ddof=1)),
+                          "seed": seed},
             "corr_V_p": {"all": float(np.corrcoef(v, p)[0, 1]), "within_z": corr_within(z),
                          "within_s": corr_within(s)},
             "joint": {"s": sv.tolist(), "z": zv.tolist(), "counts": table.tolist()}}
