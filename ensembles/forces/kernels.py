@@ -123,6 +123,17 @@ def chord_step(lo, hi, rate, uniform):
 
 
 @njit(cache=True)
+def line_step(x, u, uinv, rate, z, dm1, mu, fmax):
+    """One exact hit-and-run move of x along the dense direction u; returns 1 if the chord had
+    zero length (the point did not move), else 0."""
+    lo, hi = chord(x, u, uinv, z, dm1, mu, fmax)
+    s = chord_step(lo, hi, rate, np.random.random())
+    for a in range(x.shape[0]):
+        x[a] += s * u[a]
+    return 1 if hi - lo <= 0.0 else 0
+
+
+@njit(cache=True)
 def run_chain(x, directions, rates, z, dm1, mu, fmax, n_keep, thin, coordinate, project,
               anchor, pweights, out):
     """Hit-and-run: ``n_keep`` stored points, ``thin`` steps apart, written to ``out`` (n_keep, m).
@@ -164,12 +175,7 @@ def run_chain(x, directions, rates, z, dm1, mu, fmax, n_keep, thin, coordinate, 
                         u[a] += g * directions[i, a]
                 for j in range(z):
                     uinv[j] = 1.0 / u[j] if u[j] != 0.0 else INF
-            lo, hi = chord(x, u, uinv, z, dm1, mu, fmax)
-            if hi - lo <= 0.0:
-                stuck += 1
-            s = chord_step(lo, hi, rate, np.random.random())
-            for a in range(m):
-                x[a] += s * u[a]
+            stuck += line_step(x, u, uinv, rate, z, dm1, mu, fmax)
             steps += 1
             if steps & 1023 == 0:
                 _reproject(x, project, anchor, pweights)
@@ -263,13 +269,7 @@ def run_local_chain(x, cptr, con, blk, local_rates, directions, rates, z, dm1, m
                         for t in range(dm1):
                             x[z + j * dm1 + t] += s * blk[k, 1 + t]
             for i in range(q):
-                u = directions[i]
-                lo, hi = chord(x, u, inverse[i], z, dm1, mu, fmax)
-                if hi - lo <= 0.0:
-                    stuck += 1
-                s = chord_step(lo, hi, rates[i], np.random.random())
-                for a in range(m):
-                    x[a] += s * u[a]
+                stuck += line_step(x, directions[i], inverse[i], rates[i], z, dm1, mu, fmax)
             steps += 1
             if steps & 15 == 0:
                 _reproject(x, project, anchor, pweights)
