@@ -25,9 +25,10 @@ class InfeasibleContactsError(EnsembleError):
     force and torque balance); t_star <= tolerance means no interior.
     """
 
-    def __init__(self, message, t_star=None):
+    def __init__(self, message, t_star=None, point=None):
         super().__init__(message)
         self.t_star = t_star
+        self.point = point     # the solver's best point (None when it has none)
 
 
 class FitError(EnsembleError, ValueError):

@@ -21,6 +21,7 @@ Canonical weight exp(-alpha sum_i p_i) over the cluster's grains, p_i = sum of n
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -34,6 +35,7 @@ from .ensemble import ForceEnsemble
 from .feasibility import slice_interior_point
 from .geometry import tangent_basis
 from .local_moves import LocalDirections, local_directions
+from .null_projector import NullProjector
 
 BOUNDARIES = ("free", "stress", "fixed")
 #: Largest number of force variables for the dense null-space basis.
@@ -177,28 +179,55 @@ class Cluster(ForceEnsemble):
 
     @classmethod
     def from_packing(cls, packing, *, seed_grain=None, shells=1, grains=None, mu=0.5,
-                     boundary="free", drop_unbalanceable=True):
+                     boundary="free", drop_unbalanceable=True, basis="auto"):
         """Cluster of ``grains`` (atom ids), or of ``seed_grain`` plus ``shells`` contact shells.
 
         ``boundary``: 'free', 'stress' or 'fixed' (see the module docstring).
+        ``basis``: 'dense' (an orthonormal null-space basis: every sampler), 'sparse' (a sparse
+        factorisation, ``null_projector``: the local sampler only, ``sparse_sampler``), or 'auto'
+        (sparse above ``MAX_DENSE_VARIABLES`` force variables).
         ``drop_unbalanceable``: first remove, repeatedly, cluster grains whose own contacts cannot
         hold them with compressive forces inside the cones (rattlers, grains left with one or
-        two contacts by the cut); their ids are in ``dropped``. Raises InvalidInputError for bad
+        two contacts by the cut); then, with free boundaries, grains held only together with
+        their neighbours in a way that pins a contact force to zero in every balanced network
+        (e.g. a two-contact grain whose force line leaves a three-contact neighbour no balance:
+        the interior-point margin is ~1e-14, the pinned contacts' margins ~1e-17 against >= 1e-6
+        for the others); per pinned contact the end grain with fewer contacts goes, and the
+        cut is redone. Their ids are in ``dropped``. Raises InvalidInputError for bad
         arguments and InfeasibleContactsError for a cluster whose feasible set has no interior
         (or no degrees of freedom).
         """
         t0 = time.perf_counter()
         if boundary not in BOUNDARIES:
             raise InvalidInputError(f"boundary must be one of {BOUNDARIES}, got {boundary!r}")
+        if basis not in ("auto", "dense", "sparse"):
+            raise InvalidInputError(f"basis must be 'auto', 'dense' or 'sparse', got {basis!r}")
         if not np.isfinite(mu) or mu < 0:
             raise InvalidInputError(f"mu must be finite and >= 0, got {mu!r}")
         if grains is None:
             if seed_grain is None:
                 raise InvalidInputError("give grains=ids or seed_grain=id (with shells)")
             grains = select_shells(packing, seed_grain, shells)
+        pinned_out = np.zeros(0, dtype=np.int64)
+        for _ in range(_PINNED_ROUNDS):
+            try:
+                self = cls._build(packing, grains, mu, boundary, drop_unbalanceable, basis, t0)
+                break
+            except _PinnedContacts as err:
+                pinned_out = np.union1d(pinned_out, err.grains)
+                grains = np.setdiff1d(grains, err.grains)
+        else:
+            raise InfeasibleContactsError(f"the cluster still has pinned contacts after removing "
+                                          f"{pinned_out.size} grains", t_star=0.0)
+        self.dropped = np.union1d(self.dropped, pinned_out).astype(np.int64)
+        return self
+
+    @classmethod
+    def _build(cls, packing, grains, mu, boundary, drop_unbalanceable, basis, t0):
         self = cls()
         self.mu, self.boundary, self.f_max = float(mu), boundary, None
         self.dropped = np.zeros(0, dtype=np.int64)
+        self._drop = bool(drop_unbalanceable)
         if drop_unbalanceable:
             grains, self.dropped = _drop_unbalanceable(packing, grains, float(mu))
         rows, cc = cluster_contacts(packing, grains)
@@ -227,13 +256,24 @@ class Cluster(ForceEnsemble):
         self.dem_residual = float(np.linalg.norm(a @ x_var_dem - rhs) /
                                   max(np.linalg.norm(np.abs(a) @ np.abs(x_var_dem)), 1e-300))
         n_c = int(keep_c.sum())
-        if a.shape[1] > MAX_DENSE_VARIABLES:
-            raise SamplerError(f"{a.shape[1]} force variables exceed the dense null-space limit "
-                               f"({MAX_DENSE_VARIABLES}); use a smaller cluster")
-        dense = a.toarray()
-        null = null_space(dense, rcond=1e-10)
         c = np.zeros(a.shape[1])
         c[:n_c] = np.where(cc.b[keep_c] >= 0, 2.0, 1.0)   # grains of the cluster at the contact
+        self._incidence = _incidence(cc, keep_c, len(rows))
+        self._ends = (cc.a[keep_c], cc.b[keep_c])
+        self.local_radius = 2
+        self._local = None
+        self.projector = None
+        if basis == "dense" and a.shape[1] > MAX_DENSE_VARIABLES:
+            raise SamplerError(f"{a.shape[1]} force variables exceed the dense null-space limit "
+                               f"({MAX_DENSE_VARIABLES}); use basis='sparse' (or 'auto')")
+        if basis == "sparse" or (basis == "auto" and a.shape[1] > MAX_DENSE_VARIABLES):
+            self._build_sparse(a, c, tang[keep_c], cc.normal[keep_c], rhs, x_var_dem,
+                               None if boundary == "free" else float(np.mean(np.abs(x_var_dem[:n_c]))))
+            self._init_caches()
+            self.setup_seconds = time.perf_counter() - t0
+            return self
+        dense = a.toarray()
+        null = null_space(dense, rcond=1e-10)
         if boundary != "free":
             # the DEM's slightly unbalanced b: use the nearest consistent right-hand side
             anchor = x_var_dem - null @ (null.T @ x_var_dem)
@@ -242,30 +282,52 @@ class Cluster(ForceEnsemble):
             slice_null = np.zeros((a.shape[1], 0))
         else:
             slice_null = null_space(np.vstack([dense, c]), rcond=1e-10)
-        if null.shape[1] == 0:
-            raise InfeasibleContactsError(
-                f"the cluster ({len(rows)} grains, boundary={boundary}) has no force degrees of "
-                "freedom: its forces are determined (isostatic); nothing to sample", t_star=0.0)
+        self._check_dof(null.shape[1])
         self.cone = ForceCone(cc.normal[keep_c], self.mu, tang[keep_c], dense, c, null, slice_null,
                               anchor=anchor, single=False)
         t_max = None if boundary == "free" else float(np.mean(np.abs(x_var_dem[:n_c])))
-        try:
-            self.interior = slice_interior_point(self.cone, t_max=t_max)
-        except InfeasibleContactsError as err:
+        self.interior = self._interior(t_max, drop_pinned=self._drop and boundary == "free")
+        self._init_caches()
+        self.setup_seconds = time.perf_counter() - t0
+        return self
+
+    def _check_dof(self, dof):
+        if dof == 0:
             raise InfeasibleContactsError(
-                f"the cluster's feasible set ({len(rows)} grains, {self.cone.z} contacts, "
-                f"boundary={boundary}) has no interior: no force network with every contact "
+                f"the cluster ({len(self.grain_ids)} grains, boundary={self.boundary}) has no force "
+                "degrees of freedom: its forces are determined (isostatic); nothing to sample",
+                t_star=0.0)
+
+    def _interior(self, t_max, drop_pinned=False):
+        try:
+            return slice_interior_point(self.cone, t_max=t_max)
+        except InfeasibleContactsError as err:
+            pinned = _pinned_grains(self, err.point) if drop_pinned else None
+            if pinned is not None:
+                raise _PinnedContacts(self.grain_ids[pinned]) from None
+            raise InfeasibleContactsError(
+                f"the cluster's feasible set ({len(self.grain_ids)} grains, {self.cone.z} contacts, "
+                f"boundary={self.boundary}) has no interior: no force network with every contact "
                 f"strictly compressive and strictly inside its friction cone (margin t* = "
                 f"{err.t_star:.3g}); with prescribed boundaries, contacts at the Coulomb limit "
                 "pin the DEM solution: try boundary='free' or a smaller cluster",
                 t_star=err.t_star) from None
-        self._incidence = _incidence(cc, keep_c, len(rows))
-        self._ends = (cc.a[keep_c], cc.b[keep_c])
-        self.local_radius = 2
-        self._init_caches()
-        self._local = None
-        self.setup_seconds = time.perf_counter() - t0
-        return self
+
+    def _build_sparse(self, a, c, tang, normals, rhs, x_dem, t_max):
+        """Cone without a dense basis: interior point from clarabel (sparse already), then the
+        projector in the metric of the interior point's forces (``null_projector``)."""
+        anchor = None
+        if self.boundary != "free":   # the nearest consistent right-hand side, as in the dense path
+            anchor = NullProjector(a, np.ones(a.shape[1])).restore(x_dem.copy(), rhs)
+        self.cone = ForceCone(normals, self.mu, tang, a, c, None, None, anchor=anchor, single=False,
+                              n_dof=1)
+        self.interior = self._interior(t_max, drop_pinned=self._drop and t_max is None)
+        x, z = self.interior.x, self.cone.z
+        f = x[:z]
+        scale = np.concatenate([f] + ([np.repeat(self.mu * f, 2)] if self.mu > 0 else []))
+        self.projector = NullProjector(a, scale, slice_row=None if anchor is not None else c)
+        self._check_dof(self.projector.dim)
+        self.cone = dataclasses.replace(self.cone, n_dof=self.projector.dim)
 
     def local_moves(self) -> LocalDirections:
         """Sparse local move directions (``local_moves``) of radius ``local_radius``, built once."""
@@ -288,6 +350,33 @@ class Cluster(ForceEnsemble):
         samples = super()._package(x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck)
         samples.grain_pressure = (self._incidence @ samples.normal.T).T + self.fixed_pressure
         return samples
+
+
+_PINNED_ROUNDS = 20
+#: A contact whose margin at the interior-point optimum is below this fraction of the median
+#: margin counts as pinned to zero (observed: 1e-13 of the median, next contact 0.03).
+_PINNED_MARGIN = 1e-6
+
+
+class _PinnedContacts(Exception):
+    def __init__(self, grains):
+        self.grains = np.asarray(grains, dtype=np.int64)
+
+
+def _pinned_grains(cluster, point):
+    """Rows of the grains to drop for contacts pinned at zero force, or None if none stand out."""
+    if point is None:
+        return None
+    cone, (a, b) = cluster.cone, cluster._ends
+    f = point[:cone.z]
+    margin = f if not cone.frictional else \
+        f - np.linalg.norm(point[cone.z:].reshape(cone.z, -1), axis=1) / cone.mu
+    pinned = np.flatnonzero(margin < _PINNED_MARGIN * np.median(margin))
+    if pinned.size == 0 or pinned.size > 0.01 * cone.z + 2:
+        return None
+    count = np.bincount(np.concatenate([a, b[b >= 0]]), minlength=cluster.n_grains)
+    out = [a[k] if b[k] < 0 or count[a[k]] <= count[b[k]] else b[k] for k in pinned]
+    return np.unique(out)
 
 
 def _drop_unbalanceable(packing, grains, mu):

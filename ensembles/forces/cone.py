@@ -32,12 +32,18 @@ class ForceCone:
     normals: np.ndarray      # (z, d) unit normals
     mu: float
     tangents: np.ndarray     # (z, d, d-1) tangent bases, empty use when mu = 0
-    A: np.ndarray            # (r, m) balance rows
+    A: np.ndarray            # (r, m) balance rows (scipy.sparse for a sparse cluster)
     c: np.ndarray            # (m,) pressure vector
-    null: np.ndarray         # (m, k) orthonormal basis of {A x = 0}
-    slice_null: np.ndarray   # (m, k-1) orthonormal basis of {A x = 0, c . x = 0}
+    null: np.ndarray | None  # (m, k) orthonormal basis of {A x = 0}; None: sparse (see n_dof)
+    slice_null: np.ndarray | None   # (m, k-1) orthonormal basis of {A x = 0, c . x = 0}
     anchor: np.ndarray | None = None   # affine sets {A x = A anchor}: a particular solution
     single: bool = True      # one grain (A = force and torque rows of one grain's contacts)
+    n_dof: int | None = None  # dimension of {A x = 0} when there is no dense basis
+
+    @property
+    def sparse(self) -> bool:
+        """No dense null-space basis (large clusters: ``null_projector`` instead)."""
+        return self.null is None
 
     @property
     def affine(self) -> bool:
@@ -57,7 +63,7 @@ class ForceCone:
 
     @property
     def dof(self) -> int:
-        return self.null.shape[1]
+        return self.null.shape[1] if self.null is not None else int(self.n_dof)
 
     @property
     def frictional(self) -> bool:

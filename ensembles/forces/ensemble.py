@@ -37,6 +37,7 @@ from ..stats.mcmc import ess as _ess
 from .exact import EXACT_MAX_DIM, SliceTriangulation
 from .kernels import run_chain, run_local_chain, seed_kernel_rng
 from .rounding import round_affine, round_slice
+from .sparse_sampler import GLOBAL_MOVES, sample_sparse
 
 METHODS = ("auto", "exact", "factorised", "rounded", "local", "plain")
 _CHUNK = 1 << 15
@@ -151,6 +152,14 @@ class ForceEnsemble:
         if method == "local" and self.cone.single:
             raise InvalidInputError("the local sampler is for clusters; a single grain's moves "
                                     "are all local already (use method='auto')")
+        if self.cone.sparse:
+            if method not in ("auto", "local"):
+                raise InvalidInputError(
+                    f"this cluster has no dense null-space basis (basis='sparse', {self.cone.m} "
+                    f"force variables): only the local sampler runs on it, got method={method!r}")
+            if self.f_max is not None:
+                raise InvalidInputError("the sparse local sampler needs no force cap")
+            return "local"
         if method == "auto":
             if not self.cone.single and self.f_max is None and self._local_pays():
                 return "local"
@@ -172,7 +181,8 @@ class ForceEnsemble:
 
     def sample(self, alpha: float, n: int, *, seed=None, chains: int = 1, progress: bool = False,
                method: str = "auto", thin: int | None = None, burn: int | None = None,
-               direction: str = "coordinate", total_pressure: float | None = None) -> ForceSamples:
+               direction: str = "coordinate", total_pressure: float | None = None,
+               global_moves: int | None = None) -> ForceSamples:
         """Draw ``n`` samples (split equally over ``chains``) at angoricity 1/``alpha``.
 
         ``total_pressure``: microcanonical at fixed total p instead (cones without a cap or
@@ -183,6 +193,8 @@ class ForceEnsemble:
         sampler: sweeps, default 1). ``burn``: stored
         samples discarded per chain (default: 10% of n per chain, at least 50). ``direction``:
         'coordinate' (a random rounded coordinate per step) or 'gaussian' (random direction).
+        ``global_moves``: sparse clusters only (``basis='sparse'``): projected Gaussian moves per
+        sweep (default ``sparse_sampler.GLOBAL_MOVES``).
         Same seed, same arguments: bitwise the same samples.
         """
         alpha = _check_positive("alpha", alpha)
@@ -205,11 +217,21 @@ class ForceEnsemble:
                 raise InvalidInputError("fixed total pressure needs the factorised or local sampler "
                                         "on a cone (no cap, no prescribed boundary forces); got "
                                         f"method={method!r}")
+        if global_moves is not None and (not self.cone.sparse or int(global_moves) != global_moves
+                                         or global_moves < 1):
+            raise InvalidInputError("global_moves is for sparse clusters (basis='sparse') and must "
+                                    f"be an integer >= 1, got {global_moves!r}")
         n, chains = int(n), int(chains)
         per_chain = n // chains
         ss = np.random.SeedSequence(seed)
         setup_seed, *chain_seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(chains + 1)]
         k = self.dof
+        if self.cone.sparse:
+            moves = GLOBAL_MOVES if global_moves is None else int(global_moves)
+            x, seconds, setup, steps, stuck = sample_sparse(
+                self, alpha, n, chains, ss, chain_seeds, thin, burn, progress, moves, total_pressure)
+            return self._package(x, chains, seconds, self.setup_seconds + setup, "local", alpha,
+                                 1 if thin is None else int(thin), steps, seed, stuck)
         if method == "exact":
             return self._sample_exact(alpha, n, chains, ss, seed)
         t_setup = time.perf_counter()

@@ -116,7 +116,8 @@ def slice_interior_point(cone: ForceCone, t_max: float | None = None) -> Interio
             f"{' within the friction cones (mu=%g)' % cone.mu if cone.frictional else ''}: "
             f"interior-point margin t* = {shown} (solver status {status}); "
             "the origin must lie strictly inside the contacts' cone of admissible forces",
-            t_star=t_star if t_star is not None else 0.0)
+            t_star=t_star if t_star is not None else 0.0,
+            point=x[:m].copy() if t_star is not None else None)
     return InteriorPoint(x[:m].copy(), t_star)
 
 

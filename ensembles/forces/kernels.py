@@ -186,16 +186,19 @@ def run_chain(x, directions, rates, z, dm1, mu, fmax, n_keep, thin, coordinate, 
 
 @njit(cache=True)
 def _reproject(x, basis, anchor, pweights):
+    """x onto anchor + span(basis) (skipped for a basis without columns: the caller projects,
+    as the sparse sampler does), then rescaled to pweights . x = 1 if pweights is not empty."""
     m, k = basis.shape
-    y = np.zeros(k)
-    for a in range(m):
-        for b in range(k):
-            y[b] += basis[a, b] * (x[a] - anchor[a])
-    for a in range(m):
-        acc = anchor[a]
-        for b in range(k):
-            acc += basis[a, b] * y[b]
-        x[a] = acc
+    if k > 0:
+        y = np.zeros(k)
+        for a in range(m):
+            for b in range(k):
+                y[b] += basis[a, b] * (x[a] - anchor[a])
+        for a in range(m):
+            acc = anchor[a]
+            for b in range(k):
+                acc += basis[a, b] * y[b]
+            x[a] = acc
     if pweights.shape[0] > 0:
         p = 0.0
         for j in range(pweights.shape[0]):

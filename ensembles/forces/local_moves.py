@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
 from .cone import ForceCone
 
@@ -101,7 +102,8 @@ def local_directions(cone: ForceCone, ends_a: np.ndarray, ends_b: np.ndarray, n_
     sampler); ``x`` is a strictly feasible point (the interior point) for the local rounding.
     """
     w = 1 + (cone.d - 1 if cone.frictional else 0)
-    rows_all = np.vstack([cone.A, cone.c[None, :]]) if on_slice else cone.A
+    rows_all = sparse.vstack([sparse.csr_matrix(cone.A)] +
+                             ([sparse.csr_matrix(cone.c[None, :])] if on_slice else [])).tocsc()
     cptr, cons, blks = [0], [], []
     seen = set()
     for contacts in regions(ends_a, ends_b, n_grains, radius):
@@ -111,7 +113,7 @@ def local_directions(cone: ForceCone, ends_a: np.ndarray, ends_b: np.ndarray, n_
         seen.add(key)
         var = _variables(contacts, cone)
         sub = rows_all[:, var]
-        sub = sub[np.any(sub != 0.0, axis=1)]
+        sub = sub[np.unique(sub.indices)].toarray()          # the rows these variables touch
         _, s, vt = np.linalg.svd(sub)
         rank = int(np.sum(s > 1e-10 * s[0])) if s.size else 0
         basis = vt[rank:].T                                   # (len(var), r) orthonormal

@@ -1,0 +1,100 @@
+"""Projection onto the null space of sparse balance rows (clusters too large for a dense basis).
+
+A dense orthonormal null-space basis of a cluster's balance rows A (r x m) costs O(m^2) memory
+and O(m^3) time: ~5 GB and an hour for the 25000 force variables of one packing's interior. The
+samplers need less: random directions in the null space and a way back onto the constraint set
+when round-off drifts. Both come from one sparse factorisation.
+
+In scaled coordinates y = x / D (D > 0 per variable: the contact's force at the interior point,
+so weak contacts get short steps, a diagonal rounding), B = A diag(D) with its rows scaled to unit
+length (the null space is the same) and the normal matrix M = B B^T + delta I are factorised once
+(SuperLU, symmetric mode). A Gaussian g in y-space
+projects onto null(B) as w = g - B^T M^{-1} B g (one refinement step); the direction in force
+space is u = D w. Dependent rows of A (a few in near-isostatic clusters) give M eigenvalues
+~ delta along combinations v with B^T v = 0, so whatever the solve returns there does not reach
+w: the projection stays exact, and the number of such pivots gives the rank of A and the cone's
+dimension. Directions drawn this way form a fixed symmetric distribution independent of the
+state, so hit-and-run along them leaves the target invariant.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.linalg import splu
+
+from ..errors import SamplerError
+
+#: The regulariser delta (B's rows are scaled to unit length, so B B^T has a unit diagonal).
+REGULARISATION = 1e-14
+#: A pivot below this (of the unit diagonal) marks a dependent row. A dependent row's pivot is
+#: delta (1 + |a|^2), a its coefficients on earlier rows: ~1e-14 to 4e-12 on packings' clusters,
+#: whose independent rows gave pivots >= 1e-4 (tests/test_cluster_sparse.py checks the gap).
+DEPENDENT_PIVOT = 1e-8
+
+
+class NullProjector:
+    """Sparse projector onto {A x = 0} (and, with ``slice_row``, c . x = 0) in the D metric.
+
+    ``a``: sparse (r, m) rows; ``scale``: (m,) positive D; ``slice_row``: optional (m,) c.
+    ``rank`` and ``dim`` (= m - rank, the cone's dimension) come from the factorisation.
+    """
+
+    def __init__(self, a, scale: np.ndarray, slice_row: np.ndarray | None = None):
+        a = sparse.csr_matrix(a)
+        self._rows = np.diff(a.indptr) > 0                 # rows without entries constrain nothing
+        a = a[self._rows]
+        scale = np.asarray(scale, dtype=float)
+        if scale.shape != (a.shape[1],) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+            raise SamplerError("the projector's scale must be finite and positive per variable")
+        self.m = a.shape[1]
+        self.scale = scale
+        self._a = a
+        b = (a @ sparse.diags(scale)).tocsr()
+        norms = np.sqrt(np.asarray(b.multiply(b).sum(axis=1)).ravel())
+        self._rownorm = norms
+        self._b = (sparse.diags(1.0 / norms) @ b).tocsr()   # unit rows: same null space
+        self._bt = self._b.T.tocsr()
+        self.delta = REGULARISATION
+        normal = (self._b @ self._bt).tocsc() + self.delta * sparse.identity(a.shape[0], format="csc")
+        try:
+            self._lu = splu(normal, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                            options=dict(SymmetricMode=True))
+        except RuntimeError as err:
+            raise SamplerError(f"sparse factorisation of the balance rows failed ({err})") from None
+        pivots = np.abs(self._lu.U.diagonal())
+        self.rank = int(a.shape[0] - np.sum(pivots < DEPENDENT_PIVOT))
+        self.pivots = pivots
+        self.fill = int(self._lu.L.nnz + self._lu.U.nnz)
+        self._v = None
+        if slice_row is not None:
+            v = self._project(scale * np.asarray(slice_row, dtype=float))
+            self._v = v / np.linalg.norm(v)
+
+    @property
+    def dim(self) -> int:
+        """Dimension of {A x = 0}."""
+        return self.m - self.rank
+
+    def _project(self, g: np.ndarray) -> np.ndarray:
+        w = g - self._bt @ self._lu.solve(self._b @ g)
+        return w - self._bt @ self._lu.solve(self._b @ w)
+
+    def direction(self, g: np.ndarray) -> np.ndarray:
+        """Force-space direction D P g for a y-space vector g (a standard Gaussian for moves)."""
+        w = self._project(g)
+        if self._v is not None:
+            w -= (self._v @ w) * self._v
+        return self.scale * w
+
+    def restore(self, x: np.ndarray, rhs: np.ndarray | None = None) -> np.ndarray:
+        """x moved back onto {A x = rhs} (rhs: one entry per row of A, 0 if None) by the smallest
+        correction in the D^-1 metric, in place; returns x."""
+        b = 0.0 if rhs is None else rhs[self._rows]
+        for _ in range(2):
+            x -= self.scale * (self._bt @ self._lu.solve((self._a @ x - b) / self._rownorm))
+        return x
+
+    def residual(self, x: np.ndarray, rhs: np.ndarray | None = None) -> float:
+        """|A x - rhs| / (|A| |x|): the relative balance residual of x."""
+        r = self._a @ x - (0.0 if rhs is None else rhs[self._rows])
+        return float(np.linalg.norm(r) / max(np.linalg.norm(abs(self._a) @ np.abs(x)), 1e-300))

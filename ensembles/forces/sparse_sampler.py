@@ -1,0 +1,104 @@
+"""The local sampler without a dense null-space basis (clusters beyond ``MAX_DENSE_VARIABLES``).
+
+Each sweep moves along every sparse local direction (``local_moves``; kernel
+``run_local_chain`` with no dense rows) and then along ``global_moves`` directions drawn by
+projecting Gaussians onto the null space with one sparse factorisation (``NullProjector``):
+the local vectors keep local forces mixing, the projected ones reach the extended self-stress
+modes the regions do not span, so the chain is irreducible on the whole cone. Every move is
+exact along its line (a truncated exponential, or uniform on the slice). Every 16 sweeps the
+point is put back onto its constraint set (round-off) and, on the slice, rescaled to p = 1.
+
+Free boundaries: the chain runs on the slice {p = 1} and p ~ Gamma(dof, 1/alpha) is drawn
+exactly (the factorised sampler's law). Prescribed boundaries (an affine set): the chain runs
+on the set itself with density exp(-alpha p).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..errors import SamplerError
+from .kernels import line_step, run_local_chain, seed_kernel_rng
+
+#: Global (projected Gaussian) moves per sweep by default.
+GLOBAL_MOVES = 8
+_RESTORE_EVERY = 16
+
+
+def run_sparse_chain(x, local, projector, cone, rng, n_keep, sweeps, global_moves, rhs, out):
+    """Store ``n_keep`` points, ``sweeps`` sweeps apart, in ``out``; x in units alpha = 1 (see
+    the module docstring). Returns the number of zero-length chords."""
+    z, dm1, mu = cone.z, max(cone.d - 1, 1), cone.mu
+    m = cone.m
+    no_rows, no_rates = np.zeros((0, m)), np.zeros(0)
+    no_basis = np.zeros((m, 0))
+    pweights = np.zeros(0) if cone.affine else cone.c[:z].copy()
+    anchor = np.zeros(m)
+    scratch = np.empty((1, m))
+    uinv = np.full(z, np.inf)
+    stuck, done = 0, 0
+    for it in range(n_keep):
+        for _ in range(sweeps):
+            if local.n:
+                stuck += run_local_chain(x, local.cptr, local.con, local.blk, local.rates, no_rows,
+                                         no_rates, z, dm1, mu, np.inf, 1, 1, no_basis, anchor,
+                                         pweights, scratch)
+            for _ in range(global_moves):
+                u = projector.direction(rng.standard_normal(m))
+                rate = 0.0 if not cone.affine else float(cone.c @ u)
+                if mu == 0.0:
+                    with np.errstate(divide="ignore"):
+                        uinv = 1.0 / u[:z]
+                stuck += line_step(x, u, uinv, rate, z, dm1, mu, np.inf)
+            done += 1
+            if done % _RESTORE_EVERY == 0:
+                projector.restore(x, rhs)
+                if not cone.affine:
+                    x /= cone.c[:z] @ x[:z]
+        out[it] = x
+    return stuck
+
+
+def sample_sparse(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, global_moves,
+                  total_pressure):
+    """Samples of a sparse cluster ``ens`` (a Cluster with ``projector``); see module docstring.
+    Returns (stored points in force units, seconds, set-up seconds, steps, stuck)."""
+    cone, projector = ens.cone, ens.projector
+    t_setup = time.perf_counter()
+    local = ens.local_moves()
+    setup = time.perf_counter() - t_setup
+    per_chain = n // chains
+    thin = 1 if thin is None else int(thin)
+    burn = max(50, per_chain // 10) if burn is None else int(burn)
+    rhs = None if not cone.affine else alpha * (cone.A @ cone.anchor)
+    stored = np.empty((n, cone.m))
+    stuck = 0
+    t0 = time.perf_counter()
+    bar = tqdm(total=n, disable=not progress, desc=f"sparse local dof={ens.dof}", unit="sample")
+    for c in range(chains):
+        x = ens.interior.x * (alpha if cone.affine else 1.0)
+        seed_kernel_rng(chain_seeds[c])
+        rng = np.random.default_rng(chain_seeds[c])
+        block = stored[c * per_chain:(c + 1) * per_chain]
+        if burn:
+            stuck += run_sparse_chain(x, local, projector, cone, rng, burn, thin, global_moves, rhs,
+                                      np.empty((burn, cone.m)))
+        done = 0
+        while done < per_chain:
+            size = min(max(1, per_chain // 50), per_chain - done)
+            stuck += run_sparse_chain(x, local, projector, cone, rng, size, thin, global_moves, rhs,
+                                      block[done:done + size])
+            done += size
+            bar.update(size)
+    bar.close()
+    if not cone.affine:
+        p = (np.random.default_rng(ss.spawn(1)[0]).gamma(ens.dof, 1.0, size=n)
+             if total_pressure is None else np.full(n, total_pressure * alpha))
+        stored *= p[:, None]
+    if not np.all(np.isfinite(stored)):
+        raise SamplerError("the sparse local sampler produced non-finite forces")
+    stored /= alpha
+    steps = (burn + per_chain) * thin * chains * (local.n + global_moves)
+    return stored, time.perf_counter() - t0, setup, steps, stuck

@@ -1,0 +1,171 @@
+"""Clusters without a dense null-space basis (basis='sparse'): the sparse projector, its rank, and
+the sparse local sampler against the dense samplers; pinned contacts removed automatically."""
+import numpy as np
+import pytest
+
+import dem_reference
+from ensembles.errors import InvalidInputError, SamplerError
+from ensembles.forces import Cluster
+from ensembles.forces import cluster as cluster_module
+from ensembles.forces.null_projector import DEPENDENT_PIVOT, NullProjector
+from stat_checks import assert_mean, assert_same_law
+from test_cluster import _with_dem_forces, fcc_ball, two_grains
+
+
+@pytest.fixture(scope="module")
+def p55():
+    return dem_reference.load(dem_reference.reference(55.5))
+
+
+def _centre_grain(p):
+    return p.ids[np.argmin(np.linalg.norm(p.positions - p.positions.mean(axis=0), axis=1))]
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.5])
+@pytest.mark.parametrize("make", ["fcc", "two"])
+def test_sparse_dof_equals_dense(make, mu):
+    pk, grains = (fcc_ball(), list(range(1, 14))) if make == "fcc" else (two_grains(5), [1, 2])
+    dense = Cluster.from_packing(pk, grains=grains, mu=mu, basis="dense")
+    sp = Cluster.from_packing(pk, grains=grains, mu=mu, basis="sparse")
+    assert sp.cone.sparse and not dense.cone.sparse
+    assert sp.dof == dense.dof
+
+
+@pytest.mark.parametrize("boundary", ["free", "stress"])
+def test_sparse_rank_on_a_packing_cluster(p55, boundary):
+    """37 grains of the 55.5 Pa packing: a few balance rows (and, with fixed stress, three of the
+    nine moment rows) are combinations of the others; their pivots sit orders of magnitude below
+    the independent rows', and the dimension equals the dense SVD's."""
+    kw = dict(seed_grain=_centre_grain(p55), shells=3, boundary=boundary)
+    dense = Cluster.from_packing(p55, basis="dense", **kw)
+    sp = Cluster.from_packing(p55, basis="sparse", **kw)
+    assert sp.dof == dense.dof
+    piv = sp.projector.pivots
+    dependent, independent = piv[piv < DEPENDENT_PIVOT], piv[piv >= DEPENDENT_PIVOT]
+    assert dependent.size == sp.projector._a.shape[0] - sp.projector.rank
+    assert dependent.max(initial=0) < 1e-3 * DEPENDENT_PIVOT and independent.min() > 1e3 * DEPENDENT_PIVOT
+
+
+def test_projector_directions_stay_in_the_null_space_and_restore(p55):
+    cl = Cluster.from_packing(p55, seed_grain=_centre_grain(p55), shells=3, basis="sparse")
+    pr, a, c = cl.projector, cl.cone.A, cl.cone.c
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        u = pr.direction(rng.standard_normal(cl.cone.m))
+        assert np.linalg.norm(a @ u) <= 1e-12 * np.linalg.norm(abs(a) @ np.abs(u))
+        assert abs(c @ u) <= 1e-12 * (np.abs(c) @ np.abs(u))
+    x = cl.interior.x + 1e-3 * rng.standard_normal(cl.cone.m)
+    assert pr.residual(x) > 1e-6
+    pr.restore(x)
+    assert pr.residual(x) < 1e-13
+    with pytest.raises(SamplerError, match="scale must be finite and positive"):
+        NullProjector(a, np.zeros(cl.cone.m))
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.5])
+def test_sparse_local_same_law_as_dense_factorised(mu):
+    """4 fcc grains, free boundaries (the dense local test's cluster): sparse local moves plus
+    projected Gaussian moves against the dense factorised chain, per-grain p and slice ratios."""
+    kw = dict(grains=[1, 2, 3, 4], mu=mu)
+    sp = Cluster.from_packing(fcc_ball(), basis="sparse", **kw)
+    sp.local_radius = 0
+    dense = Cluster.from_packing(fcc_ball(), basis="dense", **kw)
+    a = sp.sample(1.0, 20000, seed=5, chains=2)
+    b = dense.sample(1.0, 20000, seed=6, chains=2, method="factorised")
+    assert a.method == "local" and sp.dof == dense.dof
+    assert_mean(a.pressure, sp.dof, chains=2, what="total p")
+    for g in (0, 2):
+        assert_same_law(a.grain_pressure[:, g], b.grain_pressure[:, g], chains=2,
+                        reference_iid=False, reference_chains=2, what=f"p of grain {g}")
+    for k in (0, 7):
+        assert_same_law(a.ratios[:, k], b.ratios[:, k], chains=2, reference_iid=False,
+                        reference_chains=2, what=f"f_{k}/p")
+
+
+def test_sparse_global_moves_alone_same_law():
+    """Two grains (no local regions smaller than the cluster): only the projected moves act."""
+    sp = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5, basis="sparse")
+    assert sp.local_moves().n == 0
+    dense = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5, basis="dense")
+    a = sp.sample(1.0, 20000, seed=1, chains=2, global_moves=4)
+    b = dense.sample(1.0, 20000, seed=2, chains=2, method="factorised")
+    for k in (0, 4):
+        assert_same_law(a.ratios[:, k], b.ratios[:, k], chains=2, reference_iid=False,
+                        reference_chains=2, what=f"f_{k}/p")
+    assert_same_law(a.grain_pressure[:, 0], b.grain_pressure[:, 0], chains=2,
+                    reference_iid=False, reference_chains=2, what="p of grain 1")
+
+
+@pytest.mark.parametrize("boundary", ["stress", "fixed"])
+def test_sparse_prescribed_boundaries_keep_balance(boundary):
+    pk0 = fcc_ball()
+    grains = list(range(1, 14))
+    free = Cluster.from_packing(pk0, grains=grains, mu=0.5)
+    s = free.sample(1.0, 100, seed=1, method="rounded")
+    pk = _with_dem_forces(pk0, free, (s.normal[-1], s.tangential[-1]))
+    cl = Cluster.from_packing(pk, grains=grains, mu=0.5, boundary=boundary, basis="sparse")
+    dense = Cluster.from_packing(pk, grains=grains, mu=0.5, boundary=boundary, basis="dense")
+    assert cl.dof == dense.dof > 0
+    out = cl.sample(1.0, 1000, seed=2, chains=2)
+    a, b = cl.cone.A, cl.cone.A @ cl.cone.anchor
+    x = np.concatenate([out.normal, np.einsum("cak,nca->nck", cl.cone.tangents, out.tangential)
+                        .reshape(len(out.normal), -1)], axis=1)
+    rel = np.abs(a @ x.T - b[:, None]) / np.maximum(abs(a) @ np.abs(x.T), 1e-300)
+    assert rel.max() < 1e-9
+    assert np.all(np.linalg.norm(out.tangential, axis=2) <= 0.5 * out.normal * (1 + 1e-9) + 1e-12)
+    assert np.std(out.pressure) > 0
+
+
+def test_sparse_same_seed_same_samples():
+    sp = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
+    a = sp.sample(1.0, 200, seed=9)
+    b = sp.sample(1.0, 200, seed=9)
+    assert np.array_equal(a.normal, b.normal) and np.array_equal(a.tangential, b.tangential)
+
+
+def test_sparse_cluster_refuses_other_samplers_and_bad_arguments():
+    pk, grains = fcc_ball(), list(range(1, 14))
+    sp = Cluster.from_packing(pk, grains=grains, mu=0.5, basis="sparse")
+    for method in ("factorised", "rounded", "plain"):
+        with pytest.raises(InvalidInputError, match="only the local sampler"):
+            sp.sample(1.0, 10, method=method)
+    with pytest.raises(InvalidInputError, match="global_moves"):
+        sp.sample(1.0, 10, global_moves=0)
+    dense = Cluster.from_packing(pk, grains=grains, mu=0.5, basis="dense")
+    with pytest.raises(InvalidInputError, match="global_moves is for sparse clusters"):
+        dense.sample(1.0, 10, global_moves=4)
+    with pytest.raises(InvalidInputError, match="basis must be"):
+        Cluster.from_packing(pk, grains=grains, basis="qr")
+
+
+def test_dense_basis_refused_above_its_limit(monkeypatch):
+    monkeypatch.setattr(cluster_module, "MAX_DENSE_VARIABLES", 10)
+    with pytest.raises(SamplerError, match="dense null-space limit"):
+        Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), basis="dense")
+    auto = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)))
+    assert auto.cone.sparse
+
+
+def test_pinned_contacts_pick_the_weaker_end():
+    """A contact pinned at zero force in every balanced network (margin ~1e-17 at the interior
+    point optimum, against >= 1e-6 elsewhere) drops its end grain with fewer contacts."""
+    cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 20)), mu=0.5)   # 6 outer grains
+    a, b = cl._ends
+    count = np.bincount(np.concatenate([a, b[b >= 0]]))
+    inner = np.flatnonzero((b >= 0) & (count[a] != count[np.maximum(b, 0)]))
+    for k, expect in ((inner[0], min((a[inner[0]], b[inner[0]]), key=lambda g: count[g])),
+                      (np.flatnonzero(b < 0)[0], a[np.flatnonzero(b < 0)[0]])):
+        x = cl.interior.x.copy()
+        x[k] = 1e-17
+        x[cl.cone.z + 2 * k: cl.cone.z + 2 * k + 2] = 0.0
+        assert cluster_module._pinned_grains(cl, x).tolist() == [expect]
+    assert cluster_module._pinned_grains(cl, cl.interior.x) is None
+
+
+@pytest.mark.slow
+def test_large_cluster_with_pinned_contacts_is_repaired(p55):
+    """11 contact shells (2230 grains) of the 55.5 Pa packing: a two-contact grain pins two
+    contact forces to zero (t* 2e-14); it is dropped, and the rest has an interior (t* z 0.024)."""
+    cl = Cluster.from_packing(p55, seed_grain=_centre_grain(p55), shells=11, basis="sparse")
+    assert 5358 in cl.dropped.tolist() and 5358 not in cl.grain_ids.tolist()
+    assert cl.t_star * cl.cone.z > 1e-3
