@@ -27,8 +27,15 @@ def _invariants(sig):
     p = float(ev.sum() / 3.0)
     q = float(math.sqrt(((ev[0] - ev[1]) ** 2 + (ev[1] - ev[2]) ** 2 + (ev[0] - ev[2]) ** 2) / 2.0))
     norm = float(np.linalg.norm(sym))
+    d = np.diag(sym)
+    q_diag = float(math.sqrt(((d[0] - d[1]) ** 2 + (d[1] - d[2]) ** 2 + (d[0] - d[2]) ** 2) / 2.0))
+    shear = float(np.max(np.abs(sym[np.triu_indices(3, 1)])))
     return {"tensor": sig.tolist(), "eigenvalues": ev.tolist(), "p": p, "q": q,
             "q_over_p": q / p if p != 0 else None,
+            # what six frictionless servo walls see (their normal stresses), and the shear they
+            # cannot see: the deck's stop criterion uses the first; q includes the second
+            "q_over_p_diagonal": q_diag / p if p != 0 else None,
+            "max_shear_over_p": shear / p if p != 0 else None,
             "asymmetry": float(np.linalg.norm(sig - sig.T) / (2 * norm)) if norm > 0 else 0.0}
 
 
@@ -250,7 +257,8 @@ def format_summary(s: dict) -> str:
     lines = [f"grains {s['packing']['n_grains']}, interior {s['counts']['interior']}, "
              f"interior non-rattlers {s['counts']['interior_nonrattlers']} "
              f"(rule {s['parameters']['rattler_rule']})",
-             f"stress (all contacts): p={st['p']:.5g} q/p={st['q_over_p']:.3g}"
+             f"stress (all contacts): p={st['p']:.5g} q/p={st['q_over_p']:.3g} (normal stresses "
+             f"alone {st['q_over_p_diagonal']:.3g}, largest shear/p {st['max_shear_over_p']:.3g})"
              + (f"  p/P_wall={s['p_over_P_wall']['all']:.4g}" if s["p_over_P_wall"] else "")]
     mid = s["stress"]["interior_midpoint"]
     if mid:

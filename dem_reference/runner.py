@@ -348,6 +348,18 @@ def _final_summary(out: Path, record) -> dict:
     pw = sum(sig) / 3
     q = math.sqrt(((sig[0] - sig[1]) ** 2 + (sig[1] - sig[2]) ** 2 + (sig[0] - sig[2]) ** 2) / 2)
     last = record["invocations"][-1].get("last_check", {})
-    return {"step": walls["step"], "status": walls["status"], "box": box.tolist(),
+    out_ = {"step": walls["step"], "status": walls["status"], "box": box.tolist(),
             "phi_walls": phi, "wall_stress_Pa": s.tolist(), "p_walls_Pa": pw, "q_over_p": q / pw,
             "kin_over_Pd3": last.get("kin"), "compression_time_s": last.get("tc")}
+    # the walls' q/p above sees normal stresses only; the full tensor (grain-grain and wall
+    # contacts, shear included: the paper's q/p) comes from the final dumps
+    try:
+        from .analysis_summary import stress
+        from .readers import load
+        full = stress(load(out))
+        out_["q_over_p_full"] = full["q_over_p"]
+        out_["max_shear_over_p"] = full["max_shear_over_p"]
+    except Exception as err:       # noqa: BLE001 - a summary must not lose the run record
+        out_["q_over_p_full"] = None
+        out_["q_over_p_full_error"] = f"{type(err).__name__}: {err}"
+    return out_

@@ -67,6 +67,13 @@ def test_resumed_run_reaches_static_state(tiny):
     assert invs[2]["stages"] == [4] and invs[2]["first_step"] >= invs[1]["end_step"] - 10
     fin = rec["final"]
     assert fin["q_over_p"] < 1e-2
+    # the walls' q/p (normal stresses) is the diagonal part of the contact stress from the dumps;
+    # the full q/p (shear included: the servo walls cannot see it) is recorded beside it
+    from dem_reference.analysis_summary import stress
+    st = stress(dem_reference.load(out))
+    assert abs(st["q_over_p_diagonal"] - fin["q_over_p"]) < 2e-3
+    assert fin["q_over_p_full"] == pytest.approx(st["q_over_p"], rel=1e-12)
+    assert fin["q_over_p_full"] >= st["q_over_p_diagonal"] - 1e-12
     assert all(abs(s / P - 1) < 1e-2 for s in fin["wall_stress_Pa"])
     assert fin["kin_over_Pd3"] < float(rec["parameters"]["ke_tol"])
     assert 0.45 < fin["phi_walls"] < 0.65

@@ -26,3 +26,19 @@ def test_shipped_packing_loads_and_matches_its_record(pressure):
 def test_unknown_pressure_is_a_clear_error():
     with pytest.raises(InvalidInputError, match="no shipped reference packing"):
         dem_reference.reference(1.0)
+    with pytest.raises(InvalidInputError, match="no shipped packing of 5 grains"):
+        dem_reference.reference(55.5, grains=5)
+
+
+def test_larger_packing_is_what_its_readme_says():
+    """N = 20000 at 55.5 Pa (2 ranks): a real static state (force balance, contacts = overlaps are
+    checked as for every run), but shear-locked: the walls' normal stresses are isotropic to
+    q/p 6e-3 while the full contact stress, shear included, has q/p 0.22 (packings/README.md)."""
+    from dem_reference.analysis_summary import stress
+    folder = dem_reference.reference(55.5, grains=20000)
+    rec = json.loads((folder / "run.json").read_text())
+    assert rec["grains"] == 20000 and rec["ranks"] == 2 and rec["status"] == "converged"
+    assert 55.5 in dem_reference.available() and len(dem_reference.available()) == len(set(dem_reference.available()))
+    st = stress(dem_reference.load(folder))
+    assert st["q_over_p_diagonal"] < 1e-2 < 0.2 < st["q_over_p"] < 0.25
+    assert abs(st["p"] / 55.5 - 1) < 5e-3
