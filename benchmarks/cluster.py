@@ -1,11 +1,14 @@
 """Cluster FNE performance: dof, set-up, ESS/s of per-grain pressures, memory, against size.
 
-    python benchmarks/cluster.py --packing DIR [--sizes 10 100 1000] [--samples 2000] [--mu 0.5]
-                                 [--methods local rounded]
+    python benchmarks/cluster.py --packing DIR [--sizes 10 100 1000 interior] [--samples 2000]
+                                 [--mu 0.5] [--methods local rounded sparse] [--global-moves 8]
     python benchmarks/cluster.py --synthetic 5000 ...      (a synthetic packing, geometry only)
 
 Clusters are contact shells around the grain nearest the packing's centre, grown until they
-reach each target size. Per cluster: grains, contacts, dof, set-up seconds (constraints, null
+reach each target size; ``interior`` is every interior non-rattler grain (dem_reference.analyse).
+Method ``sparse`` is the local sampler on a cluster built with basis='sparse' (no dense
+null-space basis: sparse factorisation, projected Gaussian moves), the only one that runs beyond
+ensembles.forces.cluster.MAX_DENSE_VARIABLES. Per cluster: grains, contacts, dof, set-up seconds (constraints, null
 space, interior point, rounding), sampling seconds, ESS of every grain's pressure (worst and
 median) and the cost per effective sample of the worst grain, for each sampler method on the same
 cluster (side by side, same process); then the fitted exponent of that cost against the number of
@@ -27,6 +30,11 @@ from ensembles.stats import ess
 
 
 def grains_near(packing, target):
+    if target == "interior":
+        from dem_reference import analyse
+        t = analyse(packing)
+        return None, None, t.id[t.interior & ~t.rattler]
+    target = int(target)
     centre = packing.box.mean(axis=1)
     seed = int(packing.ids[np.argmin(np.linalg.norm(packing.positions - centre, axis=1))])
     shells, ids = 0, np.array([seed])
@@ -36,16 +44,20 @@ def grains_near(packing, target):
     return seed, shells, ids
 
 
-def run(packing, target, mu, samples, boundary, method):
+def run(packing, target, mu, samples, boundary, method, global_moves=None):
     seed, shells, ids = grains_near(packing, target)
     t0 = time.perf_counter()
-    cl = Cluster.from_packing(packing, grains=ids, mu=mu, boundary=boundary)
-    cl.rounding(0)
-    if method == "local":
+    sparse = method == "sparse"
+    cl = Cluster.from_packing(packing, grains=ids, mu=mu, boundary=boundary,
+                              basis="sparse" if sparse else "dense")
+    if not sparse:
+        cl.rounding(0)
+    if method in ("local", "sparse"):
         cl.local_moves()
     setup = time.perf_counter() - t0
     f_dem = -np.sum(cl.contacts.dem_force * cl.contacts.normal, axis=1)
-    s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, method=method)
+    kw = {"global_moves": global_moves} if sparse else {"method": method}
+    s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
     e = np.array([ess(s.per_chain(s.grain_pressure[:, i])) for i in range(cl.n_grains)])
     return {"method": method, "target": target, "grains": cl.n_grains, "shells": shells, "contacts": cl.cone.z,
             "dof": cl.dof, "setup_s": setup, "sample_s": s.seconds, "steps": s.steps,
@@ -60,11 +72,15 @@ def main(argv=None):
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--packing", help="a run directory or final-state folder")
     src.add_argument("--synthetic", type=int, help="grains of a synthetic packing (free boundaries only)")
-    ap.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000])
+    ap.add_argument("--sizes", nargs="+", default=["10", "100", "1000"],
+                    help="target grains per cluster, or 'interior'")
     ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--boundary", default="free")
-    ap.add_argument("--methods", nargs="+", default=["local", "rounded"])
+    ap.add_argument("--methods", nargs="+", default=["local", "rounded"],
+                    help="sampler methods (dense basis), and 'sparse'")
+    ap.add_argument("--global-moves", type=int, default=None,
+                    help="projected Gaussian moves per sweep of the sparse sampler")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     if args.packing:
@@ -78,7 +94,7 @@ def main(argv=None):
     print("|" + "---|" * 13)
     for target in args.sizes:
         for method in args.methods:
-            r = run(packing, target, args.mu, args.samples, args.boundary, method)
+            r = run(packing, target, args.mu, args.samples, args.boundary, method, args.global_moves)
             rows.append(r)
             print(f"| {method} | {target} | {r['grains']} | {r['contacts']} | {r['dof']} | "
                   f"{r['setup_s']:.2f} | {r['sample_s']:.2f} | {r['ess_worst']:.0f} | "

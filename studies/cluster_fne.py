@@ -1,9 +1,10 @@
 """The cluster force network ensemble against the DEM (paper Fig. 2, from the sampler's side).
 
-    python -m studies.cluster_fne --out results/cluster [--packing DIR ...] [--shells 5]
+    python -m studies.cluster_fne --out results/cluster [--packing DIR ...] [--shells 5 | --interior]
                                   [--boundary free stress] [--samples 4000] [--seed 1]
 
 Per packing: a cluster of the grain nearest the packing's centre plus ``shells`` contact shells,
+or (``--interior``) every interior non-rattler grain (sparse basis, ``basis='auto'``),
 sampled with each boundary condition at the DEM's angoricity (alpha from the global k-gamma fit
 of the DEM's interior pressures). Its inner grains (no contact leaving the cluster) are grouped by
 their DEM contact number z; per class, k and alpha^-1 of the sampled pressures (all inner grains of
@@ -71,7 +72,7 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2):
     m = table.interior & ~table.rattler
     g = fit_moments(table.pressure[m], 0.0)
     alpha = 1.0 / g.theta
-    ids = select_shells(pk, centre_grain(pk, table), shells)
+    ids = table.id[m] if shells is None else select_shells(pk, centre_grain(pk, table), shells)
     cl = Cluster.from_packing(pk, grains=ids, mu=float(pk.meta.get("parameters", {}).get("mu", 0.5)), boundary=boundary)
     t0 = time.perf_counter()
     s = cl.sample(alpha, samples, seed=seed, chains=chains)
@@ -176,6 +177,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="results/cluster")
     ap.add_argument("--packing", nargs="*", default=None, help="folders (default: the shipped packings)")
     ap.add_argument("--shells", type=int, default=5)
+    ap.add_argument("--interior", action="store_true",
+                    help="the whole interior (non-rattlers) as one cluster instead of shells")
     ap.add_argument("--boundary", nargs="+", default=["free", "stress"])
     ap.add_argument("--samples", type=int, default=4000)
     ap.add_argument("--seed", type=int, default=1)
@@ -183,7 +186,8 @@ def main(argv=None) -> int:
     os.makedirs(args.out, exist_ok=True)
     everything = []
     for folder in data.folders(args.packing):
-        results = [run_cluster(folder, args.shells, b, args.samples, args.seed) for b in args.boundary]
+        shells = None if args.interior else args.shells
+        results = [run_cluster(folder, shells, b, args.samples, args.seed) for b in args.boundary]
         figure(results, os.path.join(args.out, f"fig2_sampler_P{results[0]['P_wall']}"))
         everything.extend(results)
     lines = table_lines(everything)

@@ -16,7 +16,11 @@ kernel (``kernels.run_chain``):
   radially); on an affine set, in its Dikin-rounded coordinates.
 - ``local`` (default for clusters larger than a few neighbourhoods): the factorised sampler (free boundaries) or the rounded
   affine chain (prescribed boundaries) with, in every sweep, moves along sparse local null
-  vectors of each grain's neighbourhood before the dense rounded rows (``local_moves``).
+  vectors of each grain's neighbourhood before the dense rounded rows (``local_moves``). On a
+  cluster without a dense basis (``Cluster.from_packing(basis='sparse')``, automatic above
+  ``cluster.MAX_DENSE_VARIABLES``) the dense rows are replaced by Gaussians projected onto the
+  null space with a sparse factorisation (``sparse_sampler``, ``null_projector``); it is the
+  only sampler there.
 - ``plain``: hit-and-run in orthonormal null-space coordinates (the textbook method; it
   stagnates on near-degenerate grains and is kept as a reference).
 

@@ -7,8 +7,10 @@ Those ways are the null space of the balance rows restricted to that region's co
 dense SVD per region), and a move along one costs only the region's support. The regions' null
 vectors do not span the whole null space (near-isostatic networks have extended self-stress
 states: on a 175-grain cluster of the 55.5 Pa packing, radius-2 regions spanned 330 of 393
-dimensions), so the sampler always adds the dense rounded directions as well (``kernels.
-run_local_chain``); the local moves are extra mixing at a small cost, not a replacement.
+dimensions), so the sampler always adds global directions as well: the dense rounded rows
+(``kernels.run_local_chain``) or, for clusters without a dense basis, Gaussians projected onto
+the null space (``sparse_sampler``); the local moves are extra mixing at a small cost, not a
+replacement.
 
 Each region's basis is rounded by the log-barrier Hessian at the cluster's interior point (the
 local Dikin ellipsoid), so near-degenerate contacts get short steps and the rest long ones.

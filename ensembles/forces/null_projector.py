@@ -9,8 +9,7 @@ In scaled coordinates y = x / D (D > 0 per variable: the contact's force at the 
 so weak contacts get short steps, a diagonal rounding), B = A diag(D) with its rows scaled to unit
 length (the null space is the same) and the normal matrix M = B B^T + delta I are factorised once
 (SuperLU, symmetric mode). A Gaussian g in y-space
-projects onto null(B) as w = g - B^T M^{-1} B g (one refinement step); the direction in force
-space is u = D w. Dependent rows of A (a few in near-isostatic clusters) give M eigenvalues
+projects onto null(B) as w = g - B^T M^{-1} B g; the direction in force space is u = D w. Dependent rows of A (a few in near-isostatic clusters) give M eigenvalues
 ~ delta along combinations v with B^T v = 0, so whatever the solve returns there does not reach
 w: the projection stays exact, and the number of such pivots gives the rank of A and the cone's
 dimension. Directions drawn this way form a fixed symmetric distribution independent of the
@@ -67,7 +66,7 @@ class NullProjector:
         self.fill = int(self._lu.L.nnz + self._lu.U.nnz)
         self._v = None
         if slice_row is not None:
-            v = self._project(scale * np.asarray(slice_row, dtype=float))
+            v = self._project(scale * np.asarray(slice_row, dtype=float), refine=True)
             self._v = v / np.linalg.norm(v)
 
     @property
@@ -75,16 +74,19 @@ class NullProjector:
         """Dimension of {A x = 0}."""
         return self.m - self.rank
 
-    def _project(self, g: np.ndarray) -> np.ndarray:
+    def _project(self, g: np.ndarray, refine: bool = False) -> np.ndarray:
+        """P g; one pass leaves |B w| ~ 1e-13 |w| (packing clusters), ``refine`` a second pass
+        ~ 1e-16 (moves do without: the chain is restored onto its set every few sweeps)."""
         w = g - self._bt @ self._lu.solve(self._b @ g)
-        return w - self._bt @ self._lu.solve(self._b @ w)
+        return w - self._bt @ self._lu.solve(self._b @ w) if refine else w
 
     def direction(self, g: np.ndarray) -> np.ndarray:
-        """Force-space direction D P g for a y-space vector g (a standard Gaussian for moves)."""
+        """Force-space directions D P g for y-space vectors g, (m,) or (m, G) columns (standard
+        Gaussians for moves; a block of columns costs one pair of triangular solves per pass)."""
         w = self._project(g)
         if self._v is not None:
-            w -= (self._v @ w) * self._v
-        return self.scale * w
+            w -= np.multiply.outer(self._v, self._v @ w)
+        return self.scale[:, None] * w if w.ndim == 2 else self.scale * w
 
     def restore(self, x: np.ndarray, rhs: np.ndarray | None = None) -> np.ndarray:
         """x moved back onto {A x = rhs} (rhs: one entry per row of A, 0 if None) by the smallest

@@ -20,7 +20,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..errors import SamplerError
-from .kernels import line_step, run_local_chain, seed_kernel_rng
+from .kernels import run_chain, run_local_chain, seed_kernel_rng
 
 #: Global (projected Gaussian) moves per sweep by default.
 GLOBAL_MOVES = 8
@@ -37,7 +37,6 @@ def run_sparse_chain(x, local, projector, cone, rng, n_keep, sweeps, global_move
     pweights = np.zeros(0) if cone.affine else cone.c[:z].copy()
     anchor = np.zeros(m)
     scratch = np.empty((1, m))
-    uinv = np.full(z, np.inf)
     stuck, done = 0, 0
     for it in range(n_keep):
         for _ in range(sweeps):
@@ -45,13 +44,11 @@ def run_sparse_chain(x, local, projector, cone, rng, n_keep, sweeps, global_move
                 stuck += run_local_chain(x, local.cptr, local.con, local.blk, local.rates, no_rows,
                                          no_rates, z, dm1, mu, np.inf, 1, 1, no_basis, anchor,
                                          pweights, scratch)
-            for _ in range(global_moves):
-                u = projector.direction(rng.standard_normal(m))
-                rate = 0.0 if not cone.affine else float(cone.c @ u)
-                if mu == 0.0:
-                    with np.errstate(divide="ignore"):
-                        uinv = 1.0 / u[:z]
-                stuck += line_step(x, u, uinv, rate, z, dm1, mu, np.inf)
+            block = np.ascontiguousarray(projector.direction(rng.standard_normal((m, global_moves))).T)
+            rates = block @ cone.c if cone.affine else np.zeros(global_moves)
+            # one pass along the block's rows in turn (run_chain's systematic scan)
+            stuck += run_chain(x, block, rates, z, dm1, mu, np.inf, 1, global_moves, True,
+                               no_basis, anchor, pweights, scratch)
             done += 1
             if done % _RESTORE_EVERY == 0:
                 projector.restore(x, rhs)
