@@ -24,6 +24,7 @@ import time
 
 import numpy as np
 
+from ensembles.errors import InfeasibleContactsError
 from ensembles.forces import Cluster
 from ensembles.forces.cluster import select_shells
 from ensembles.provenance import provenance, write_json_atomic
@@ -184,13 +185,23 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
-    everything = []
+    everything, failed = [], []
     for folder in data.folders(args.packing):
         shells = None if args.interior else args.shells
-        results = [run_cluster(folder, shells, b, args.samples, args.seed) for b in args.boundary]
-        figure(results, os.path.join(args.out, f"fig2_sampler_P{results[0]['P_wall']}"))
+        results = []
+        for b in args.boundary:
+            try:
+                results.append(run_cluster(folder, shells, b, args.samples, args.seed))
+            except InfeasibleContactsError as err:     # reported, not sampled
+                failed.append({"folder": str(folder), "boundary": b, "shells": shells,
+                               "error": str(err), "t_star": err.t_star})
+                print(f"{folder} {b}: {err}", flush=True)
+        if results:
+            figure(results, os.path.join(args.out, f"fig2_sampler_P{results[0]['P_wall']}"))
         everything.extend(results)
     lines = table_lines(everything)
+    for f in failed:
+        lines.append(f"\n{f['folder']}, {f['boundary']} boundary: not sampled: {f['error']}")
     for r in everything:
         lines.append(f"\nP_wall {r['P_wall']}, {r['boundary']}: corr(DEM p_i, sampled <p_i>) = "
                      f"{r['corr_dem_p_vs_sampled_mean']:.3f}; <p> DEM / sampled = "
@@ -200,7 +211,8 @@ def main(argv=None) -> int:
         fh.write("\n".join(lines) + "\n")
     clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in everything]
     write_json_atomic(os.path.join(args.out, "cluster_fne.json"),
-                      {"clusters": clean, "paper": PAPER, "provenance": provenance(**vars(args))})
+                      {"clusters": clean, "not_sampled": failed, "paper": PAPER,
+                       "provenance": provenance(**vars(args))})
     print("\n".join(lines))
     return 0
 

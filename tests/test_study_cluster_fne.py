@@ -3,6 +3,8 @@ import json
 
 import numpy as np
 
+import dem_reference
+
 from studies import cluster_fne
 
 
@@ -25,3 +27,16 @@ def test_cluster_study_writes_table_json_and_figure(tmp_path):
     assert -1 <= res["corr_dem_p_vs_sampled_mean"] <= 1
     assert all(np.isfinite(v["k"]) and v["k"] > 0 for v in res["sampled"].values())
     assert (tmp_path / "fig2_sampler_P55.5.png").stat().st_size > 0
+
+
+def test_cluster_without_interior_or_dof_is_reported_not_sampled(tmp_path):
+    """Fixed boundary forces on a 2-shell cluster leave no freedom (or no interior): the study
+    records why, samples the other boundary, and still writes its outputs."""
+    assert cluster_fne.main(["--out", str(tmp_path), "--shells", "2", "--samples", "200",
+                             "--boundary", "fixed", "free", "--packing",
+                             str(dem_reference.reference(55.5))]) == 0
+    out = json.load(open(tmp_path / "cluster_fne.json"))
+    assert [r["boundary"] for r in out["clusters"]] == ["free"]
+    (miss,) = out["not_sampled"]
+    assert miss["boundary"] == "fixed" and ("no force degrees" in miss["error"] or "no interior" in miss["error"])
+    assert "not sampled" in (tmp_path / "cluster_fne.md").read_text()
