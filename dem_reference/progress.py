@@ -98,7 +98,7 @@ class LogFollower:
             if s.startswith("DEMCHECK"):
                 self.last_check = vals
             self._set_step(vals.get("step"))
-            self.state.update({k: vals[k] for k in ("qp", "kin", "pw", "tc") if k in vals})
+            self.state.update({k: vals[k] for k in ("qp", "qpf", "kin", "pw", "tc") if k in vals})
         elif s.startswith("DEMSTATUS"):
             self.state["status"] = s.split()[1]
         elif s.startswith("ERROR"):
@@ -121,7 +121,7 @@ class LogFollower:
                 row = dict(zip(self.thermo_cols, vals))
                 try:
                     self._set_step(int(row["Step"]))
-                    for key in ("qp", "kin", "pw"):
+                    for key in ("qp", "qpf", "kin", "pw"):
                         if key in row and self.state.get("stage") == 4:
                             self.state[key] = float(row[key])
                 except ValueError:
@@ -140,7 +140,7 @@ class LogFollower:
             return
         if self.plain and time.time() >= self.next_print:
             self.next_print = time.time() + self.every_s
-            vals = " ".join(f"{k}={self.state[k]:.4g}" for k in ("qp", "kin", "pw")
+            vals = " ".join(f"{k}={self.state[k]:.4g}" for k in ("qp", "qpf", "kin", "pw")
                             if k in self.state)
             print(f"[{time.strftime('%H:%M:%S')}] {self.log.parent.parent.name} stage="
                   f"{STAGES.get(self.state.get('stage'), '?')} step={self.last_step} "
@@ -152,9 +152,9 @@ class LogFollower:
             self.bar.total = round(t * 1.1, 3)
         self.bar.n = round(t, 3)
         post = {"stage": STAGES.get(self.state.get("stage"), "?")}
-        for key, fmt in (("qp", "{:.2e}"), ("kin", "{:.1e}"), ("pw", "{:.4g}")):
+        for key, fmt in (("qp", "{:.2e}"), ("qpf", "{:.2e}"), ("kin", "{:.1e}"), ("pw", "{:.4g}")):
             if key in self.state:
-                post[{"qp": "q/p", "kin": "KE/Pd3", "pw": "p_wall"}[key]] = fmt.format(
+                post[{"qp": "q/p", "qpf": "q/p full", "kin": "KE/Pd3", "pw": "p_wall"}[key]] = fmt.format(
                     self.state[key])
         self.bar.set_postfix(post, refresh=False)
         self.bar.refresh()

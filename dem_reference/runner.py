@@ -350,7 +350,8 @@ def _final_summary(out: Path, record) -> dict:
     last = record["invocations"][-1].get("last_check", {})
     out_ = {"step": walls["step"], "status": walls["status"], "box": box.tolist(),
             "phi_walls": phi, "wall_stress_Pa": s.tolist(), "p_walls_Pa": pw, "q_over_p": q / pw,
-            "kin_over_Pd3": last.get("kin"), "compression_time_s": last.get("tc")}
+            "kin_over_Pd3": last.get("kin"), "compression_time_s": last.get("tc"),
+            "q_over_p_full_deck": last.get("qpf")}
     # the walls' q/p above sees normal stresses only; the full tensor (grain-grain and wall
     # contacts, shear included: the paper's q/p) comes from the final dumps
     try:

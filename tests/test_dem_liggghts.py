@@ -74,6 +74,8 @@ def test_resumed_run_reaches_static_state(tiny):
     assert abs(st["q_over_p_diagonal"] - fin["q_over_p"]) < 2e-3
     assert fin["q_over_p_full"] == pytest.approx(st["q_over_p"], rel=1e-12)
     assert fin["q_over_p_full"] >= st["q_over_p_diagonal"] - 1e-12
+    # the deck's own full q/p (per-atom pair virials, at its last check) agrees with the dumps'
+    assert fin["q_over_p_full_deck"] == pytest.approx(stress(dem_reference.load(out), walls=False)["q_over_p"], rel=2e-2)
     assert all(abs(s / P - 1) < 1e-2 for s in fin["wall_stress_Pa"])
     assert fin["kin_over_Pd3"] < float(rec["parameters"]["ke_tol"])
     assert 0.45 < fin["phi_walls"] < 0.65
