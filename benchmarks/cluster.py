@@ -11,7 +11,8 @@ null-space basis: sparse factorisation, projected Gaussian moves), the only one 
 ensembles.forces.cluster.MAX_DENSE_VARIABLES. Per cluster: grains, contacts, dof, set-up seconds (constraints, null
 space, interior point, rounding), sampling seconds, ESS of every grain's pressure (worst and
 median) and the cost per effective sample of the worst grain, for each sampler method on the same
-cluster (side by side, same process); then the fitted exponent of that cost against the number of
+cluster (side by side, same process; with free boundaries the ESS is that of the shares p_i / P,
+see ``mixing_values``); then the fitted exponent of that cost against the number of
 grains per method. One process, one core; read ratios, not absolute times.
 """
 from __future__ import annotations
@@ -44,6 +45,15 @@ def grains_near(packing, target):
     return seed, shells, ids
 
 
+def mixing_values(s, boundary):
+    """What the chain itself moves, per grain: with free boundaries the samplers draw the total
+    pressure P ~ Gamma(dof) exactly and independently per sample (factorised and local), which
+    makes p_i = P (p_i / P) look nearly iid even when the chain has not moved (a 3389-grain
+    cluster: ESS of p_i 367 of 500 while p_i / P kept its start value to 0.1%), so mixing is
+    measured on the shares p_i / P there; on prescribed boundaries on p_i."""
+    return s.grain_pressure / s.pressure[:, None] if boundary == "free" else s.grain_pressure
+
+
 def run(packing, target, mu, samples, boundary, method, global_moves=None):
     seed, shells, ids = grains_near(packing, target)
     t0 = time.perf_counter()
@@ -58,12 +68,16 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None):
     f_dem = -np.sum(cl.contacts.dem_force * cl.contacts.normal, axis=1)
     kw = {"global_moves": global_moves} if sparse else {"method": method}
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
-    e = np.array([ess(s.per_chain(s.grain_pressure[:, i])) for i in range(cl.n_grains)])
+    v = mixing_values(s, boundary)
+    e = np.array([ess(s.per_chain(v[:, i])) for i in range(cl.n_grains)])
+    cv = v.std(axis=0) / np.abs(v.mean(axis=0))
     return {"method": method, "target": target, "grains": cl.n_grains, "shells": shells, "contacts": cl.cone.z,
             "dof": cl.dof, "setup_s": setup, "sample_s": s.seconds, "steps": s.steps,
             "ess_worst": float(e.min()), "ess_median": float(np.median(e)),
             "ess_per_s_worst": float(e.min() / s.seconds), "ess_per_s_median": float(np.median(e) / s.seconds),
             "s_per_effective_sample": float(s.seconds / max(e.min(), 1e-9)),
+            "ess_of": "p_i/P" if boundary == "free" else "p_i",
+            "cv_median": float(np.median(cv)),
             "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
@@ -89,9 +103,11 @@ def main(argv=None):
         from dem_reference.synthetic import synthetic_packing
         packing = synthetic_packing(args.synthetic, seed=1)
     rows = []
+    print(f"ESS of {'p_i/P' if args.boundary == 'free' else 'p_i'} per grain; CV = its sd/mean over the "
+          "chain (median grain)")
     print("| method | target | grains | contacts | dof | set-up s | sample s | ESS worst | ESS median | "
-          "ESS/s worst | ESS/s median | s per eff. sample (worst) | max RSS MB |")
-    print("|" + "---|" * 13)
+          "ESS/s worst | ESS/s median | s per eff. sample (worst) | CV median | max RSS MB |")
+    print("|" + "---|" * 14)
     for target in args.sizes:
         for method in args.methods:
             r = run(packing, target, args.mu, args.samples, args.boundary, method, args.global_moves)
@@ -99,7 +115,8 @@ def main(argv=None):
             print(f"| {method} | {target} | {r['grains']} | {r['contacts']} | {r['dof']} | "
                   f"{r['setup_s']:.2f} | {r['sample_s']:.2f} | {r['ess_worst']:.0f} | "
                   f"{r['ess_median']:.0f} | {r['ess_per_s_worst']:.3g} | {r['ess_per_s_median']:.3g} | "
-                  f"{r['s_per_effective_sample']:.3g} | {r['max_rss_mb']:.0f} |", flush=True)
+                  f"{r['s_per_effective_sample']:.3g} | {r['cv_median']:.3g} | {r['max_rss_mb']:.0f} |",
+                  flush=True)
             if args.json:
                 write_json_atomic(args.json, {"rows": rows, "provenance": provenance(**vars(args))})
     for method in args.methods:
