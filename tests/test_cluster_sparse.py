@@ -43,7 +43,7 @@ def test_sparse_rank_on_a_packing_cluster(p55, boundary):
     piv = sp.projector.pivots
     dependent, independent = piv[piv < DEPENDENT_PIVOT], piv[piv >= DEPENDENT_PIVOT]
     assert dependent.size == sp.projector._a.shape[0] - sp.projector.rank
-    assert dependent.max(initial=0) < 1e-3 * DEPENDENT_PIVOT and independent.min() > 1e3 * DEPENDENT_PIVOT
+    assert dependent.max(initial=0) < 1e-2 * DEPENDENT_PIVOT and independent.min() > 1e2 * DEPENDENT_PIVOT
 
 
 def test_projector_directions_stay_in_the_null_space_and_restore(p55):

@@ -36,10 +36,14 @@ from .feasibility import slice_interior_point
 from .geometry import tangent_basis
 from .local_moves import LocalDirections, local_directions
 from .null_projector import NullProjector
+from .sparse_centre import analytic_centre, block_matrix, inverse_sqrt
 
 BOUNDARIES = ("free", "stress", "fixed")
 #: Largest number of force variables for the dense null-space basis.
 MAX_DENSE_VARIABLES = 12000
+#: Metric of the sparse sampler's moves: 'dikin' (barrier Hessian at the analytic centre, the
+#: dense rounding's ellipsoid) or 'diagonal' (the interior point's forces).
+SPARSE_METRIC = "dikin"
 _WALL_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], float)
 
 
@@ -322,10 +326,17 @@ class Cluster(ForceEnsemble):
         self.cone = ForceCone(normals, self.mu, tang, a, c, None, None, anchor=anchor, single=False,
                               n_dof=1)
         self.interior = self._interior(t_max, drop_pinned=self._drop and t_max is None)
+        slice_row = None if anchor is not None else c
         x, z = self.interior.x, self.cone.z
-        f = x[:z]
-        scale = np.concatenate([f] + ([np.repeat(self.mu * f, 2)] if self.mu > 0 else []))
-        self.projector = NullProjector(a, scale, slice_row=None if anchor is not None else c)
+        if SPARSE_METRIC == "dikin":
+            x, blocks, self.centre_steps = analytic_centre(self.cone, x, slice_row)
+            scale = block_matrix(self.cone, inverse_sqrt(blocks))
+        else:
+            f = x[:z]
+            scale = np.concatenate([f] + ([np.repeat(self.mu * f, 2)] if self.mu > 0 else []))
+        self.projector = NullProjector(a, scale, slice_row=slice_row)
+        x = self.projector.restore(x.copy(), None if anchor is None else a @ anchor)
+        self.centre = x / (c @ x) if anchor is None else x   # chains start here
         self._check_dof(self.projector.dim)
         self.cone = dataclasses.replace(self.cone, n_dof=self.projector.dim)
 
@@ -333,7 +344,8 @@ class Cluster(ForceEnsemble):
         """Sparse local move directions (``local_moves``) of radius ``local_radius``, built once."""
         if self._local is None or self._local.radius != self.local_radius:
             t0 = time.perf_counter()
-            self._local = local_directions(self.cone, *self._ends, self.n_grains, self.interior.x,
+            x = self.centre if self.projector is not None else self.interior.x
+            self._local = local_directions(self.cone, *self._ends, self.n_grains, x,
                                            radius=self.local_radius, on_slice=not self.cone.affine)
             self.setup_seconds += time.perf_counter() - t0
         return self._local

@@ -5,11 +5,11 @@ and O(m^3) time: ~5 GB and an hour for the 25000 force variables of one packing'
 samplers need less: random directions in the null space and a way back onto the constraint set
 when round-off drifts. Both come from one sparse factorisation.
 
-In scaled coordinates y = x / D (D > 0 per variable: the contact's force at the interior point,
-so weak contacts get short steps, a diagonal rounding), B = A diag(D) with its rows scaled to unit
-length (the null space is the same) and the normal matrix M = B B^T + delta I are factorised once
-(SuperLU, symmetric mode). A Gaussian g in y-space
-projects onto null(B) as w = g - B^T M^{-1} B g; the direction in force space is u = D w. Dependent rows of A (a few in near-isostatic clusters) give M eigenvalues
+In scaled coordinates y = S^-1 x (S: the Dikin metric H^(-1/2) of the barrier at the analytic
+centre, block diagonal, from ``sparse_centre``; or a positive diagonal D, e.g. the contacts'
+forces), B = A S with its rows scaled to unit length (the null space is the same) and the normal
+matrix M = B B^T + delta I are factorised once (SuperLU, symmetric mode). A Gaussian g in y-space
+projects onto null(B) as w = g - B^T M^{-1} B g; the direction in force space is u = S w. Dependent rows of A (a few in near-isostatic clusters) give M eigenvalues
 ~ delta along combinations v with B^T v = 0, so whatever the solve returns there does not reach
 w: the projection stays exact, and the number of such pivots gives the rank of A and the cone's
 dimension. Directions drawn this way form a fixed symmetric distribution independent of the
@@ -26,15 +26,16 @@ from ..errors import SamplerError
 #: The regulariser delta (B's rows are scaled to unit length, so B B^T has a unit diagonal).
 REGULARISATION = 1e-14
 #: A pivot below this (of the unit diagonal) marks a dependent row. A dependent row's pivot is
-#: delta (1 + |a|^2), a its coefficients on earlier rows: ~1e-14 to 4e-12 on packings' clusters,
-#: whose independent rows gave pivots >= 1e-4 (tests/test_cluster_sparse.py checks the gap).
+#: delta (1 + |a|^2), a its coefficients on earlier rows: ~1e-14 to 2e-11 on packings' clusters,
+#: whose independent rows gave pivots >= 3e-5 (tests/test_cluster_sparse.py checks the gap).
 DEPENDENT_PIVOT = 1e-8
 
 
 class NullProjector:
-    """Sparse projector onto {A x = 0} (and, with ``slice_row``, c . x = 0) in the D metric.
+    """Sparse projector onto {A x = 0} (and, with ``slice_row``, c . x = 0) in the S metric.
 
-    ``a``: sparse (r, m) rows; ``scale``: (m,) positive D; ``slice_row``: optional (m,) c.
+    ``a``: sparse (r, m) rows; ``scale``: (m,) positive D or a sparse (m, m) S; ``slice_row``:
+    optional (m,) c.
     ``rank`` and ``dim`` (= m - rank, the cone's dimension) come from the factorisation.
     """
 
@@ -42,13 +43,19 @@ class NullProjector:
         a = sparse.csr_matrix(a)
         self._rows = np.diff(a.indptr) > 0                 # rows without entries constrain nothing
         a = a[self._rows]
-        scale = np.asarray(scale, dtype=float)
-        if scale.shape != (a.shape[1],) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-            raise SamplerError("the projector's scale must be finite and positive per variable")
+        if sparse.issparse(scale):          # a metric S (m, m), e.g. H^(-1/2) (sparse_centre)
+            smat = sparse.csr_matrix(scale)
+            if smat.shape != (a.shape[1], a.shape[1]) or not np.all(np.isfinite(smat.data)):
+                raise SamplerError("the projector's metric must be a finite (m, m) matrix")
+        else:
+            scale = np.asarray(scale, dtype=float)
+            if scale.shape != (a.shape[1],) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+                raise SamplerError("the projector's scale must be finite and positive per variable")
+            smat = sparse.diags(scale).tocsr()
         self.m = a.shape[1]
-        self.scale = scale
+        self._s = smat
         self._a = a
-        b = (a @ sparse.diags(scale)).tocsr()
+        b = (a @ smat).tocsr()
         norms = np.sqrt(np.asarray(b.multiply(b).sum(axis=1)).ravel())
         self._rownorm = norms
         self._b = (sparse.diags(1.0 / norms) @ b).tocsr()   # unit rows: same null space
@@ -66,7 +73,7 @@ class NullProjector:
         self.fill = int(self._lu.L.nnz + self._lu.U.nnz)
         self._v = None
         if slice_row is not None:
-            v = self._project(scale * np.asarray(slice_row, dtype=float), refine=True)
+            v = self._project(smat.T @ np.asarray(slice_row, dtype=float), refine=True)
             self._v = v / np.linalg.norm(v)
 
     @property
@@ -81,19 +88,19 @@ class NullProjector:
         return w - self._bt @ self._lu.solve(self._b @ w) if refine else w
 
     def direction(self, g: np.ndarray) -> np.ndarray:
-        """Force-space directions D P g for y-space vectors g, (m,) or (m, G) columns (standard
+        """Force-space directions S P g for y-space vectors g, (m,) or (m, G) columns (standard
         Gaussians for moves; a block of columns costs one pair of triangular solves per pass)."""
         w = self._project(g)
         if self._v is not None:
             w -= np.multiply.outer(self._v, self._v @ w)
-        return self.scale[:, None] * w if w.ndim == 2 else self.scale * w
+        return self._s @ w
 
     def restore(self, x: np.ndarray, rhs: np.ndarray | None = None) -> np.ndarray:
         """x moved back onto {A x = rhs} (rhs: one entry per row of A, 0 if None) by the smallest
         correction in the D^-1 metric, in place; returns x."""
         b = 0.0 if rhs is None else rhs[self._rows]
         for _ in range(2):
-            x -= self.scale * (self._bt @ self._lu.solve((self._a @ x - b) / self._rownorm))
+            x -= self._s @ (self._bt @ self._lu.solve((self._a @ x - b) / self._rownorm))
         return x
 
     def residual(self, x: np.ndarray, rhs: np.ndarray | None = None) -> float:

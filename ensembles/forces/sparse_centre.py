@@ -1,0 +1,91 @@
+"""Analytic centre and Dikin metric of a sparse cluster's cone (no dense null-space basis).
+
+The clarabel interior point maximises the smallest margin, so many contacts sit at that margin
+and moves rounded there are short. The analytic centre (minimum of the log barrier on the
+section) is the deep point the dense rounding uses too; there the barrier Hessian H is block
+diagonal (one block per contact: f and its tangential coordinates), so H^(-1/2) is cheap and the
+Dikin ellipsoid {u : u^T H u <= 1, A u = 0} — the dense sampler's rounding — is reached by
+projecting in the metric y = H^(1/2) x (``NullProjector(a, H^(-1/2))``).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.linalg import splu
+
+
+def _blocks(cone):
+    """Variable indices (z, w) of each contact's block, w = 1 (mu = 0) or d."""
+    z = cone.z
+    if not cone.frictional:
+        return np.arange(z)[:, None]
+    k = cone.d - 1
+    return np.concatenate([np.arange(z)[:, None], z + k * np.arange(z)[:, None] + np.arange(k)], axis=1)
+
+
+def barrier(cone, x):
+    """Log-barrier value, gradient and per-contact Hessian blocks (z, w, w) at x (inf outside)."""
+    z, m = cone.z, cone.m
+    f = x[:z]
+    idx = _blocks(cone)
+    if not cone.frictional:
+        if np.any(f <= 0):
+            return np.inf, None, None
+        grad = np.zeros(m)
+        grad[:z] = -1.0 / f
+        return -np.sum(np.log(f)), grad, (1.0 / f ** 2)[:, None, None]
+    k, mu2 = cone.d - 1, cone.mu ** 2
+    tau = x[z:].reshape(z, k)
+    g = mu2 * f ** 2 - np.sum(tau ** 2, axis=1)
+    if np.any(g <= 0) or np.any(f <= 0):
+        return np.inf, None, None
+    dg = np.concatenate([2 * mu2 * f[:, None], -2 * tau], axis=1)
+    d2g = np.diag(np.concatenate([[2 * mu2], -2 * np.ones(k)]))
+    grad = np.zeros(m)
+    grad[idx] = -dg / g[:, None]
+    return -np.sum(np.log(g)), grad, dg[:, :, None] * dg[:, None, :] / g[:, None, None] ** 2 - d2g[None] / g[:, None, None]
+
+
+def block_matrix(cone, blocks):
+    """Sparse (m, m) matrix with the per-contact blocks on the diagonal."""
+    idx = _blocks(cone)
+    rows = np.broadcast_to(idx[:, :, None], blocks.shape).ravel()
+    cols = np.broadcast_to(idx[:, None, :], blocks.shape).ravel()
+    return sparse.csc_matrix((blocks.ravel(), (rows, cols)), shape=(cone.m, cone.m))
+
+
+def inverse_sqrt(blocks):
+    """H^(-1/2) block by block (symmetric positive definite blocks)."""
+    lam, vec = np.linalg.eigh(blocks)
+    return np.einsum("cij,cj,ckj->cik", vec, 1.0 / np.sqrt(lam), vec)
+
+
+def analytic_centre(cone, x0, slice_row=None, iters=25, tol=1e-9):
+    """Minimum of the barrier on {A x = A x0} (and c . x = c . x0 with ``slice_row`` c) by damped
+    Newton, each step from the sparse KKT system [[H, E^T], [E, -delta I]] (delta absorbs
+    dependent rows). Returns (x, Hessian blocks at x, Newton steps)."""
+    rows = sparse.csr_matrix(cone.A)
+    if slice_row is not None:
+        rows = sparse.vstack([rows, sparse.csr_matrix(slice_row[None, :])]).tocsr()
+    r = rows.shape[0]
+    x = x0.copy()
+    val, grad, hb = barrier(cone, x)
+    steps = 0
+    for steps in range(1, iters + 1):
+        hess = block_matrix(cone, hb)
+        scale = max(float(hess.diagonal().max()), 1.0)
+        kkt = sparse.bmat([[hess, rows.T], [rows, -1e-12 * scale * sparse.identity(r)]], format="csc")
+        step = splu(kkt).solve(np.concatenate([-grad, np.zeros(r)]))[:cone.m]
+        dec = float(-grad @ step)
+        if dec < tol:
+            break
+        t = 1.0 / (1.0 + np.sqrt(max(dec, 0.0)))
+        while True:
+            v_new, g_new, h_new = barrier(cone, x + t * step)
+            if v_new < val or t < 1e-12:
+                break
+            t *= 0.5
+        if not v_new < val:
+            break
+        x, val, grad, hb = x + t * step, v_new, g_new, h_new
+    return x, hb, steps
