@@ -21,7 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
+from scipy.linalg import block_diag
 
+from .barrier import barrier
 from .cone import ForceCone
 
 
@@ -52,24 +54,6 @@ def _variables(contacts: np.ndarray, cone: ForceCone) -> np.ndarray:
     dm1 = cone.d - 1
     tau = cone.z + dm1 * contacts[:, None] + np.arange(dm1)[None, :]
     return np.concatenate([contacts[:, None], tau], axis=1).ravel()
-
-
-def _barrier_hessian(cone: ForceCone, x: np.ndarray, contacts: np.ndarray) -> np.ndarray:
-    """Block-diagonal Hessian of the log barrier at x on the contacts' variables (block order)."""
-    f = x[contacts]
-    if not cone.frictional:
-        return np.diag(1.0 / f ** 2)
-    dm1, mu2 = cone.d - 1, cone.mu ** 2
-    w = 1 + dm1
-    tau = x[cone.z + dm1 * contacts[:, None] + np.arange(dm1)[None, :]]
-    g = mu2 * f ** 2 - np.sum(tau ** 2, axis=1)
-    dg = np.concatenate([2 * mu2 * f[:, None], -2 * tau], axis=1)
-    d2g = np.diag(np.concatenate([[2 * mu2], -2 * np.ones(dm1)]))
-    hess = np.zeros((len(contacts) * w, len(contacts) * w))
-    for k in range(len(contacts)):
-        s = slice(k * w, (k + 1) * w)
-        hess[s, s] = np.outer(dg[k], dg[k]) / g[k] ** 2 - d2g / g[k]
-    return hess
 
 
 def regions(ends_a: np.ndarray, ends_b: np.ndarray, n_grains: int, radius: int) -> list[np.ndarray]:
@@ -106,6 +90,7 @@ def local_directions(cone: ForceCone, ends_a: np.ndarray, ends_b: np.ndarray, n_
     w = 1 + (cone.d - 1 if cone.frictional else 0)
     rows_all = sparse.vstack([sparse.csr_matrix(cone.A)] +
                              ([sparse.csr_matrix(cone.c[None, :])] if on_slice else [])).tocsc()
+    _, _, hess_blocks = barrier(cone, x)    # per contact, on (f, tau_1, .., tau_{d-1})
     cptr, cons, blks = [0], [], []
     seen = set()
     for contacts in regions(ends_a, ends_b, n_grains, radius):
@@ -121,7 +106,7 @@ def local_directions(cone: ForceCone, ends_a: np.ndarray, ends_b: np.ndarray, n_
         basis = vt[rank:].T                                   # (len(var), r) orthonormal
         if basis.shape[1] == 0:
             continue
-        hw = basis.T @ _barrier_hessian(cone, x, contacts) @ basis
+        hw = basis.T @ block_diag(*hess_blocks[contacts]) @ basis
         try:   # local Dikin map: columns basis @ chol(hw^-1)
             basis = basis @ np.linalg.cholesky(np.linalg.inv(0.5 * (hw + hw.T)))
         except np.linalg.LinAlgError:

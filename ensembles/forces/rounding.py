@@ -17,6 +17,7 @@ from itertools import combinations
 
 import numpy as np
 
+from .barrier import barrier, block_matrix
 from .cone import ForceCone
 from .kernels import run_chain, seed_kernel_rng
 
@@ -73,31 +74,11 @@ def uniform_chain(cone: ForceCone, x0: np.ndarray, directions: np.ndarray, n: in
 
 
 def _barrier(cone: ForceCone, x: np.ndarray):
-    """Value, gradient and Hessian of the log barrier of the cone at x (inf outside)."""
-    z, m = cone.z, cone.m
-    f = x[:z]
-    grad = np.zeros(m)
-    hess = np.zeros((m, m))
-    if not cone.frictional:
-        if np.any(f <= 0):
-            return np.inf, grad, hess
-        grad[:z] = -1.0 / f
-        hess[np.arange(z), np.arange(z)] = 1.0 / f ** 2
-        return -np.sum(np.log(f)), grad, hess
-    k = cone.d - 1
-    mu2 = cone.mu ** 2
-    tau = x[z:].reshape(z, k)
-    g = mu2 * f ** 2 - np.sum(tau ** 2, axis=1)
-    if np.any(g <= 0) or np.any(f <= 0):
-        return np.inf, grad, hess
-    # per contact j, variables (f_j, tau_j): g_j = mu^2 f_j^2 - |tau_j|^2, barrier -log g_j
-    idx = np.concatenate([np.arange(z)[:, None], z + k * np.arange(z)[:, None] + np.arange(k)], axis=1)
-    dg = np.concatenate([2 * mu2 * f[:, None], -2 * tau], axis=1)                   # (z, k+1)
-    d2g = np.diag(np.concatenate([[2 * mu2], -2 * np.ones(k)]))
-    grad[idx] = -dg / g[:, None]
-    hess[idx[:, :, None], idx[:, None, :]] = (dg[:, :, None] * dg[:, None, :] / g[:, None, None] ** 2
-                                              - d2g[None] / g[:, None, None])
-    return -np.sum(np.log(g)), grad, hess
+    """Value, gradient and dense Hessian of the log barrier of the cone at x (inf outside)."""
+    val, grad, blocks = barrier(cone, x)
+    if not np.isfinite(val):
+        return np.inf, np.zeros(cone.m), np.zeros((cone.m, cone.m))
+    return val, grad, block_matrix(cone, blocks).toarray()
 
 
 def analytic_centre(cone: ForceCone, x0: np.ndarray, basis: np.ndarray, iters: int = 50):

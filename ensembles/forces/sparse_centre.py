@@ -13,45 +13,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import splu
 
-
-def _blocks(cone):
-    """Variable indices (z, w) of each contact's block, w = 1 (mu = 0) or d."""
-    z = cone.z
-    if not cone.frictional:
-        return np.arange(z)[:, None]
-    k = cone.d - 1
-    return np.concatenate([np.arange(z)[:, None], z + k * np.arange(z)[:, None] + np.arange(k)], axis=1)
-
-
-def barrier(cone, x):
-    """Log-barrier value, gradient and per-contact Hessian blocks (z, w, w) at x (inf outside)."""
-    z, m = cone.z, cone.m
-    f = x[:z]
-    idx = _blocks(cone)
-    if not cone.frictional:
-        if np.any(f <= 0):
-            return np.inf, None, None
-        grad = np.zeros(m)
-        grad[:z] = -1.0 / f
-        return -np.sum(np.log(f)), grad, (1.0 / f ** 2)[:, None, None]
-    k, mu2 = cone.d - 1, cone.mu ** 2
-    tau = x[z:].reshape(z, k)
-    g = mu2 * f ** 2 - np.sum(tau ** 2, axis=1)
-    if np.any(g <= 0) or np.any(f <= 0):
-        return np.inf, None, None
-    dg = np.concatenate([2 * mu2 * f[:, None], -2 * tau], axis=1)
-    d2g = np.diag(np.concatenate([[2 * mu2], -2 * np.ones(k)]))
-    grad = np.zeros(m)
-    grad[idx] = -dg / g[:, None]
-    return -np.sum(np.log(g)), grad, dg[:, :, None] * dg[:, None, :] / g[:, None, None] ** 2 - d2g[None] / g[:, None, None]
-
-
-def block_matrix(cone, blocks):
-    """Sparse (m, m) matrix with the per-contact blocks on the diagonal."""
-    idx = _blocks(cone)
-    rows = np.broadcast_to(idx[:, :, None], blocks.shape).ravel()
-    cols = np.broadcast_to(idx[:, None, :], blocks.shape).ravel()
-    return sparse.csc_matrix((blocks.ravel(), (rows, cols)), shape=(cone.m, cone.m))
+from .barrier import barrier, block_matrix
 
 
 def inverse_sqrt(blocks):

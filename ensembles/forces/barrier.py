@@ -1,0 +1,50 @@
+"""The log barrier of a force network's cones: -sum_j log g_j, g_j = f_j (mu = 0) or
+mu^2 f_j^2 - |tau_j|^2 (mu > 0). Its Hessian is block diagonal, one block per contact on the
+contact's variables (f_j, tau_j): one function serves the dense rounding (``rounding``), the local
+Dikin maps (``local_moves``) and the sparse analytic centre (``sparse_centre``).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+
+
+def block_indices(cone):
+    """Variable indices (z, w) of each contact's block, w = 1 (mu = 0) or d."""
+    z = cone.z
+    if not cone.frictional:
+        return np.arange(z)[:, None]
+    k = cone.d - 1
+    return np.concatenate([np.arange(z)[:, None], z + k * np.arange(z)[:, None] + np.arange(k)], axis=1)
+
+
+def barrier(cone, x):
+    """Log-barrier value, gradient and per-contact Hessian blocks (z, w, w) at x (inf outside)."""
+    z, m = cone.z, cone.m
+    f = x[:z]
+    idx = block_indices(cone)
+    if not cone.frictional:
+        if np.any(f <= 0):
+            return np.inf, None, None
+        grad = np.zeros(m)
+        grad[:z] = -1.0 / f
+        return -np.sum(np.log(f)), grad, (1.0 / f ** 2)[:, None, None]
+    k, mu2 = cone.d - 1, cone.mu ** 2
+    tau = x[z:].reshape(z, k)
+    g = mu2 * f ** 2 - np.sum(tau ** 2, axis=1)
+    if np.any(g <= 0) or np.any(f <= 0):
+        return np.inf, None, None
+    dg = np.concatenate([2 * mu2 * f[:, None], -2 * tau], axis=1)
+    d2g = np.diag(np.concatenate([[2 * mu2], -2 * np.ones(k)]))
+    grad = np.zeros(m)
+    grad[idx] = -dg / g[:, None]
+    blocks = dg[:, :, None] * dg[:, None, :] / g[:, None, None] ** 2 - d2g[None] / g[:, None, None]
+    return -np.sum(np.log(g)), grad, blocks
+
+
+def block_matrix(cone, blocks):
+    """Sparse (m, m) matrix with the per-contact blocks on the diagonal."""
+    idx = block_indices(cone)
+    rows = np.broadcast_to(idx[:, :, None], blocks.shape).ravel()
+    cols = np.broadcast_to(idx[:, None, :], blocks.shape).ravel()
+    return sparse.csc_matrix((blocks.ravel(), (rows, cols)), shape=(cone.m, cone.m))
