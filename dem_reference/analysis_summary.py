@@ -94,6 +94,24 @@ def stress(packing: Packing, *, region=None, convention="midpoint", walls=True) 
 
 
 # --------------------------------------------------------------------------- fits
+def stress_profile(packing: Packing, bins: int = 6) -> dict:
+    """Mean stress p (Pa) of the grain-grain contacts in ``bins`` equal slabs of the box along
+    each axis (midpoint convention, walls left out): {"x": [...], "y": [...], "z": [...]}. A
+    packing compressed evenly from six walls has a symmetric profile; a graded one (the N = 20000
+    packing: 39 to 71 Pa along x) shows it here. The slabs' mean is the box's contact p exactly."""
+    box = np.asarray(packing.box, float)
+    out = {}
+    for a, name in enumerate("xyz"):
+        edges = np.linspace(box[a, 0], box[a, 1], bins + 1)
+        row = []
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            region = box.copy()
+            region[a] = (lo, hi)
+            row.append(stress(packing, region=region, convention="midpoint")["p"])
+        out[name] = row
+    return out
+
+
 def _fit(x, loc, methods=("moments", "mle"), scale=1.0, scale_name=None):
     """JSON-ready fits of x with location loc; errors are recorded, not raised."""
     out = {"n": int(len(x)), "loc": float(loc)}
@@ -172,6 +190,7 @@ def summary(packing: Packing, table: GrainTable) -> dict:
     p_wall = packing.meta.get("pressure")
 
     st_all = stress(packing)
+    profile = stress_profile(packing)
     st_mid = stress(packing, region=ibox, convention="midpoint") if v_int > 0 else None
     st_both = stress(packing, region=ibox, convention="both") if v_int > 0 else None
 
@@ -216,7 +235,8 @@ def summary(packing: Packing, table: GrainTable) -> dict:
                    "interior_nonrattlers": int(good.sum())},
         "checks": {"voronoi_volume_sum_over_box": m.get("voronoi_volume_sum", float(table.volume.sum()))
                    / float(np.prod(box[:, 1] - box[:, 0]))},
-        "stress": {"all": st_all, "interior_midpoint": st_mid, "interior_both": st_both},
+        "stress": {"all": st_all, "interior_midpoint": st_mid, "interior_both": st_both,
+                   "profile_sixths_Pa": profile},
         "p_over_P_wall": ({"all": st_all["p"] / p_wall,
                            "interior_midpoint": st_mid["p"] / p_wall if st_mid else None}
                           if p_wall else None),
@@ -260,6 +280,10 @@ def format_summary(s: dict) -> str:
              f"stress (all contacts): p={st['p']:.5g} q/p={st['q_over_p']:.3g} (normal stresses "
              f"alone {st['q_over_p_diagonal']:.3g}, largest shear/p {st['max_shear_over_p']:.3g})"
              + (f"  p/P_wall={s['p_over_P_wall']['all']:.4g}" if s["p_over_P_wall"] else "")]
+    prof = s["stress"].get("profile_sixths_Pa")
+    if prof:
+        lines.append("contact p in sixths of the box (Pa): " + "; ".join(
+            f"{k} " + " ".join(f"{v:.3g}" for v in prof[k]) for k in "xyz"))
     mid = s["stress"]["interior_midpoint"]
     if mid:
         lines.append(f"stress (interior, midpoint): p={mid['p']:.5g} q/p={mid['q_over_p']:.3g}")

@@ -42,3 +42,14 @@ def test_larger_packing_is_what_its_readme_says():
     st = stress(dem_reference.load(folder))
     assert st["q_over_p_diagonal"] < 1e-2 < 0.2 < st["q_over_p"] < 0.25
     assert abs(st["p"] / 55.5 - 1) < 5e-3
+
+
+def test_stress_profile_averages_to_the_contact_pressure_and_shows_the_gradient():
+    from dem_reference.analysis_summary import stress, stress_profile
+    pk = dem_reference.load(dem_reference.reference(55.5))
+    prof = stress_profile(pk)
+    p_contacts = stress(pk, walls=False)["p"]
+    for axis in "xyz":
+        assert np.mean(prof[axis]) == pytest.approx(p_contacts, rel=1e-12)
+    x = stress_profile(dem_reference.load(dem_reference.reference(55.5, grains=20000)))["x"]
+    assert np.all(np.diff(x) > 0) and x[-1] > 1.5 * x[0]      # graded: 39 ... 71 Pa
