@@ -27,7 +27,7 @@ import dem_reference
 from ensembles.forces import Cluster
 from ensembles.forces.cluster import select_shells
 from ensembles.provenance import provenance, write_json_atomic
-from ensembles.stats import ess
+from ensembles.stats import ess, split_rhat
 
 
 def grains_near(packing, target):
@@ -70,6 +70,7 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None):
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
     v = mixing_values(s, boundary)
     e = np.array([ess(s.per_chain(v[:, i])) for i in range(cl.n_grains)])
+    rhat = np.array([split_rhat(s.per_chain(v[:, i])) for i in range(cl.n_grains)])
     cv = v.std(axis=0) / np.abs(v.mean(axis=0))
     return {"method": method, "target": target, "grains": cl.n_grains, "shells": shells, "contacts": cl.cone.z,
             "dof": cl.dof, "setup_s": setup, "sample_s": s.seconds, "steps": s.steps,
@@ -78,6 +79,7 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None):
             "s_per_effective_sample": float(s.seconds / max(e.min(), 1e-9)),
             "ess_of": "p_i/P" if boundary == "free" else "p_i",
             "cv_median": float(np.median(cv)),
+            "rhat_median": float(np.median(rhat)), "rhat_max": float(rhat.max()),
             "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
@@ -106,8 +108,9 @@ def main(argv=None):
     print(f"ESS of {'p_i/P' if args.boundary == 'free' else 'p_i'} per grain; CV = its sd/mean over the "
           "chain (median grain)")
     print("| method | target | grains | contacts | dof | set-up s | sample s | ESS worst | ESS median | "
-          "ESS/s worst | ESS/s median | s per eff. sample (worst) | CV median | max RSS MB |")
-    print("|" + "---|" * 14)
+          "ESS/s worst | ESS/s median | s per eff. sample (worst) | CV median | R-hat median / max | "
+          "max RSS MB |")
+    print("|" + "---|" * 15)
     for target in args.sizes:
         for method in args.methods:
             r = run(packing, target, args.mu, args.samples, args.boundary, method, args.global_moves)
@@ -115,7 +118,8 @@ def main(argv=None):
             print(f"| {method} | {target} | {r['grains']} | {r['contacts']} | {r['dof']} | "
                   f"{r['setup_s']:.2f} | {r['sample_s']:.2f} | {r['ess_worst']:.0f} | "
                   f"{r['ess_median']:.0f} | {r['ess_per_s_worst']:.3g} | {r['ess_per_s_median']:.3g} | "
-                  f"{r['s_per_effective_sample']:.3g} | {r['cv_median']:.3g} | {r['max_rss_mb']:.0f} |",
+                  f"{r['s_per_effective_sample']:.3g} | {r['cv_median']:.3g} | "
+                  f"{r['rhat_median']:.3g} / {r['rhat_max']:.3g} | {r['max_rss_mb']:.0f} |",
                   flush=True)
             if args.json:
                 write_json_atomic(args.json, {"rows": rows, "provenance": provenance(**vars(args))})

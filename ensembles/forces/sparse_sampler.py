@@ -7,8 +7,8 @@ the local vectors keep local forces mixing, the projected ones reach the extende
 modes the regions do not span, so the chain is irreducible on the whole cone. Every move is
 exact along its line (a truncated exponential, or uniform on the slice). Every 16 sweeps the
 point is put back onto its constraint set (round-off) and, on the slice, rescaled to p = 1.
-Chains start at the analytic centre (``sparse_centre``, at most 25 Newton steps), where the local
-moves and the projection metric are rounded.
+Even chains start at the analytic centre (``sparse_centre``, at most 25 Newton steps), where the
+local moves and the projection metric are rounded, odd ones at the clarabel interior point.
 
 Free boundaries: the chain runs on the slice {p = 1} and p ~ Gamma(dof, 1/alpha) is drawn
 exactly (the factorised sampler's law). Prescribed boundaries (an affine set): the chain runs
@@ -77,7 +77,9 @@ def sample_sparse(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, 
     t0 = time.perf_counter()
     bar = tqdm(total=n, disable=not progress, desc=f"sparse local dof={ens.dof}", unit="sample")
     for c in range(chains):
-        x = ens.centre * (alpha if cone.affine else 1.0)
+        # even chains start at the analytic centre, odd ones at the clarabel point (two
+        # different starts, so that R-hat across chains can show a chain that has not mixed)
+        x = (ens.centre if c % 2 == 0 else ens.interior.x) * (alpha if cone.affine else 1.0)
         seed_kernel_rng(chain_seeds[c])
         rng = np.random.default_rng(chain_seeds[c])
         block = stored[c * per_chain:(c + 1) * per_chain]
