@@ -12,7 +12,7 @@ ensembles.forces.cluster.MAX_DENSE_VARIABLES. Per cluster: grains, contacts, dof
 space, interior point, rounding), sampling seconds, ESS of every grain's pressure (worst and
 median) and the cost per effective sample of the worst grain, for each sampler method on the same
 cluster (side by side, same process; with free boundaries the ESS is that of the shares p_i / P,
-see ``mixing_values``); then the fitted exponent of that cost against the number of
+see ``Cluster.mixing_values``); then the fitted exponent of that cost against the number of
 grains per method. One process, one core; read ratios, not absolute times.
 """
 from __future__ import annotations
@@ -45,15 +45,6 @@ def grains_near(packing, target):
     return seed, shells, ids
 
 
-def mixing_values(s, boundary):
-    """What the chain itself moves, per grain: with free boundaries the samplers draw the total
-    pressure P ~ Gamma(dof) exactly and independently per sample (factorised and local), which
-    makes p_i = P (p_i / P) look nearly iid even when the chain has not moved (a 3389-grain
-    cluster: ESS of p_i 367 of 500 while p_i / P kept its start value to 0.1%), so mixing is
-    measured on the shares p_i / P there; on prescribed boundaries on p_i."""
-    return s.grain_pressure / s.pressure[:, None] if boundary == "free" else s.grain_pressure
-
-
 def run(packing, target, mu, samples, boundary, method, global_moves=None):
     seed, shells, ids = grains_near(packing, target)
     t0 = time.perf_counter()
@@ -68,7 +59,7 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None):
     f_dem = -np.sum(cl.contacts.dem_force * cl.contacts.normal, axis=1)
     kw = {"global_moves": global_moves} if sparse else {"method": method}
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
-    v = mixing_values(s, boundary)
+    v = cl.mixing_values(s)
     e = np.array([ess(s.per_chain(v[:, i])) for i in range(cl.n_grains)])
     rhat = np.array([split_rhat(s.per_chain(v[:, i])) for i in range(cl.n_grains)])
     cv = v.std(axis=0) / np.abs(v.mean(axis=0))

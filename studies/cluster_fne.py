@@ -93,13 +93,15 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2):
     dem_all = fit_by_class(table.pressure[m], table.contacts[m], methods=("moments",), min_count=100)
     mean_sampled = s.grain_pressure[:, ok].mean(axis=0)
     scale = float(dem_p.mean() / mean_sampled.mean())      # free: alpha_mean = alpha / scale
-    ess = [_ess(s.per_chain(s.grain_pressure[:, j])) for j in np.flatnonzero(ok)]
+    mix = cl.mixing_values(s)      # shares p_i / P with free boundaries (see its docstring)
+    ess = [_ess(s.per_chain(mix[:, j])) for j in np.flatnonzero(ok)]
     res = {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "boundary": boundary,
            "shells": shells, "grains": cl.n_grains, "inner_grains": int(ok.sum()),
            "contacts": cl.cone.z, "dof": cl.dof, "dropped": len(cl.dropped),
            "dem_residual": cl.dem_residual, "alpha": alpha, "samples": samples, "chains": chains,
            "seed": seed, "setup_s": cl.setup_seconds, "sample_s": seconds,
            "ess_worst": float(min(ess)), "ess_median": float(np.median(ess)),
+           "ess_of": "p_i/P" if boundary == "free" else "p_i",
            "sampled": sampled,
            "dem_same_grains": {int(c): {"grains": int(dem_same.counts[c]), "k": f.k, "k_err": f.k_err,
                                         "alpha_inv": f.theta, "alpha_inv_err": f.theta_err}
@@ -205,7 +207,8 @@ def main(argv=None) -> int:
     for r in everything:
         lines.append(f"\nP_wall {r['P_wall']}, {r['boundary']}: corr(DEM p_i, sampled <p_i>) = "
                      f"{r['corr_dem_p_vs_sampled_mean']:.3f}; <p> DEM / sampled = "
-                     f"{r['mean_p_ratio_dem_over_sampled']:.3f}; ESS worst {r['ess_worst']:.0f}, median "
+                     f"{r['mean_p_ratio_dem_over_sampled']:.3f}; ESS of {r['ess_of']} worst "
+                     f"{r['ess_worst']:.0f}, median "
                      f"{r['ess_median']:.0f}; set-up {r['setup_s']:.1f} s, sampling {r['sample_s']:.1f} s")
     with open(os.path.join(args.out, "cluster_fne.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")

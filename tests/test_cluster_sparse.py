@@ -60,6 +60,9 @@ def test_projector_directions_stay_in_the_null_space_and_restore(p55):
     assert pr.residual(x) < 1e-13
     with pytest.raises(SamplerError, match="scale must be finite and positive"):
         NullProjector(a, np.zeros(cl.cone.m))
+    from scipy import sparse
+    with pytest.raises(SamplerError, match="metric must be a finite"):
+        NullProjector(a, sparse.identity(cl.cone.m + 1))
 
 
 @pytest.mark.parametrize("mu", [0.0, 0.5])
@@ -169,3 +172,17 @@ def test_large_cluster_with_pinned_contacts_is_repaired(p55):
     cl = Cluster.from_packing(p55, seed_grain=_centre_grain(p55), shells=11, basis="sparse")
     assert 5358 in cl.dropped.tolist() and 5358 not in cl.grain_ids.tolist()
     assert cl.t_star * cl.cone.z > 1e-3
+
+
+def test_mixing_values_are_shares_with_free_boundaries():
+    """Free boundaries: p_i / P per sample (rows sum to 1, P drawn apart); prescribed: p_i."""
+    pk0 = fcc_ball()
+    free = Cluster.from_packing(pk0, grains=list(range(1, 14)), mu=0.5, basis="sparse")
+    s = free.sample(1.0, 200, seed=3)
+    share = free.mixing_values(s)
+    np.testing.assert_allclose(share.sum(axis=1), 1.0, rtol=1e-12)
+    assert np.std(s.pressure) > 0 and np.allclose(share * s.pressure[:, None], s.grain_pressure)
+    pk = _with_dem_forces(pk0, free, (s.normal[-1], s.tangential[-1]))
+    stress = Cluster.from_packing(pk, grains=list(range(1, 14)), mu=0.5, boundary="stress")
+    t = stress.sample(1.0, 100, seed=4)
+    assert stress.mixing_values(t) is t.grain_pressure

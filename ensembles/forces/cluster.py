@@ -41,9 +41,6 @@ from .sparse_centre import analytic_centre, block_matrix, inverse_sqrt
 BOUNDARIES = ("free", "stress", "fixed")
 #: Largest number of force variables for the dense null-space basis.
 MAX_DENSE_VARIABLES = 12000
-#: Metric of the sparse sampler's moves: 'dikin' (barrier Hessian at the analytic centre, the
-#: dense rounding's ellipsoid) or 'diagonal' (the interior point's forces).
-SPARSE_METRIC = "dikin"
 _WALL_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], float)
 
 
@@ -231,7 +228,7 @@ class Cluster(ForceEnsemble):
         self = cls()
         self.mu, self.boundary, self.f_max = float(mu), boundary, None
         self.dropped = np.zeros(0, dtype=np.int64)
-        self._drop = bool(drop_unbalanceable)
+        drop_pinned = bool(drop_unbalanceable) and boundary == "free"
         if drop_unbalanceable:
             grains, self.dropped = _drop_unbalanceable(packing, grains, float(mu))
         rows, cc = cluster_contacts(packing, grains)
@@ -260,6 +257,9 @@ class Cluster(ForceEnsemble):
         self.dem_residual = float(np.linalg.norm(a @ x_var_dem - rhs) /
                                   max(np.linalg.norm(np.abs(a) @ np.abs(x_var_dem)), 1e-300))
         n_c = int(keep_c.sum())
+        # prescribed boundaries bound the margin by the DEM's mean force (none without contacts:
+        # then there is no freedom, reported below)
+        t_max = float(np.mean(np.abs(x_var_dem[:n_c]))) if boundary != "free" and n_c else None
         c = np.zeros(a.shape[1])
         c[:n_c] = np.where(cc.b[keep_c] >= 0, 2.0, 1.0)   # grains of the cluster at the contact
         self._incidence = _incidence(cc, keep_c, len(rows))
@@ -271,8 +271,8 @@ class Cluster(ForceEnsemble):
             raise SamplerError(f"{a.shape[1]} force variables exceed the dense null-space limit "
                                f"({MAX_DENSE_VARIABLES}); use basis='sparse' (or 'auto')")
         if basis == "sparse" or (basis == "auto" and a.shape[1] > MAX_DENSE_VARIABLES):
-            self._build_sparse(a, c, tang[keep_c], cc.normal[keep_c], rhs, x_var_dem,
-                               None if boundary == "free" else float(np.mean(np.abs(x_var_dem[:n_c]))))
+            self._build_sparse(a, c, tang[keep_c], cc.normal[keep_c], rhs, x_var_dem, t_max,
+                               drop_pinned)
             self._init_caches()
             self.setup_seconds = time.perf_counter() - t0
             return self
@@ -289,8 +289,7 @@ class Cluster(ForceEnsemble):
         self._check_dof(null.shape[1])
         self.cone = ForceCone(cc.normal[keep_c], self.mu, tang[keep_c], dense, c, null, slice_null,
                               anchor=anchor, single=False)
-        t_max = None if boundary == "free" else float(np.mean(np.abs(x_var_dem[:n_c])))
-        self.interior = self._interior(t_max, drop_pinned=self._drop and boundary == "free")
+        self.interior = self._interior(t_max, drop_pinned)
         self._init_caches()
         self.setup_seconds = time.perf_counter() - t0
         return self
@@ -317,24 +316,19 @@ class Cluster(ForceEnsemble):
                 "pin the DEM solution: try boundary='free' or a smaller cluster",
                 t_star=err.t_star) from None
 
-    def _build_sparse(self, a, c, tang, normals, rhs, x_dem, t_max):
-        """Cone without a dense basis: interior point from clarabel (sparse already), then the
-        projector in the metric of the interior point's forces (``null_projector``)."""
+    def _build_sparse(self, a, c, tang, normals, rhs, x_dem, t_max, drop_pinned):
+        """Cone without a dense basis: interior point from clarabel (sparse already), the
+        analytic centre (``sparse_centre``), and the projector in the Dikin metric there
+        (``null_projector``)."""
         anchor = None
         if self.boundary != "free":   # the nearest consistent right-hand side, as in the dense path
             anchor = NullProjector(a, np.ones(a.shape[1])).restore(x_dem.copy(), rhs)
-        self.cone = ForceCone(normals, self.mu, tang, a, c, None, None, anchor=anchor, single=False,
-                              n_dof=1)
-        self.interior = self._interior(t_max, drop_pinned=self._drop and t_max is None)
+        self.cone = ForceCone(normals, self.mu, tang, a, c, None, None, anchor=anchor, single=False)
+        self.interior = self._interior(t_max, drop_pinned)
         slice_row = None if anchor is not None else c
-        x, z = self.interior.x, self.cone.z
-        if SPARSE_METRIC == "dikin":
-            x, blocks, self.centre_steps = analytic_centre(self.cone, x, slice_row)
-            scale = block_matrix(self.cone, inverse_sqrt(blocks))
-        else:
-            f = x[:z]
-            scale = np.concatenate([f] + ([np.repeat(self.mu * f, 2)] if self.mu > 0 else []))
-        self.projector = NullProjector(a, scale, slice_row=slice_row)
+        x, blocks, self.centre_steps = analytic_centre(self.cone, self.interior.x, slice_row)
+        self.projector = NullProjector(a, block_matrix(self.cone, inverse_sqrt(blocks)),
+                                       slice_row=slice_row)
         x = self.projector.restore(x.copy(), None if anchor is None else a @ anchor)
         self.centre = x / (c @ x) if anchor is None else x   # chains start here
         self._check_dof(self.projector.dim)
@@ -349,6 +343,16 @@ class Cluster(ForceEnsemble):
                                            radius=self.local_radius, on_slice=not self.cone.affine)
             self.setup_seconds += time.perf_counter() - t0
         return self._local
+
+    def mixing_values(self, samples) -> np.ndarray:
+        """Per sample and grain, what the chain itself moves: with free boundaries the shares
+        p_i / P (P ~ Gamma(dof) is drawn exactly and independently per sample, so p_i looks
+        nearly iid even when the chain has not moved: 3389 grains, ESS of p_i 367 of 500 while
+        the shares kept their start values to 0.1%); otherwise p_i. Judge mixing (ESS, R-hat)
+        on these."""
+        if self.boundary == "free":
+            return samples.grain_pressure / samples.pressure[:, None]
+        return samples.grain_pressure
 
     @property
     def n_grains(self) -> int:

@@ -161,8 +161,6 @@ class ForceEnsemble:
                 raise InvalidInputError(
                     f"this cluster has no dense null-space basis (basis='sparse', {self.cone.m} "
                     f"force variables): only the local sampler runs on it, got method={method!r}")
-            if self.f_max is not None:
-                raise InvalidInputError("the sparse local sampler needs no force cap")
             return "local"
         if method == "auto":
             if not self.cone.single and self.f_max is None and self._local_pays():

@@ -9,7 +9,8 @@ In scaled coordinates y = S^-1 x (S: the Dikin metric H^(-1/2) of the barrier at
 centre, block diagonal, from ``sparse_centre``; or a positive diagonal D, e.g. the contacts'
 forces), B = A S with its rows scaled to unit length (the null space is the same) and the normal
 matrix M = B B^T + delta I are factorised once (SuperLU, symmetric mode). A Gaussian g in y-space
-projects onto null(B) as w = g - B^T M^{-1} B g; the direction in force space is u = S w. Dependent rows of A (a few in near-isostatic clusters) give M eigenvalues
+projects onto null(B) as w = g - B^T M^{-1} B g; the direction in force space is u = S w.
+Dependent rows of A (a few in near-isostatic clusters) give M eigenvalues
 ~ delta along combinations v with B^T v = 0, so whatever the solve returns there does not reach
 w: the projection stays exact, and the number of such pivots gives the rank of A and the cone's
 dimension. Directions drawn this way form a fixed symmetric distribution independent of the
@@ -97,7 +98,7 @@ class NullProjector:
 
     def restore(self, x: np.ndarray, rhs: np.ndarray | None = None) -> np.ndarray:
         """x moved back onto {A x = rhs} (rhs: one entry per row of A, 0 if None) by the smallest
-        correction in the D^-1 metric, in place; returns x."""
+        correction in the S^-1 metric, in place; returns x."""
         b = 0.0 if rhs is None else rhs[self._rows]
         for _ in range(2):
             x -= self._s @ (self._bt @ self._lu.solve((self._a @ x - b) / self._rownorm))
