@@ -1,7 +1,8 @@
 """The log barrier of a force network's cones: -sum_j log g_j, g_j = f_j (mu = 0) or
 mu^2 f_j^2 - |tau_j|^2 (mu > 0). Its Hessian is block diagonal, one block per contact on the
 contact's variables (f_j, tau_j): one function serves the dense rounding (``rounding``), the local
-Dikin maps (``local_moves``) and the sparse analytic centre (``sparse_centre``).
+Dikin maps (``local_moves``), the sparse analytic centre (``sparse_centre``) and, with its third
+derivative (``barrier_contraction``), the Riemannian HMC sampler (``rhmc``).
 """
 from __future__ import annotations
 
@@ -48,3 +49,25 @@ def block_matrix(cone, blocks):
     rows = np.broadcast_to(idx[:, :, None], blocks.shape).ravel()
     cols = np.broadcast_to(idx[:, None, :], blocks.shape).ravel()
     return sparse.csc_matrix((blocks.ravel(), (rows, cols)), shape=(cone.m, cone.m))
+
+
+def barrier_contraction(cone, x, mats):
+    """Per variable k: sum over contacts of tr(M_j d H_j / d x_k), H_j the Hessian block of contact
+    j at x and M_j = ``mats[j]`` symmetric (z, w, w). With M_j = u_j u_j^T it is the third
+    derivative D^3 phi[u, u, e_k]; with M_j the blocks of an inverse metric, the gradient of a
+    log-determinant. mu > 0: H_j = D x x^T D / g^2 - D / g with g = x^T D x / 2, D = diag(2 mu^2,
+    -2, ..), so tr(M dH/dx) = 2 D M D x / g^2 - 2 (x^T D M D x) D x / g^3 + tr(M D) D x / g^2."""
+    idx = block_indices(cone)
+    xb = x[idx]
+    out = np.zeros(cone.m)
+    if not cone.frictional:
+        out[idx[:, 0]] = -2.0 * mats[:, 0, 0] / xb[:, 0] ** 3
+        return out
+    dvec = np.concatenate([[2.0 * cone.mu ** 2], -2.0 * np.ones(cone.d - 1)])
+    g = 0.5 * np.sum(dvec * xb * xb, axis=1)[:, None]
+    dx = dvec * xb
+    mdx = np.einsum("bij,bj->bi", mats, dx)
+    xdmdx = np.sum(dx * mdx, axis=1)[:, None]
+    trmd = np.einsum("bii,i->b", mats, dvec)[:, None]
+    out[idx] = 2.0 * dvec * mdx / g ** 2 - 2.0 * xdmdx * dx / g ** 3 + trmd * dx / g ** 2
+    return out

@@ -41,9 +41,10 @@ from ..stats.mcmc import ess as _ess
 from .exact import EXACT_MAX_DIM, SliceTriangulation
 from .kernels import run_chain, run_local_chain, seed_kernel_rng
 from .rounding import round_affine, round_slice
+from .rhmc import sample_rhmc
 from .sparse_sampler import GLOBAL_MOVES, sample_sparse
 
-METHODS = ("auto", "exact", "factorised", "rounded", "local", "plain")
+METHODS = ("auto", "exact", "factorised", "rounded", "local", "rhmc", "plain")
 _CHUNK = 1 << 15
 
 
@@ -153,15 +154,19 @@ class ForceEnsemble:
     def _resolve_method(self, method):
         if method not in METHODS:
             raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
-        if method == "local" and self.cone.single:
-            raise InvalidInputError("the local sampler is for clusters; a single grain's moves "
-                                    "are all local already (use method='auto')")
+        if method in ("local", "rhmc") and self.cone.single:
+            raise InvalidInputError(f"the {method} sampler is for clusters; a single grain has "
+                                    "exact and factorised samplers (use method='auto')")
+        if method == "rhmc" and self.f_max is not None:
+            raise InvalidInputError("the rhmc sampler needs a cone without a force cap; use "
+                                    "method='rounded' or 'plain'")
         if self.cone.sparse:
-            if method not in ("auto", "local"):
+            if method not in ("auto", "local", "rhmc"):
                 raise InvalidInputError(
                     f"this cluster has no dense null-space basis (basis='sparse', {self.cone.m} "
-                    f"force variables): only the local sampler runs on it, got method={method!r}")
-            return "local"
+                    f"force variables): only the local and rhmc samplers run on it, got "
+                    f"method={method!r}")
+            return "local" if method == "auto" else method
         if method == "auto":
             if not self.cone.single and self.f_max is None and self._local_pays():
                 return "local"
@@ -192,8 +197,10 @@ class ForceEnsemble:
         to p; alpha then only sets the units of the chain).
 
         ``thin``: steps between stored samples (default: one sweep, dof steps; for the local
-        sampler: sweeps, default 1). ``burn``: stored
-        samples discarded per chain (default: 10% of n per chain, at least 50). ``direction``:
+        sampler: sweeps, default 1; for rhmc: trajectories, default 1). ``burn``: stored
+        samples discarded per chain (default: 10% of n per chain, at least 50; rhmc: at least
+        20, during which its step size adapts). ``method='rhmc'``: Riemannian HMC in the barrier
+        metric (``rhmc``; clusters, dense or sparse basis). ``direction``:
         'coordinate' (a random rounded coordinate per step) or 'gaussian' (random direction).
         ``global_moves``: sparse clusters only (``basis='sparse'``): projected Gaussian moves per
         sweep (default ``sparse_sampler.GLOBAL_MOVES``).
@@ -210,13 +217,13 @@ class ForceEnsemble:
                 (burn is not None and (int(burn) != burn or burn < 0)):
             raise InvalidInputError(f"thin must be >= 1 and burn >= 0 (integers), got thin={thin}, burn={burn}")
         method = self._resolve_method(method)
-        if method == "local" and direction != "coordinate":
-            raise InvalidInputError("the local sampler moves along its sparse directions in turn: "
-                                    "use direction='coordinate' (the default)")
+        if method in ("local", "rhmc") and direction != "coordinate":
+            raise InvalidInputError(f"the {method} sampler chooses its own directions: leave "
+                                    "direction='coordinate' (the default)")
         if total_pressure is not None:
             total_pressure = _check_positive("total_pressure", total_pressure)
-            if method not in ("factorised", "local") or self.cone.affine:
-                raise InvalidInputError("fixed total pressure needs the factorised or local sampler "
+            if method not in ("factorised", "local", "rhmc") or self.cone.affine:
+                raise InvalidInputError("fixed total pressure needs the factorised, local or rhmc sampler "
                                         "on a cone (no cap, no prescribed boundary forces); got "
                                         f"method={method!r}")
         if global_moves is not None and (not self.cone.sparse or int(global_moves) != global_moves
@@ -228,6 +235,13 @@ class ForceEnsemble:
         ss = np.random.SeedSequence(seed)
         setup_seed, *chain_seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(chains + 1)]
         k = self.dof
+        if method == "rhmc":
+            x, seconds, setup, steps, rejected, chains_info = sample_rhmc(
+                self, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure)
+            out = self._package(x, chains, seconds, self.setup_seconds + setup, "rhmc", alpha,
+                                1 if thin is None else int(thin), steps, seed, rejected)
+            out.ess["rhmc_chains"] = chains_info
+            return out
         if self.cone.sparse:
             moves = GLOBAL_MOVES if global_moves is None else int(global_moves)
             x, seconds, setup, steps, stuck = sample_sparse(

@@ -37,7 +37,8 @@ class NullProjector:
 
     ``a``: sparse (r, m) rows; ``scale``: (m,) positive D or a sparse (m, m) S; ``slice_row``:
     optional (m,) c.
-    ``rank`` and ``dim`` (= m - rank, the cone's dimension) come from the factorisation.
+    ``rank`` and ``dim`` (= m - rank, the cone's dimension) come from the factorisation;
+    ``independent``: indices of ``rank`` rows of ``a`` that span all of them.
     """
 
     def __init__(self, a, scale: np.ndarray, slice_row: np.ndarray | None = None):
@@ -70,6 +71,10 @@ class NullProjector:
             raise SamplerError(f"sparse factorisation of the balance rows failed ({err})") from None
         pivots = np.abs(self._lu.U.diagonal())
         self.rank = int(a.shape[0] - np.sum(pivots < DEPENDENT_PIVOT))
+        # the rows at the large pivots (factorisation order, perm_r[i] = position of row i) are
+        # independent and span the others
+        at_position = np.argsort(self._lu.perm_r)
+        self.independent = np.sort(np.flatnonzero(self._rows)[at_position[pivots >= DEPENDENT_PIVOT]])
         self.pivots = pivots
         self.fill = int(self._lu.L.nnz + self._lu.U.nnz)
         self._v = None

@@ -1,0 +1,424 @@
+"""Riemannian Hamiltonian Monte Carlo on a cluster's cone, in the metric of its log barrier.
+
+Why: hit-and-run moves (local or projected) relax the extended self-stress modes diffusively: on
+1000+ grains the grains' shares p_i / P hardly move in 10^4 sweeps (benchmarks/RESULTS.md).
+Hamiltonian trajectories move every force coherently, and with the barrier's Hessian as metric
+each step adapts to the contacts close to their cone boundaries.
+
+Target, in units alpha = 1: uniform on the slice {E x = e, x in K} with E = (independent balance
+rows; c), e = (0; 1) for free boundaries (the total p ~ Gamma(dof) is drawn exactly afterwards,
+as in the factorised sampler), or density exp(-c . x) on {E x = e, x in K} with E the
+independent balance rows and e = E anchor for prescribed boundaries.
+
+Geometry (``BarrierGeometry``): g(x) the barrier Hessian (block diagonal, ``barrier``),
+K(x) = E g^-1 E^T (sparse, positive definite, factorised by qdldl) and
+Q(x) = g^-1 - g^-1 E^T K^-1 E g^-1, the inverse metric on the constraint set: a covector w has
+velocity Q w (w matters modulo the rows of E). Hamiltonian
+H(x, w) = V(x) + w^T Q(x) w / 2 with V = q . x + (log det g + log det K) / 2 (the log-volume of
+the metric restricted to the set, up to a constant), momentum w ~ N(0, g(x)).
+
+Integrator (Kook, Lee, Shen & Vempala, NeurIPS 2022): Strang splitting. V's half steps use its
+exact gradient q + tr(Q_j dg_j/dx) / 2, from the contacts' diagonal blocks Q_j of Q (selected
+inverse of K's factor, ``ldl_kernels``); the kinetic step is the implicit midpoint rule, solved
+by fixed-point iteration, each iteration's K(midpoint) system by conjugate gradients
+preconditioned with the factor at the step's start. Both pieces are symplectic and the
+composition is symmetric, so a trajectory is reversible and volume preserving, and the
+Metropolis test on the exact H (log det K from the factor) makes the chain exact. A trajectory
+that leaves the cones or whose fixed point does not converge is rejected (counted in
+``rejected``). The step size adapts during burn-in only (to an acceptance of ``TARGET_ACCEPT``);
+the number of steps per trajectory is drawn uniformly around ``TRAJECTORY_TIME`` / step size.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import qdldl
+from scipy import sparse
+from tqdm.auto import tqdm
+
+from ..errors import SamplerError
+from .barrier import barrier, barrier_contraction, block_indices
+from .ldl_kernels import (assemble_block_products, block_quadratic, ldl_solve,
+                          selected_inverse, trailing_inverse)
+from .null_projector import NullProjector
+from .sparse_centre import analytic_centre
+
+#: Integration time per trajectory (metric units). On a 175-grain cluster (dof 393), step 0.1:
+#: 10 steps gave share autocorrelation 0.77 between trajectories, 40 steps -0.47.
+TRAJECTORY_TIME = 3.0
+#: First step size; adapted during burn-in.
+STEP_SIZE = 0.1
+TARGET_ACCEPT = 0.8
+#: Fixed-point iterations of the implicit midpoint stop at this change of the step, relative.
+FIXED_POINT_TOL = 1e-9
+FIXED_POINT_ITERS = 60
+_ANDERSON = 5
+#: Conjugate-gradient tolerance (relative residual) for the midpoint systems.
+CG_TOL = 1e-12
+_CG_ITERS = 500
+
+
+class _Point:
+    """A point x with the barrier's Hessian blocks, their inverses and (once ``factorise``d) the
+    factor of K(x)."""
+    __slots__ = ("x", "hb", "gi", "logdet_g", "factor", "logdet", "grad_v", "z")
+
+    def __init__(self, x, hb):
+        self.x, self.hb = x, hb
+        self.gi = np.linalg.inv(hb)
+        self.logdet_g = float(np.sum(np.linalg.slogdet(hb)[1]))
+        self.factor = None
+        self.grad_v = None
+        self.z = None
+
+
+class BarrierGeometry:
+    """The metric of a cone's barrier on an affine constraint set {E x = e} (see module doc)."""
+
+    def __init__(self, cone, rows, rhs, potential):
+        self.cone = cone
+        self.E = sparse.csr_matrix(rows)
+        self.Et = self.E.T.tocsr()
+        self.e = np.asarray(rhs, dtype=float)
+        self.q = np.asarray(potential, dtype=float)
+        self.idx = block_indices(cone)
+        nblk, w = self.idx.shape
+        # rows of E touching each contact's block (the selected inverse needs them pairwise)
+        ec = self.E.tocsc()
+        brow, bptr = [], [0]
+        for b in range(nblk):
+            r = np.unique(np.concatenate([ec.indices[ec.indptr[i]:ec.indptr[i + 1]]
+                                          for i in self.idx[b]]))
+            brow.append(r)
+            bptr.append(bptr[-1] + r.size)
+        self._bptr = np.asarray(bptr, dtype=np.int64)
+        self._brow = np.concatenate(brow).astype(np.int64)
+        self._eblock = np.zeros((self._brow.size, w))
+        for b in range(nblk):
+            s, t = self._bptr[b], self._bptr[b + 1]
+            self._eblock[s:t] = ec[self._brow[s:t]][:, self.idx[b]].toarray()
+        # K's structural pattern: every pair of rows of a block (CSC, rows sorted), and each
+        # pair's place in its data (scipy's products drop exact zeros, which would change it)
+        counts = np.diff(self._bptr)
+        first = np.repeat(self._bptr[:-1], counts ** 2)
+        within = np.concatenate([np.arange(n ** 2) for n in counts]) if counts.size else np.zeros(0, int)
+        size = np.repeat(counts, counts ** 2)
+        ra = self._brow[first + within // np.maximum(size, 1)]
+        rb = self._brow[first + within % np.maximum(size, 1)]
+        r = self.E.shape[0]
+        keys = rb.astype(np.int64) * r + ra
+        uniq = np.unique(keys)
+        self._k_pos = np.searchsorted(uniq, keys).astype(np.int64)
+        self._k_indices = (uniq % r).astype(np.int32)
+        self._k_indptr = np.concatenate([[0], np.cumsum(np.bincount(uniq // r, minlength=r))]).astype(np.int32)
+        self._solver = None
+        self.factorisations = 0
+        self.cg_iterations = 0
+
+    # --- pieces -----------------------------------------------------------------------------
+    def point(self, x):
+        """_Point at x, or None outside the cones."""
+        val, _, hb = barrier(self.cone, x)
+        return None if not np.isfinite(val) else _Point(x, hb)
+
+    def _gmul(self, pt, v):
+        out = np.empty(self.cone.m)
+        out[self.idx] = np.einsum("bij,bj->bi", pt.gi, v[self.idx])
+        return out
+
+    def factorise(self, pt) -> bool:
+        """Factor K at pt (qdldl; the symbolic analysis once, as the pattern is fixed); False if
+        K is not numerically positive definite."""
+        data = assemble_block_products(self._bptr, self._eblock, pt.gi, self._k_pos,
+                                       np.zeros(self._k_indices.size))
+        r = self.E.shape[0]
+        k = sparse.csc_matrix((data, self._k_indices, self._k_indptr), shape=(r, r))
+        if self._solver is None:
+            self._solver = qdldl.Solver(k)
+        else:
+            self._solver.update(k)
+        self.factorisations += 1
+        lmat, d, p = self._solver.factors()
+        if not np.all(d > 0) or not np.all(np.isfinite(d)):
+            return False
+        lmat = lmat.tocsc()
+        lmat.sort_indices()
+        pt.factor = (lmat.indptr.astype(np.int64), lmat.indices.astype(np.int64), lmat.data,
+                     d, np.asarray(p, dtype=np.int64))
+        pt.logdet = pt.logdet_g + float(np.sum(np.log(d)))
+        return True
+
+    def solve(self, pt, r):
+        return ldl_solve(*pt.factor, r)
+
+    def velocity(self, pt, w, pre=None, z0=None):
+        """Q(pt) w: by the factor at pt, or by conjugate gradients preconditioned with ``pre``
+        (a factorised point), started from ``z0``."""
+        gw = self._gmul(pt, w)
+        r = self.E @ gw
+        if pt.factor is not None:
+            z = self.solve(pt, r)
+        else:
+            z = self._cg(pt, r, pre, z0)
+        pt.z = z
+        return gw - self._gmul(pt, self.Et @ z)
+
+    def _cg(self, pt, r, pre, z0):
+        def kmul(v):
+            return self.E @ self._gmul(pt, self.Et @ v)
+        z = np.zeros_like(r) if z0 is None else z0.copy()
+        res = r - kmul(z)
+        goal = CG_TOL * np.linalg.norm(r)
+        y = self.solve(pre, res)
+        d = y.copy()
+        ry = res @ y
+        for _ in range(_CG_ITERS):
+            if np.linalg.norm(res) <= goal:
+                return z
+            kd = kmul(d)
+            a = ry / (d @ kd)
+            z += a * d
+            res -= a * kd
+            y = self.solve(pre, res)
+            ry, ry_old = res @ y, ry
+            d = y + (ry / ry_old) * d
+            self.cg_iterations += 1
+        raise _NotConverged
+
+    def potential_gradient(self, pt):
+        """q + tr(Q_j dg_j/dx) / 2 at a factorised point (cached)."""
+        if pt.grad_v is None:
+            f = pt.factor
+            zx, zd = selected_inverse(f[0], f[1], f[2], f[3], *trailing_inverse(*f[:4]))
+            pinv = np.argsort(f[4]).astype(np.int64)
+            bval = np.einsum("rw,rwv->rv", self._eblock,
+                             np.repeat(pt.gi, np.diff(self._bptr), axis=0))
+            qbb = pt.gi - block_quadratic(f[0], f[1], zx, zd, pinv, self._bptr, self._brow, bval)
+            pt.grad_v = self.q + 0.5 * barrier_contraction(self.cone, pt.x, qbb)
+        return pt.grad_v
+
+    def potential(self, pt):
+        return float(self.q @ pt.x) + 0.5 * pt.logdet
+
+    def kinetic_force(self, pt, u):
+        """-d/dx of w^T Q(x) w / 2 at the velocity u = Q w."""
+        ub = u[self.idx]
+        return 0.5 * barrier_contraction(self.cone, pt.x, ub[:, :, None] * ub[:, None, :])
+
+    def momentum(self, pt, rng):
+        w = np.zeros(self.cone.m)
+        w[self.idx] = np.einsum("bij,bj->bi", np.linalg.cholesky(pt.hb),
+                                rng.standard_normal(self.idx.shape))
+        return w
+
+    def restore(self, pt):
+        """pt moved back onto {E x = e} (round-off) by the smallest correction in the metric;
+        returns a new factorised point (or None)."""
+        x = pt.x - self._gmul(pt, self.Et @ self.solve(pt, self.E @ pt.x - self.e))
+        new = self.point(x)
+        if new is None or not self.factorise(new):
+            return None
+        return new
+
+    def residual(self, x):
+        return float(np.linalg.norm(self.E @ x - self.e) /
+                     max(np.linalg.norm(abs(self.E) @ np.abs(x)), 1e-300))
+
+
+class _NotConverged(Exception):
+    pass
+
+
+def _midpoint_step(geo, pt, w, h):
+    """The implicit midpoint step of the kinetic part from the factorised point pt:
+    x' = x + h Q(m) (w + w')/2, w' = w + h F(m, Q(m) (w + w')/2), m = (x + x')/2, F the kinetic
+    force. Fixed-point iteration with Anderson acceleration (memory ``_ANDERSON``; a
+    deterministic function of (x, w), so the step stays reversible to the tolerance).
+    Returns (x', w', iterations) or None (a midpoint outside the cones, or no convergence)."""
+    x = pt.x
+    m = x.size
+    u = geo.velocity(pt, w)
+    z = pt.z
+
+    def g_map(y):
+        nonlocal z
+        xn, wn = y[:m] * sx + x, y[m:] * sw + w
+        mid = geo.point(0.5 * (x + xn))
+        if mid is None:
+            return None
+        um = geo.velocity(mid, 0.5 * (w + wn), pre=pt, z0=z)
+        z = mid.z
+        return np.concatenate([h * um / sx, h * geo.kinetic_force(mid, um) / sw])
+
+    dx0, dw0 = h * u, h * geo.kinetic_force(pt, u)
+    sx = max(float(np.linalg.norm(dx0)), 1e-300)
+    sw = max(float(np.linalg.norm(dw0)), 1e-300)
+    y = np.concatenate([dx0 / sx, dw0 / sw])
+    dys, dfs = [], []
+    y_prev = f_prev = None
+    for it in range(1, FIXED_POINT_ITERS + 1):
+        try:
+            gy = g_map(y)
+        except _NotConverged:
+            return None
+        if gy is None:
+            return None
+        f = gy - y
+        change = np.linalg.norm(f[:m]) / max(np.linalg.norm(gy[:m]), 1e-300)
+        if change < FIXED_POINT_TOL:
+            return gy[:m] * sx + x, gy[m:] * sw + w, it
+        if y_prev is not None:
+            dys.append(gy - g_prev)
+            dfs.append(f - f_prev)
+            if len(dfs) > _ANDERSON:
+                dys.pop(0)
+                dfs.pop(0)
+        y_prev, f_prev, g_prev = y, f, gy
+        if dfs:
+            df = np.array(dfs).T
+            gamma = np.linalg.lstsq(df, f, rcond=None)[0]
+            y = gy - np.array(dys).T @ gamma
+        else:
+            y = gy
+    return None
+
+
+def trajectory(geo, pt, w, h, steps):
+    """One trajectory from the factorised point pt with covector w. Returns (end point, its
+    covector, H(end) - H(start), fixed-point iterations); end point None: rejected (left the
+    cones or did not converge)."""
+    h0 = geo.potential(pt) + 0.5 * w @ geo.velocity(pt, w)
+    iters = 0
+    for _ in range(steps):
+        w = w - 0.5 * h * geo.potential_gradient(pt)
+        step = _midpoint_step(geo, pt, w, h)
+        if step is None:
+            return None, None, np.inf, iters
+        xn, w, its = step
+        iters += its
+        pt = geo.point(xn)
+        if pt is None or not geo.factorise(pt):
+            return None, None, np.inf, iters
+        w = w - 0.5 * h * geo.potential_gradient(pt)
+    h1 = geo.potential(pt) + 0.5 * w @ geo.velocity(pt, w)
+    return pt, w, h1 - h0, iters
+
+
+class RHMCChain:
+    """One chain's state: a factorised point, the step size, counters."""
+
+    def __init__(self, geo, x, step_size=STEP_SIZE, trajectory_time=TRAJECTORY_TIME):
+        self.geo = geo
+        pt = geo.point(np.asarray(x, dtype=float).copy())
+        if pt is None or not geo.factorise(pt):
+            raise SamplerError("the RHMC start point is not strictly inside the cones")
+        self.pt = pt
+        self.h = float(step_size)
+        self.time = float(trajectory_time)
+        self.trajectories = self.accepted = self.rejected = self.steps = self.iterations = 0
+        self._adapt_t = 0
+        self._log_h_avg = np.log(self.h)
+
+    def step(self, rng, adapt=False):
+        """One trajectory (momentum refreshed), Metropolis-corrected."""
+        geo = self.geo
+        n_steps = max(1, int(round(self.time / self.h * rng.uniform(0.8, 1.2))))
+        w = geo.momentum(self.pt, rng)
+        end, _, dh, iters = trajectory(geo, self.pt, w, self.h, n_steps)
+        self.trajectories += 1
+        self.steps += n_steps
+        self.iterations += iters
+        accept_prob = 0.0 if end is None or not np.isfinite(dh) else float(min(1.0, np.exp(-dh)))
+        if end is None:
+            self.rejected += 1
+        if rng.random() < accept_prob:
+            self.accepted += 1
+            self.pt = end
+            if self.trajectories % 16 == 0:
+                restored = geo.restore(self.pt)
+                if restored is not None:
+                    self.pt = restored
+        if adapt:
+            # Robbins-Monro on log h, averaged iterate used after burn-in
+            self._adapt_t += 1
+            t = self._adapt_t
+            log_h = np.log(self.h) + (accept_prob - TARGET_ACCEPT) / (t + 4) ** 0.6
+            self.h = float(np.exp(np.clip(log_h, np.log(1e-4), np.log(2.0))))
+            self._log_h_avg += (log_h - self._log_h_avg) / t
+        return self.pt.x
+
+    def end_adaptation(self):
+        if self._adapt_t:
+            self.h = float(np.exp(self._log_h_avg))
+
+
+def constraint_rows(ens):
+    """(E, e, q, start points) of a cluster ``ens`` in units alpha = 1: see module docstring.
+    Start points: the analytic centre and the clarabel interior point (on the slice for free
+    boundaries)."""
+    cone = ens.cone
+    a = sparse.csr_matrix(cone.A)
+    proj = NullProjector(a, np.ones(cone.m))
+    rows = a[proj.independent]
+    if cone.affine:
+        e = rows @ cone.anchor
+        q = cone.c.copy()
+        x0 = ens.interior.x
+        centre = ens.centre if getattr(ens, "centre", None) is not None else \
+            analytic_centre(cone, x0)[0]
+        return rows, e, q, [centre, x0]
+    rows = sparse.vstack([rows, sparse.csr_matrix(cone.c[None, :])]).tocsr()
+    e = np.zeros(rows.shape[0])
+    e[-1] = 1.0
+    x0 = ens.interior.x / (cone.c @ ens.interior.x)
+    centre = ens.centre if getattr(ens, "centre", None) is not None else \
+        analytic_centre(cone, x0, cone.c)[0]
+    return rows, e, np.zeros(cone.m), [centre / (cone.c @ centre), x0]
+
+
+def sample_rhmc(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
+                step_size=None, trajectory_time=None):
+    """Samples of a cluster ``ens`` by RHMC (module docstring). Returns (stored points in force
+    units, seconds, set-up seconds, integrator steps, rejected trajectories, chain summaries)."""
+    cone = ens.cone
+    t_setup = time.perf_counter()
+    rows, e, q, starts = constraint_rows(ens)
+    if cone.affine:    # units alpha = 1: forces scale with alpha
+        e, starts = e * alpha, [s * alpha for s in starts]
+    geo = BarrierGeometry(cone, rows, e, q)
+    setup = time.perf_counter() - t_setup
+    per_chain = n // chains
+    thin = 1 if thin is None else int(thin)
+    burn = max(20, per_chain // 10) if burn is None else int(burn)
+    stored = np.empty((n, cone.m))
+    summaries = []
+    t0 = time.perf_counter()
+    bar = tqdm(total=n, disable=not progress, desc=f"rhmc dof={ens.dof}", unit="sample")
+    for c in range(chains):
+        rng = np.random.default_rng(chain_seeds[c])
+        chain = RHMCChain(geo, starts[c % 2], STEP_SIZE if step_size is None else step_size,
+                          TRAJECTORY_TIME if trajectory_time is None else trajectory_time)
+        for _ in range(burn * thin):
+            chain.step(rng, adapt=step_size is None)
+        chain.end_adaptation()
+        for i in range(per_chain):
+            for _ in range(thin):
+                chain.step(rng)
+            stored[c * per_chain + i] = chain.pt.x
+            bar.update(1)
+        summaries.append({"step_size": chain.h, "trajectories": chain.trajectories,
+                          "acceptance": chain.accepted / max(chain.trajectories, 1),
+                          "rejected": chain.rejected, "steps": chain.steps,
+                          "fixed_point_iterations_per_step": chain.iterations / max(chain.steps, 1)})
+    bar.close()
+    if not cone.affine:
+        p = (np.random.default_rng(ss.spawn(1)[0]).gamma(ens.dof, 1.0, size=n)
+             if total_pressure is None else np.full(n, total_pressure * alpha))
+        stored *= p[:, None]
+    if not np.all(np.isfinite(stored)):
+        raise SamplerError("the RHMC sampler produced non-finite forces")
+    stored /= alpha
+    steps = sum(s["steps"] for s in summaries)
+    rejected = sum(s["rejected"] for s in summaries)
+    return stored, time.perf_counter() - t0, setup, steps, rejected, summaries
