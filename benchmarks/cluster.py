@@ -1,13 +1,15 @@
 """Cluster FNE performance: dof, set-up, ESS/s of per-grain pressures, memory, against size.
 
     python benchmarks/cluster.py --packing DIR [--sizes 10 100 1000 interior] [--samples 2000]
-                                 [--mu 0.5] [--methods local rounded sparse] [--global-moves 8]
+                                 [--mu 0.5] [--methods local rounded sparse rhmc] [--global-moves 8]
+                                 [--rhmc-samples 200] [--burn 20]
     python benchmarks/cluster.py --synthetic 5000 ...      (a synthetic packing, geometry only)
 
 Clusters are contact shells around the grain nearest the packing's centre, grown until they
 reach each target size; ``interior`` is every interior non-rattler grain (dem_reference.analyse).
 Method ``sparse`` is the local sampler on a cluster built with basis='sparse' (no dense
-null-space basis: sparse factorisation, projected Gaussian moves), the only one that runs beyond
+null-space basis: sparse factorisation, projected Gaussian moves); ``rhmc`` is Riemannian HMC
+(ensembles.forces.rhmc) on the same sparse cluster, one sample per trajectory. Both run beyond
 ensembles.forces.cluster.MAX_DENSE_VARIABLES. Per cluster: grains, contacts, dof, set-up seconds (constraints, null
 space, interior point, rounding), sampling seconds, ESS of every grain's pressure (worst and
 median) and the cost per effective sample of the worst grain, for each sampler method on the same
@@ -45,10 +47,10 @@ def grains_near(packing, target):
     return seed, shells, ids
 
 
-def run(packing, target, mu, samples, boundary, method, global_moves=None):
+def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=None):
     seed, shells, ids = grains_near(packing, target)
     t0 = time.perf_counter()
-    sparse = method == "sparse"
+    sparse = method in ("sparse", "rhmc")
     cl = Cluster.from_packing(packing, grains=ids, mu=mu, boundary=boundary,
                               basis="sparse" if sparse else "dense")
     if not sparse:
@@ -57,7 +59,8 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None):
         cl.local_moves()
     setup = time.perf_counter() - t0
     f_dem = -np.sum(cl.contacts.dem_force * cl.contacts.normal, axis=1)
-    kw = {"global_moves": global_moves} if sparse else {"method": method}
+    kw = ({"global_moves": global_moves} if method == "sparse" else
+          {"method": method, "burn": burn} if method == "rhmc" else {"method": method})
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
     v = cl.mixing_values(s)
     e = np.array([ess(s.per_chain(v[:, i])) for i in range(cl.n_grains)])
@@ -71,6 +74,7 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None):
             "ess_of": "p_i/P" if boundary == "free" else "p_i",
             "cv_median": float(np.median(cv)),
             "rhat_median": float(np.median(rhat)), "rhat_max": float(rhat.max()),
+            "rhmc_chains": s.ess.get("rhmc_chains"),
             "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
@@ -85,9 +89,13 @@ def main(argv=None):
     ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--boundary", default="free")
     ap.add_argument("--methods", nargs="+", default=["local", "rounded"],
-                    help="sampler methods (dense basis), and 'sparse'")
+                    help="sampler methods (dense basis), 'sparse' and 'rhmc' (sparse basis)")
     ap.add_argument("--global-moves", type=int, default=None,
                     help="projected Gaussian moves per sweep of the sparse sampler")
+    ap.add_argument("--rhmc-samples", type=int, default=None,
+                    help="samples (trajectories) for rhmc, default --samples")
+    ap.add_argument("--burn", type=int, default=None,
+                    help="rhmc: burn-in trajectories per chain (default: the sampler's)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     if args.packing:
@@ -104,7 +112,9 @@ def main(argv=None):
     print("|" + "---|" * 15)
     for target in args.sizes:
         for method in args.methods:
-            r = run(packing, target, args.mu, args.samples, args.boundary, method, args.global_moves)
+            samples = args.rhmc_samples if method == "rhmc" and args.rhmc_samples else args.samples
+            r = run(packing, target, args.mu, samples, args.boundary, method, args.global_moves,
+                    args.burn)
             rows.append(r)
             print(f"| {method} | {target} | {r['grains']} | {r['contacts']} | {r['dof']} | "
                   f"{r['setup_s']:.2f} | {r['sample_s']:.2f} | {r['ess_worst']:.0f} | "

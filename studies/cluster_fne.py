@@ -2,6 +2,7 @@
 
     python -m studies.cluster_fne --out results/cluster [--packing DIR ...] [--shells 5 | --interior]
                                   [--boundary free stress] [--samples 4000] [--seed 1]
+                                  [--method auto|rhmc] [--burn N]
 
 Per packing: a cluster of the grain nearest the packing's centre plus ``shells`` contact shells,
 or (``--interior``) every interior non-rattler grain (sparse basis, ``basis='auto'``),
@@ -14,6 +15,9 @@ as 1/alpha exactly, so the second choice of alpha (sampled mean p of the inner g
 only rescales alpha^-1: it is reported from the same samples. With fixed boundary stress the
 scale is set by the boundary, and alpha changes the shape: only the DEM alpha is sampled.
 Also: the correlation, grain by grain, of the DEM pressure with the sampled mean pressure.
+``--method rhmc`` (Riemannian HMC, ensembles.forces.rhmc; sparse basis) is the sampler that mixes
+on clusters of 1000+ grains; it shows progress and checkpoints each cluster's run in --out
+(checkpoint_P*.npz: rerun the same command to resume a killed run).
 Writes cluster_fne.json, cluster_fne.md and fig2_sampler_P*.png/pdf.
 """
 from __future__ import annotations
@@ -28,7 +32,7 @@ from ensembles.errors import InfeasibleContactsError
 from ensembles.forces import Cluster
 from ensembles.forces.cluster import select_shells
 from ensembles.provenance import provenance, write_json_atomic
-from ensembles.stats import ess as _ess, fit_by_class, fit_moments
+from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat
 
 from . import data, plots
 
@@ -68,15 +72,24 @@ def _kt(x):
     return m * m / v, v / m
 
 
-def run_cluster(folder, shells, boundary, samples, seed, chains=2):
+def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto", burn=None,
+                checkpoint_dir=None):
     pk, table = data.analysed(folder)
     m = table.interior & ~table.rattler
     g = fit_moments(table.pressure[m], 0.0)
     alpha = 1.0 / g.theta
     ids = table.id[m] if shells is None else select_shells(pk, centre_grain(pk, table), shells)
-    cl = Cluster.from_packing(pk, grains=ids, mu=float(pk.meta.get("parameters", {}).get("mu", 0.5)), boundary=boundary)
+    cl = Cluster.from_packing(pk, grains=ids, mu=float(pk.meta.get("parameters", {}).get("mu", 0.5)),
+                              boundary=boundary, basis="sparse" if method == "rhmc" else "auto")
+    kw = {}
+    if method == "rhmc":      # long runs: progress bar, and a checkpoint to resume from
+        kw = {"progress": True}
+        if checkpoint_dir is not None:
+            kw["checkpoint"] = os.path.join(checkpoint_dir, f"checkpoint_P{pk.meta.get('pressure')}_"
+                                            f"{boundary}_{'interior' if shells is None else shells}"
+                                            f"_n{samples}_seed{seed}.npz")
     t0 = time.perf_counter()
-    s = cl.sample(alpha, samples, seed=seed, chains=chains)
+    s = cl.sample(alpha, samples, seed=seed, chains=chains, method=method, burn=burn, **kw)
     seconds = time.perf_counter() - t0
     cc = cl.contacts
     inner = np.ones(cl.n_grains, bool)
@@ -95,6 +108,7 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2):
     scale = float(dem_p.mean() / mean_sampled.mean())      # free: alpha_mean = alpha / scale
     mix = cl.mixing_values(s)      # shares p_i / P with free boundaries (see its docstring)
     ess = [_ess(s.per_chain(mix[:, j])) for j in np.flatnonzero(ok)]
+    rhat = [split_rhat(s.per_chain(mix[:, j])) for j in np.flatnonzero(ok)] if chains > 1 else [np.nan]
     res = {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "boundary": boundary,
            "shells": shells, "grains": cl.n_grains, "inner_grains": int(ok.sum()),
            "contacts": cl.cone.z, "dof": cl.dof, "dropped": len(cl.dropped),
@@ -102,6 +116,8 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2):
            "seed": seed, "setup_s": cl.setup_seconds, "sample_s": seconds,
            "ess_worst": float(min(ess)), "ess_median": float(np.median(ess)),
            "ess_of": "p_i/P" if boundary == "free" else "p_i",
+           "rhat_median": float(np.median(rhat)), "rhat_max": float(np.max(rhat)),
+           "method": s.method, "rhmc_chains": s.ess.get("rhmc_chains"),
            "sampled": sampled,
            "dem_same_grains": {int(c): {"grains": int(dem_same.counts[c]), "k": f.k, "k_err": f.k_err,
                                         "alpha_inv": f.theta, "alpha_inv_err": f.theta_err}
@@ -185,6 +201,9 @@ def main(argv=None) -> int:
     ap.add_argument("--boundary", nargs="+", default=["free", "stress"])
     ap.add_argument("--samples", type=int, default=4000)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--method", default="auto",
+                    help="sampler: auto (local moves) or rhmc (Riemannian HMC: what mixes on 1000+ grains)")
+    ap.add_argument("--burn", type=int, default=None, help="burn-in per chain (default: the sampler's)")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     everything, failed = [], []
@@ -193,7 +212,9 @@ def main(argv=None) -> int:
         results = []
         for b in args.boundary:
             try:
-                results.append(run_cluster(folder, shells, b, args.samples, args.seed))
+                results.append(run_cluster(folder, shells, b, args.samples, args.seed,
+                                           method=args.method, burn=args.burn,
+                                           checkpoint_dir=args.out))
             except InfeasibleContactsError as err:     # reported, not sampled
                 failed.append({"folder": str(folder), "boundary": b, "shells": shells,
                                "error": str(err), "t_star": err.t_star})
@@ -209,7 +230,9 @@ def main(argv=None) -> int:
                      f"{r['corr_dem_p_vs_sampled_mean']:.3f}; <p> DEM / sampled = "
                      f"{r['mean_p_ratio_dem_over_sampled']:.3f}; ESS of {r['ess_of']} worst "
                      f"{r['ess_worst']:.0f}, median "
-                     f"{r['ess_median']:.0f}; set-up {r['setup_s']:.1f} s, sampling {r['sample_s']:.1f} s")
+                     f"{r['ess_median']:.0f}, split R-hat median / max {r['rhat_median']:.3f} / "
+                     f"{r['rhat_max']:.3f} ({r['method']}); set-up {r['setup_s']:.1f} s, sampling "
+                     f"{r['sample_s']:.1f} s")
     with open(os.path.join(args.out, "cluster_fne.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in everything]

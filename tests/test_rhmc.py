@@ -190,3 +190,31 @@ def test_rhmc_refuses_single_grains_and_directions():
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5)
     with pytest.raises(InvalidInputError, match="chooses its own directions"):
         cl.sample(1.0, 10, method="rhmc", direction="gaussian")
+
+
+def test_rhmc_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, short_trajectories):
+    """A run killed mid-chain resumes from its checkpoint and ends with the samples of an
+    uninterrupted run; a checkpoint of another run is refused."""
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
+    full = cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", burn=5)
+    path = tmp_path / "run.npz"
+    monkeypatch.setattr(rhmc, "CHECKPOINT_SECONDS", 0.0)      # save after every trajectory
+    calls = {"n": 0}
+    step = rhmc.RHMCChain.step
+
+    def dying_step(self, rng, adapt=False):
+        calls["n"] += 1
+        if calls["n"] == 37:      # the second chain, 7 samples after its 5 burn-in trajectories
+            raise KeyboardInterrupt
+        return step(self, rng, adapt)
+    monkeypatch.setattr(rhmc.RHMCChain, "step", dying_step)
+    with pytest.raises(KeyboardInterrupt):
+        cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", burn=5, checkpoint=path)
+    monkeypatch.setattr(rhmc.RHMCChain, "step", step)
+    resumed = cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", burn=5, checkpoint=path)
+    assert np.array_equal(resumed.normal, full.normal)
+    assert resumed.ess["rhmc_chains"] == full.ess["rhmc_chains"]
+    with pytest.raises(InvalidInputError, match="belongs to another run"):
+        cl.sample(1.0, 40, seed=4, chains=2, method="rhmc", burn=5, checkpoint=path)
+    with pytest.raises(InvalidInputError, match="checkpoint is for method='rhmc'"):
+        cl.sample(1.0, 40, seed=4, method="local", checkpoint=path)

@@ -189,7 +189,7 @@ class ForceEnsemble:
     def sample(self, alpha: float, n: int, *, seed=None, chains: int = 1, progress: bool = False,
                method: str = "auto", thin: int | None = None, burn: int | None = None,
                direction: str = "coordinate", total_pressure: float | None = None,
-               global_moves: int | None = None) -> ForceSamples:
+               global_moves: int | None = None, checkpoint=None) -> ForceSamples:
         """Draw ``n`` samples (split equally over ``chains``) at angoricity 1/``alpha``.
 
         ``total_pressure``: microcanonical at fixed total p instead (cones without a cap or
@@ -203,7 +203,8 @@ class ForceEnsemble:
         metric (``rhmc``; clusters, dense or sparse basis). ``direction``:
         'coordinate' (a random rounded coordinate per step) or 'gaussian' (random direction).
         ``global_moves``: sparse clusters only (``basis='sparse'``): projected Gaussian moves per
-        sweep (default ``sparse_sampler.GLOBAL_MOVES``).
+        sweep (default ``sparse_sampler.GLOBAL_MOVES``). ``checkpoint``: rhmc only, a file the
+        run saves itself to every few minutes and resumes from (``rhmc.sample_rhmc``).
         Same seed, same arguments: bitwise the same samples.
         """
         alpha = _check_positive("alpha", alpha)
@@ -230,6 +231,8 @@ class ForceEnsemble:
                                          or global_moves < 1):
             raise InvalidInputError("global_moves is for sparse clusters (basis='sparse') and must "
                                     f"be an integer >= 1, got {global_moves!r}")
+        if checkpoint is not None and method != "rhmc":
+            raise InvalidInputError(f"checkpoint is for method='rhmc' (long runs), got method={method!r}")
         n, chains = int(n), int(chains)
         per_chain = n // chains
         ss = np.random.SeedSequence(seed)
@@ -237,7 +240,8 @@ class ForceEnsemble:
         k = self.dof
         if method == "rhmc":
             x, seconds, setup, steps, rejected, chains_info = sample_rhmc(
-                self, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure)
+                self, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
+                checkpoint=None if checkpoint is None else str(checkpoint))
             out = self._package(x, chains, seconds, self.setup_seconds + setup, "rhmc", alpha,
                                 1 if thin is None else int(thin), steps, seed, rejected)
             out.ess["rhmc_chains"] = chains_info

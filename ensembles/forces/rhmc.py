@@ -30,6 +30,9 @@ the number of steps per trajectory is drawn uniformly around ``TRAJECTORY_TIME``
 """
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import time
 
 import numpy as np
@@ -37,7 +40,8 @@ import qdldl
 from scipy import sparse
 from tqdm.auto import tqdm
 
-from ..errors import SamplerError
+from ..errors import InvalidInputError, SamplerError
+from ..provenance import versions
 from .barrier import barrier, barrier_contraction, block_indices
 from .ldl_kernels import (assemble_block_products, block_quadratic, ldl_solve,
                           selected_inverse, trailing_inverse)
@@ -49,25 +53,27 @@ from .sparse_centre import analytic_centre
 TRAJECTORY_TIME = 3.0
 #: First step size; adapted during burn-in.
 STEP_SIZE = 0.1
-TARGET_ACCEPT = 0.8
-#: Fixed-point iterations of the implicit midpoint stop at this change of the step, relative.
-FIXED_POINT_TOL = 1e-9
+TARGET_ACCEPT = 0.7
+#: Fixed-point iterations of the implicit midpoint stop at this change of the step, relative
+#: (the trajectory is then reversible to ~1e-8 of its length: tests/test_rhmc.py).
+FIXED_POINT_TOL = 1e-8
 FIXED_POINT_ITERS = 60
 _ANDERSON = 5
 #: Conjugate-gradient tolerance (relative residual) for the midpoint systems.
 CG_TOL = 1e-12
 _CG_ITERS = 500
+#: Seconds between checkpoint writes (``sample_rhmc(checkpoint=...)``).
+CHECKPOINT_SECONDS = 120.0
 
 
 class _Point:
     """A point x with the barrier's Hessian blocks, their inverses and (once ``factorise``d) the
     factor of K(x)."""
-    __slots__ = ("x", "hb", "gi", "logdet_g", "factor", "logdet", "grad_v", "z")
+    __slots__ = ("x", "hb", "gi", "factor", "logdet", "grad_v", "z")
 
     def __init__(self, x, hb):
         self.x, self.hb = x, hb
         self.gi = np.linalg.inv(hb)
-        self.logdet_g = float(np.sum(np.linalg.slogdet(hb)[1]))
         self.factor = None
         self.grad_v = None
         self.z = None
@@ -146,30 +152,30 @@ class BarrierGeometry:
         lmat.sort_indices()
         pt.factor = (lmat.indptr.astype(np.int64), lmat.indices.astype(np.int64), lmat.data,
                      d, np.asarray(p, dtype=np.int64))
-        pt.logdet = pt.logdet_g + float(np.sum(np.log(d)))
+        pt.logdet = float(np.sum(np.linalg.slogdet(pt.hb)[1]) + np.sum(np.log(d)))
         return True
 
     def solve(self, pt, r):
         return ldl_solve(*pt.factor, r)
 
-    def velocity(self, pt, w, pre=None, z0=None):
+    def velocity(self, pt, w, pre=None, z0=None, tol=CG_TOL):
         """Q(pt) w: by the factor at pt, or by conjugate gradients preconditioned with ``pre``
-        (a factorised point), started from ``z0``."""
+        (a factorised point), started from ``z0``, to relative residual ``tol``."""
         gw = self._gmul(pt, w)
         r = self.E @ gw
         if pt.factor is not None:
             z = self.solve(pt, r)
         else:
-            z = self._cg(pt, r, pre, z0)
+            z = self._cg(pt, r, pre, z0, tol)
         pt.z = z
         return gw - self._gmul(pt, self.Et @ z)
 
-    def _cg(self, pt, r, pre, z0):
+    def _cg(self, pt, r, pre, z0, tol):
         def kmul(v):
             return self.E @ self._gmul(pt, self.Et @ v)
         z = np.zeros_like(r) if z0 is None else z0.copy()
         res = r - kmul(z)
-        goal = CG_TOL * np.linalg.norm(r)
+        goal = tol * np.linalg.norm(r)
         y = self.solve(pre, res)
         d = y.copy()
         ry = res @ y
@@ -241,13 +247,13 @@ def _midpoint_step(geo, pt, w, h):
     u = geo.velocity(pt, w)
     z = pt.z
 
-    def g_map(y):
+    def g_map(y, tol):
         nonlocal z
         xn, wn = y[:m] * sx + x, y[m:] * sw + w
         mid = geo.point(0.5 * (x + xn))
         if mid is None:
             return None
-        um = geo.velocity(mid, 0.5 * (w + wn), pre=pt, z0=z)
+        um = geo.velocity(mid, 0.5 * (w + wn), pre=pt, z0=z, tol=tol)
         z = mid.z
         return np.concatenate([h * um / sx, h * geo.kinetic_force(mid, um) / sw])
 
@@ -257,9 +263,12 @@ def _midpoint_step(geo, pt, w, h):
     y = np.concatenate([dx0 / sx, dw0 / sw])
     dys, dfs = [], []
     y_prev = f_prev = None
+    change = 1.0
     for it in range(1, FIXED_POINT_ITERS + 1):
         try:
-            gy = g_map(y)
+            # inexact early iterations: the systems need only be solved well below the
+            # current change of the step (the last ones to well below the tolerance)
+            gy = g_map(y, max(CG_TOL, min(1e-4, 1e-3 * change)))
         except _NotConverged:
             return None
         if gy is None:
@@ -352,6 +361,27 @@ class RHMCChain:
         if self._adapt_t:
             self.h = float(np.exp(self._log_h_avg))
 
+    _COUNTERS = ("trajectories", "accepted", "rejected", "steps", "iterations", "_adapt_t",
+                 "_log_h_avg", "h")
+
+    def state(self):
+        """What a checkpoint needs besides the point (JSON-able)."""
+        return {k: getattr(self, k) for k in self._COUNTERS}
+
+    def restart(self, x, state):
+        pt = self.geo.point(np.asarray(x, dtype=float).copy())
+        if pt is None or not self.geo.factorise(pt):
+            raise SamplerError("the checkpointed RHMC point is not strictly inside the cones")
+        self.pt = pt
+        for k in self._COUNTERS:
+            setattr(self, k, state[k])
+
+    def summary(self):
+        return {"step_size": self.h, "trajectories": self.trajectories,
+                "acceptance": self.accepted / max(self.trajectories, 1),
+                "rejected": self.rejected, "steps": self.steps,
+                "fixed_point_iterations_per_step": self.iterations / max(self.steps, 1)}
+
 
 def constraint_rows(ens):
     """(E, e, q, start points) of a cluster ``ens`` in units alpha = 1: see module docstring.
@@ -377,10 +407,34 @@ def constraint_rows(ens):
     return rows, e, np.zeros(cone.m), [centre / (cone.c @ centre), x0]
 
 
+def _signature(ens, alpha, n, chains, chain_seeds, thin, burn, step_size, trajectory_time):
+    ids = getattr(ens, "grain_ids", None)
+    return json.dumps({
+        "alpha": float(alpha), "n": int(n), "chains": int(chains),
+        "chain_seeds": [int(c) for c in chain_seeds], "thin": thin, "burn": burn,
+        "step_size": step_size, "trajectory_time": trajectory_time, "m": int(ens.cone.m),
+        "dof": int(ens.dof), "mu": float(ens.cone.mu), "boundary": getattr(ens, "boundary", None),
+        "grains": None if ids is None else hashlib.sha1(np.asarray(ids, np.int64).tobytes()).hexdigest(),
+    }, sort_keys=True)
+
+
+def _save(path, signature, stored, chain_states, points, summaries):
+    tmp = f"{path}.tmp"
+    with open(tmp, "wb") as fh:
+        np.savez(fh, stored=stored, state=np.array(json.dumps(
+            {"signature": signature, "chains": chain_states, "summaries": summaries,
+             "versions": versions()})), **{f"x{c}": x for c, x in enumerate(points)})
+    os.replace(tmp, path)
+
+
 def sample_rhmc(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
-                step_size=None, trajectory_time=None):
+                step_size=None, trajectory_time=None, checkpoint=None):
     """Samples of a cluster ``ens`` by RHMC (module docstring). Returns (stored points in force
-    units, seconds, set-up seconds, integrator steps, rejected trajectories, chain summaries)."""
+    units, seconds, set-up seconds, integrator steps, rejected trajectories, chain summaries).
+    ``checkpoint``: a file (.npz) written atomically every ``CHECKPOINT_SECONDS`` and at the end
+    of each chain (stored samples, each chain's point, step size, counters and generator
+    state); a run given the same file and arguments resumes where it stopped, with the same
+    samples an uninterrupted run gives."""
     cone = ens.cone
     t_setup = time.perf_counter()
     rows, e, q, starts = constraint_rows(ens)
@@ -391,26 +445,61 @@ def sample_rhmc(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, to
     per_chain = n // chains
     thin = 1 if thin is None else int(thin)
     burn = max(20, per_chain // 10) if burn is None else int(burn)
+    h0 = STEP_SIZE if step_size is None else float(step_size)
+    t_traj = TRAJECTORY_TIME if trajectory_time is None else float(trajectory_time)
     stored = np.empty((n, cone.m))
+    states = [None] * chains                  # per chain: counters, done (burn, samples), rng
+    points = [np.zeros(0)] * chains
     summaries = []
+    signature = _signature(ens, alpha, n, chains, chain_seeds, thin, burn, step_size, t_traj)
+    if checkpoint is not None and os.path.exists(checkpoint):
+        with np.load(checkpoint) as saved:
+            meta = json.loads(str(saved["state"]))
+            if meta["signature"] != signature:
+                raise InvalidInputError(
+                    f"the checkpoint {checkpoint} belongs to another run (other cluster, seed or "
+                    "arguments): pass another path, or remove it to start afresh")
+            stored[:] = saved["stored"]
+            states = meta["chains"]
+            points = [saved[f"x{c}"] for c in range(chains)]
+            summaries = meta["summaries"]
     t0 = time.perf_counter()
-    bar = tqdm(total=n, disable=not progress, desc=f"rhmc dof={ens.dof}", unit="sample")
+    last_save = t0
+    done_total = sum(0 if st is None else st["done"][1] for st in states)
+    bar = tqdm(total=n, initial=done_total, disable=not progress, desc=f"rhmc dof={ens.dof}",
+               unit="sample")
     for c in range(chains):
+        chain = RHMCChain(geo, starts[c % 2], h0, t_traj)
         rng = np.random.default_rng(chain_seeds[c])
-        chain = RHMCChain(geo, starts[c % 2], STEP_SIZE if step_size is None else step_size,
-                          TRAJECTORY_TIME if trajectory_time is None else trajectory_time)
-        for _ in range(burn * thin):
-            chain.step(rng, adapt=step_size is None)
-        chain.end_adaptation()
-        for i in range(per_chain):
-            for _ in range(thin):
-                chain.step(rng)
-            stored[c * per_chain + i] = chain.pt.x
-            bar.update(1)
-        summaries.append({"step_size": chain.h, "trajectories": chain.trajectories,
-                          "acceptance": chain.accepted / max(chain.trajectories, 1),
-                          "rejected": chain.rejected, "steps": chain.steps,
-                          "fixed_point_iterations_per_step": chain.iterations / max(chain.steps, 1)})
+        burned, kept = 0, 0
+        if states[c] is not None:
+            chain.restart(points[c], states[c]["chain"])
+            rng.bit_generator.state = states[c]["rng"]
+            burned, kept = states[c]["done"]
+        while burned < burn * thin or kept < per_chain:
+            if burned < burn * thin:
+                chain.step(rng, adapt=step_size is None)
+                burned += 1
+                if burned == burn * thin:
+                    chain.end_adaptation()
+            else:
+                for _ in range(thin):
+                    chain.step(rng)
+                stored[c * per_chain + kept] = chain.pt.x
+                kept += 1
+                bar.update(1)
+            if checkpoint is not None:
+                states[c] = {"chain": chain.state(), "rng": rng.bit_generator.state,
+                             "done": [burned, kept]}
+                points[c] = chain.pt.x
+                now = time.perf_counter()
+                finished = burned == burn * thin and kept == per_chain
+                if finished or now - last_save > CHECKPOINT_SECONDS:
+                    _save(checkpoint, signature, stored, states, points,
+                          summaries + ([chain.summary()] if finished else []))
+                    last_save = now
+        if len(summaries) <= c:
+            summaries.append(chain.summary())
     bar.close()
     if not cone.affine:
         p = (np.random.default_rng(ss.spawn(1)[0]).gamma(ens.dof, 1.0, size=n)
