@@ -59,7 +59,7 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=
         cl.local_moves()
     setup = time.perf_counter() - t0
     f_dem = -np.sum(cl.contacts.dem_force * cl.contacts.normal, axis=1)
-    kw = ({"global_moves": global_moves} if method == "sparse" else
+    kw = ({"global_moves": global_moves, "method": "local"} if method == "sparse" else
           {"method": method, "burn": burn} if method == "rhmc" else {"method": method})
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
     v = cl.mixing_values(s)

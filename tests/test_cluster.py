@@ -254,5 +254,5 @@ def test_microcanonical_fixed_total_pressure():
         cl.sample(1.0, 100, method="rounded", total_pressure=1.0)
     with pytest.raises(InvalidInputError, match="total_pressure must be finite and > 0"):
         cl.sample(1.0, 100, method="local", total_pressure=-1.0)
-    with pytest.raises(InvalidInputError, match="use direction='coordinate'"):
+    with pytest.raises(InvalidInputError, match="leave direction='coordinate'"):
         cl.sample(1.0, 100, method="local", direction="gaussian")

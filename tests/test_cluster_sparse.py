@@ -73,7 +73,7 @@ def test_sparse_local_same_law_as_dense_factorised(mu):
     sp = Cluster.from_packing(fcc_ball(), basis="sparse", **kw)
     sp.local_radius = 0
     dense = Cluster.from_packing(fcc_ball(), basis="dense", **kw)
-    a = sp.sample(1.0, 20000, seed=5, chains=2)
+    a = sp.sample(1.0, 20000, seed=5, chains=2, method="local")
     b = dense.sample(1.0, 20000, seed=6, chains=2, method="factorised")
     assert a.method == "local" and sp.dof == dense.dof
     assert_mean(a.pressure, sp.dof, chains=2, what="total p")
@@ -90,7 +90,7 @@ def test_sparse_global_moves_alone_same_law():
     sp = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5, basis="sparse")
     assert sp.local_moves().n == 0
     dense = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5, basis="dense")
-    a = sp.sample(1.0, 20000, seed=1, chains=2, global_moves=4)
+    a = sp.sample(1.0, 20000, seed=1, chains=2, method="local", global_moves=4)
     b = dense.sample(1.0, 20000, seed=2, chains=2, method="factorised")
     for k in (0, 4):
         assert_same_law(a.ratios[:, k], b.ratios[:, k], chains=2, reference_iid=False,
@@ -109,7 +109,7 @@ def test_sparse_prescribed_boundaries_keep_balance(boundary):
     cl = Cluster.from_packing(pk, grains=grains, mu=0.5, boundary=boundary, basis="sparse")
     dense = Cluster.from_packing(pk, grains=grains, mu=0.5, boundary=boundary, basis="dense")
     assert cl.dof == dense.dof > 0
-    out = cl.sample(1.0, 1000, seed=2, chains=2)
+    out = cl.sample(1.0, 1000, seed=2, chains=2, method="local")
     a, b = cl.cone.A, cl.cone.A @ cl.cone.anchor
     x = np.concatenate([out.normal, np.einsum("cak,nca->nck", cl.cone.tangents, out.tangential)
                         .reshape(len(out.normal), -1)], axis=1)
@@ -121,8 +121,8 @@ def test_sparse_prescribed_boundaries_keep_balance(boundary):
 
 def test_sparse_same_seed_same_samples():
     sp = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
-    a = sp.sample(1.0, 200, seed=9)
-    b = sp.sample(1.0, 200, seed=9)
+    a = sp.sample(1.0, 200, seed=9, method="local")
+    b = sp.sample(1.0, 200, seed=9, method="local")
     assert np.array_equal(a.normal, b.normal) and np.array_equal(a.tangential, b.tangential)
 
 
@@ -133,7 +133,9 @@ def test_sparse_cluster_refuses_other_samplers_and_bad_arguments():
         with pytest.raises(InvalidInputError, match="only the local and rhmc samplers"):
             sp.sample(1.0, 10, method=method)
     with pytest.raises(InvalidInputError, match="global_moves"):
-        sp.sample(1.0, 10, global_moves=0)
+        sp.sample(1.0, 10, method="local", global_moves=0)
+    with pytest.raises(InvalidInputError, match="global_moves is for sparse clusters"):
+        sp.sample(1.0, 10, method="rhmc", global_moves=4)
     dense = Cluster.from_packing(pk, grains=grains, mu=0.5, basis="dense")
     with pytest.raises(InvalidInputError, match="global_moves is for sparse clusters"):
         dense.sample(1.0, 10, global_moves=4)
@@ -178,7 +180,7 @@ def test_mixing_values_are_shares_with_free_boundaries():
     """Free boundaries: p_i / P per sample (rows sum to 1, P drawn apart); prescribed: p_i."""
     pk0 = fcc_ball()
     free = Cluster.from_packing(pk0, grains=list(range(1, 14)), mu=0.5, basis="sparse")
-    s = free.sample(1.0, 200, seed=3)
+    s = free.sample(1.0, 200, seed=3, method="local")
     share = free.mixing_values(s)
     np.testing.assert_allclose(share.sum(axis=1), 1.0, rtol=1e-12)
     assert np.std(s.pressure) > 0 and np.allclose(share * s.pressure[:, None], s.grain_pressure)

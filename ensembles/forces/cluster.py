@@ -185,8 +185,9 @@ class Cluster(ForceEnsemble):
 
         ``boundary``: 'free', 'stress' or 'fixed' (see the module docstring).
         ``basis``: 'dense' (an orthonormal null-space basis: every sampler), 'sparse' (a sparse
-        factorisation, ``null_projector``: the local sampler only, ``sparse_sampler``), or 'auto'
-        (sparse above ``MAX_DENSE_VARIABLES`` force variables).
+        factorisation, ``null_projector``: the local sampler, ``sparse_sampler``, and Riemannian
+        HMC, ``rhmc``, which needs only the balance rows), or 'auto' (sparse above
+        ``MAX_DENSE_VARIABLES`` force variables).
         ``drop_unbalanceable``: first remove, repeatedly, cluster grains whose own contacts cannot
         hold them with compressive forces inside the cones (rattlers, grains left with one or
         two contacts by the cut); then, with free boundaries, grains held only together with

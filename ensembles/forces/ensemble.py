@@ -45,6 +45,11 @@ from .rhmc import sample_rhmc
 from .sparse_sampler import GLOBAL_MOVES, sample_sparse
 
 METHODS = ("auto", "exact", "factorised", "rounded", "local", "rhmc", "plain")
+#: Clusters with at least this many force degrees of freedom sample with rhmc under 'auto' (and
+#: every sparse-basis cluster does): on 175 grains (dof 393) of the 55.5 Pa packing it gave 1.6x
+#: the worst grain's share ESS/s of the local sampler and split R-hat <= 1.04 (local: 2.24); on 15
+#: grains (dof 41) the local sampler was 7x faster (benchmarks/RESULTS.md).
+RHMC_MIN_DOF = 300
 _CHUNK = 1 << 15
 
 
@@ -166,8 +171,10 @@ class ForceEnsemble:
                     f"this cluster has no dense null-space basis (basis='sparse', {self.cone.m} "
                     f"force variables): only the local and rhmc samplers run on it, got "
                     f"method={method!r}")
-            return "local" if method == "auto" else method
+            return "rhmc" if method == "auto" else method
         if method == "auto":
+            if not self.cone.single and self.f_max is None and self.dof >= RHMC_MIN_DOF:
+                return "rhmc"
             if not self.cone.single and self.f_max is None and self._local_pays():
                 return "local"
             if self.f_max is not None or self.cone.affine:
@@ -202,8 +209,10 @@ class ForceEnsemble:
         20, during which its step size adapts). ``method='rhmc'``: Riemannian HMC in the barrier
         metric (``rhmc``; clusters, dense or sparse basis). ``direction``:
         'coordinate' (a random rounded coordinate per step) or 'gaussian' (random direction).
-        ``global_moves``: sparse clusters only (``basis='sparse'``): projected Gaussian moves per
-        sweep (default ``sparse_sampler.GLOBAL_MOVES``). ``checkpoint``: rhmc only, a file the
+        ``global_moves``: the local sampler of sparse clusters (``basis='sparse'``,
+        ``method='local'``): projected Gaussian moves per sweep (default
+        ``sparse_sampler.GLOBAL_MOVES``). ``method='auto'`` is rhmc on sparse clusters and on
+        clusters with ``RHMC_MIN_DOF`` or more degrees of freedom. ``checkpoint``: rhmc only, a file the
         run saves itself to every few minutes and resumes from (``rhmc.sample_rhmc``).
         Same seed, same arguments: bitwise the same samples.
         """
@@ -227,10 +236,11 @@ class ForceEnsemble:
                 raise InvalidInputError("fixed total pressure needs the factorised, local or rhmc sampler "
                                         "on a cone (no cap, no prescribed boundary forces); got "
                                         f"method={method!r}")
-        if global_moves is not None and (not self.cone.sparse or int(global_moves) != global_moves
-                                         or global_moves < 1):
-            raise InvalidInputError("global_moves is for sparse clusters (basis='sparse') and must "
-                                    f"be an integer >= 1, got {global_moves!r}")
+        if global_moves is not None and (not self.cone.sparse or method != "local"
+                                         or int(global_moves) != global_moves or global_moves < 1):
+            raise InvalidInputError("global_moves is for sparse clusters' local sampler "
+                                    "(basis='sparse', method='local') and must be an integer >= 1, "
+                                    f"got {global_moves!r} with method={method!r}")
         if checkpoint is not None and method != "rhmc":
             raise InvalidInputError(f"checkpoint is for method='rhmc' (long runs), got method={method!r}")
         n, chains = int(n), int(chains)

@@ -62,6 +62,9 @@ _ANDERSON = 5
 #: Conjugate-gradient tolerance (relative residual) for the midpoint systems.
 CG_TOL = 1e-12
 _CG_ITERS = 500
+#: An accepted point whose constraint residual |E x - e| / (|E| |x|) exceeds this is projected
+#: back onto the set (smallest correction in the metric; tests ask for 1e-9).
+RESTORE_ABOVE = 1e-11
 #: Seconds between checkpoint writes (``sample_rhmc(checkpoint=...)``).
 CHECKPOINT_SECONDS = 120.0
 
@@ -344,7 +347,7 @@ class RHMCChain:
         if rng.random() < accept_prob:
             self.accepted += 1
             self.pt = end
-            if self.trajectories % 16 == 0:
+            if geo.residual(end.x) > RESTORE_ABOVE:     # round-off and the CG residuals drift
                 restored = geo.restore(self.pt)
                 if restored is not None:
                     self.pt = restored
