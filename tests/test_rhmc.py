@@ -10,7 +10,7 @@ from ensembles.errors import InvalidInputError
 from ensembles.forces import Cluster, SingleGrain, random_grain
 from ensembles.forces import rhmc
 from ensembles.forces.barrier import barrier, barrier_contraction, block_indices
-from ensembles.forces.ldl_kernels import ldl_solve, selected_inverse, trailing_inverse
+from ensembles.forces.ldl_kernels import ldl_solve, selected_inverse, supernodes
 from stat_checks import assert_mean, assert_same_law
 from test_cluster import _with_dem_forces, fcc_ball, two_grains
 
@@ -37,18 +37,15 @@ def _factor(k):
 def test_selected_inverse_and_solve_match_dense_algebra(seed):
     k = _spd(400, seed)
     lp, li, lx, d, p = _factor(k)
-    n0, z22 = trailing_inverse(lp, li, lx, d)
-    assert n0 < 400
-    zx, zd = selected_inverse(lp, li, lx, d, n0, z22)
+    sn = supernodes(lp, li)
+    assert sn[0] == 0 and sn[-1] == 400 and np.diff(sn).max() > 1     # some wider than a column
+    zx, zd = selected_inverse(lp, li, lx, d)
     inv = np.linalg.inv(k.toarray())[np.ix_(p, p)]
     cols = np.repeat(np.arange(400), np.diff(lp))
     np.testing.assert_allclose(zd, np.diag(inv), rtol=1e-10, atol=1e-14)
     np.testing.assert_allclose(zx, inv[li, cols], rtol=1e-9, atol=1e-13)
     b = np.random.default_rng(seed).standard_normal(400)
     np.testing.assert_allclose(k @ ldl_solve(lp, li, lx, d, p, b), b, rtol=1e-10, atol=1e-10)
-    # without a dense trailing block (n0 = n) the recursion alone gives the same
-    zx2, zd2 = selected_inverse(lp, li, lx, d, 400, np.zeros((0, 0)))
-    np.testing.assert_allclose(zd2, zd, rtol=1e-10)
 
 
 def test_selected_inverse_refuses_a_pattern_that_is_not_closed():
@@ -56,7 +53,7 @@ def test_selected_inverse_refuses_a_pattern_that_is_not_closed():
     lp = np.array([0, 2, 2, 2], dtype=np.int64)
     li = np.array([1, 2], dtype=np.int64)
     with pytest.raises(ValueError, match="not closed"):
-        selected_inverse(lp, li, np.array([0.1, 0.1]), np.ones(3), 3, np.zeros((0, 0)))
+        selected_inverse(lp, li, np.array([0.1, 0.1]), np.ones(3))
 
 
 @pytest.mark.parametrize("d,mu", [(3, 0.5), (2, 0.3), (3, 0.0)])

@@ -6,13 +6,13 @@ triangular in CSC form (``lp``, ``li`` sorted rows, ``lx``), D the diagonal ``d`
 permutation (K[p][:, p] is the factorised matrix). Pure functions on arrays.
 
 ``selected_inverse`` computes the entries of Z = (P^T K P)^-1 on the pattern of L and its
-diagonal (Takahashi's recursion, column by column from the last): for column j with
-below-diagonal rows I, Z[I, j] = -Z[I, I] L[I, j] and Z[j, j] = 1/d_j - L[I, j] . Z[I, j]. The
-entries of Z[I, I] it needs lie on the pattern of L (the rows below the diagonal of a column of
-a Cholesky factor form a clique of the filled graph), so the recursion never leaves it; a
-missing entry is reported, not assumed zero. The trailing dense block (the ordering's top
-separator: ~680 of 7065 columns on a 1184-grain cluster, half the recursion's work) is inverted
-by dense algebra instead.
+diagonal (Takahashi's recursion from the last column: for column j with below-diagonal rows I,
+Z[I, j] = -Z[I, I] L[I, j] and Z[j, j] = 1/d_j - L[I, j] . Z[I, j]). The entries of Z[I, I] it
+needs lie on the pattern of L (the rows below the diagonal of a column of a Cholesky factor
+form a clique of the filled graph), so the recursion never leaves it; a missing entry is
+reported, not assumed zero. It runs over supernodes (columns with a common pattern below them:
+each grain's rows, and the ordering's separators, e.g. the last 679 of 7065 columns on a
+1184-grain cluster) with dense blocks, so Z[I, I] is gathered once per supernode, not per column.
 """
 from __future__ import annotations
 
@@ -45,72 +45,74 @@ def ldl_solve(lp, li, lx, d, p, b):
 
 
 @njit(cache=True)
-def selected_inverse(lp, li, lx, d, n0, z22):
-    """Z on the pattern of L: (zx aligned with li, zd the diagonal), permuted order. Columns
-    n0.. form a dense trailing block whose inverse ``z22`` the caller has computed (dense
-    algebra: ``trailing_inverse``); the recursion runs over the columns before it."""
+def supernodes(lp, li):
+    """Starts of the fundamental supernodes (and n at the end): column j + 1 joins column j's
+    supernode when its pattern is column j's without row j + 1."""
+    n = lp.size - 1
+    starts = [0]
+    for j in range(n - 1):
+        cnt_j, cnt_next = lp[j + 1] - lp[j], lp[j + 2] - lp[j + 1]
+        if not (cnt_j > 0 and li[lp[j]] == j + 1 and cnt_j - 1 == cnt_next):
+            starts.append(j + 1)
+    starts.append(n)
+    return np.array(starts, dtype=np.int64)
+
+
+@njit(cache=True)
+def selected_inverse(lp, li, lx, d):
+    """Z on the pattern of L: (zx aligned with li, zd the diagonal), permuted order.
+
+    Supernode by supernode from the last (columns J, common rows I below): with the dense
+    blocks L_JJ (unit lower), L_IJ and Z_II gathered from the part already computed,
+    Z_IJ = -Z_II L_IJ L_JJ^-1 and Z_JJ = (L_JJ^-T D_J^-1 - Z_IJ^T L_IJ) L_JJ^-1."""
     n = d.size
     zx = np.zeros(lx.size)
     zd = np.zeros(n)
-    for j in range(n0, n):
-        zd[j] = z22[j - n0, j - n0]
-        for q in range(lp[j], lp[j + 1]):
-            zx[q] = z22[li[q] - n0, j - n0]
+    sn = supernodes(lp, li)
     mark = np.full(n, -1, np.int64)
-    acc = np.zeros(n)
-    lj = np.zeros(n)
-    for j in range(n0 - 1, -1, -1):
-        s, e = lp[j], lp[j + 1]
-        for a in range(s, e):
-            r = li[a]
-            mark[r] = j
-            lj[r] = lx[a]
-            acc[r] = 0.0
-        for b in range(s, e):
-            k = li[b]
-            lkj = lx[b]
-            acc[k] += zd[k] * lkj
-            if k >= n0:      # the rest of I lies in the dense block
-                for a in range(b + 1, e):
-                    r = li[a]
-                    zrk = z22[r - n0, k - n0]
-                    acc[r] += zrk * lkj
-                    acc[k] += zrk * lj[r]
-                continue
+    pos = np.zeros(n, np.int64)
+    for k in range(sn.size - 2, -1, -1):
+        j0, j1 = sn[k], sn[k + 1]
+        w = j1 - j0
+        rows = li[lp[j1 - 1]:lp[j1]]
+        m = rows.size
+        ljj = np.eye(w)
+        lij = np.zeros((m, w))
+        for b in range(w):
+            q0 = lp[j0 + b]
+            for a in range(b + 1, w):
+                ljj[a, b] = lx[q0 + a - b - 1]
+            for t in range(m):
+                lij[t, b] = lx[q0 + w - 1 - b + t]
+        for t in range(m):
+            mark[rows[t]] = k
+            pos[rows[t]] = t
+        zii = np.zeros((m, m))
+        for t in range(m):
+            c = rows[t]
+            zii[t, t] = zd[c]
             found = 0
-            for q in range(lp[k], lp[k + 1]):
+            for q in range(lp[c], lp[c + 1]):
                 r = li[q]
-                if mark[r] == j:
+                if mark[r] == k:
+                    u = pos[r]
+                    zii[u, t] = zx[q]
+                    zii[t, u] = zx[q]
                     found += 1
-                    acc[r] += zx[q] * lkj
-                    acc[k] += zx[q] * lj[r]
-            if found != e - b - 1:
+            if found != m - t - 1:
                 raise ValueError("selected inverse: the factor's pattern is not closed")
-        dj = 1.0 / d[j]
-        for a in range(s, e):
-            zx[a] = -acc[li[a]]
-            dj -= lx[a] * zx[a]
-        zd[j] = dj
+        linv = np.linalg.inv(ljj)
+        zij = -np.dot(np.dot(zii, lij), linv)
+        zjj = np.dot(linv.T / d[j0:j1], linv) - np.dot(np.dot(zij.T, lij), linv)
+        for b in range(w):
+            j = j0 + b
+            zd[j] = zjj[b, b]
+            q0 = lp[j]
+            for a in range(b + 1, w):
+                zx[q0 + a - b - 1] = 0.5 * (zjj[a, b] + zjj[b, a])
+            for t in range(m):
+                zx[q0 + w - 1 - b + t] = zij[t, b]
     return zx, zd
-
-
-def trailing_inverse(lp, li, lx, d):
-    """(n0, Z22): the longest trailing run of columns whose pattern is complete (the top
-    separator of the ordering, and dense rows) and the inverse of that block of the factorised
-    matrix, (L22 D2 L22^T)^-1 = L22^-T D2^-1 L22^-1, by dense triangular solves."""
-    from scipy.linalg import solve_triangular
-    n = d.size
-    counts = np.diff(lp)
-    n0 = n
-    while n0 > 0 and counts[n0 - 1] == n - n0:
-        n0 -= 1
-    size = n - n0
-    l22 = np.eye(size)
-    for j in range(n0, n):
-        rows = li[lp[j]:lp[j + 1]]
-        l22[rows - n0, j - n0] = lx[lp[j]:lp[j + 1]]
-    inv_l = solve_triangular(l22, np.eye(size), lower=True, unit_diagonal=True)
-    return n0, (inv_l.T / d[n0:]) @ inv_l
 
 
 @njit(cache=True, inline="always")

@@ -43,8 +43,7 @@ from tqdm.auto import tqdm
 from ..errors import InvalidInputError, SamplerError
 from ..provenance import versions
 from .barrier import barrier, barrier_contraction, block_indices
-from .ldl_kernels import (assemble_block_products, block_quadratic, ldl_solve,
-                          selected_inverse, trailing_inverse)
+from .ldl_kernels import assemble_block_products, block_quadratic, ldl_solve, selected_inverse
 from .null_projector import NullProjector
 from .sparse_centre import analytic_centre
 
@@ -199,7 +198,7 @@ class BarrierGeometry:
         """q + tr(Q_j dg_j/dx) / 2 at a factorised point (cached)."""
         if pt.grad_v is None:
             f = pt.factor
-            zx, zd = selected_inverse(f[0], f[1], f[2], f[3], *trailing_inverse(*f[:4]))
+            zx, zd = selected_inverse(f[0], f[1], f[2], f[3])
             pinv = np.argsort(f[4]).astype(np.int64)
             bval = np.einsum("rw,rwv->rv", self._eblock,
                              np.repeat(pt.gi, np.diff(self._bptr), axis=0))
