@@ -9,7 +9,7 @@ from scipy import sparse
 from ensembles.errors import InvalidInputError
 from ensembles.forces import Cluster, SingleGrain, random_grain
 from ensembles.forces import rhmc
-from ensembles.forces.barrier import barrier, barrier_contraction, block_indices
+from ensembles.forces.barrier import barrier, barrier_contraction, block_indices, inverse_hessian
 from ensembles.forces.ldl_kernels import ldl_solve, selected_inverse, supernodes
 from stat_checks import assert_mean, assert_same_law
 from test_cluster import _with_dem_forces, fcc_ball, two_grains
@@ -58,7 +58,8 @@ def test_selected_inverse_refuses_a_pattern_that_is_not_closed():
 
 @pytest.mark.parametrize("d,mu", [(3, 0.5), (2, 0.3), (3, 0.0)])
 def test_barrier_contraction_is_the_derivative_of_the_hessian(d, mu):
-    """tr(M dH/dx_k) against central differences of the barrier's Hessian blocks."""
+    """tr(M dH/dx_k) against central differences of the barrier's Hessian blocks; the closed-form
+    inverse blocks invert them."""
     rng = np.random.default_rng(7)
     cone = SingleGrain(random_grain(6 if d == 3 else 5, d=d, rng=np.random.default_rng(3)), mu=mu).cone
     x = SingleGrain(random_grain(6 if d == 3 else 5, d=d, rng=np.random.default_rng(3)), mu=mu).interior.x
@@ -66,6 +67,9 @@ def test_barrier_contraction_is_the_derivative_of_the_hessian(d, mu):
     mats = rng.standard_normal((cone.z, idx.shape[1], idx.shape[1]))
     mats = mats + mats.transpose(0, 2, 1)
     got = barrier_contraction(cone, x, mats)
+    hb = barrier(cone, x)[2]
+    np.testing.assert_allclose(np.einsum("bij,bjk->bik", hb, inverse_hessian(cone, x)),
+                               np.broadcast_to(np.eye(idx.shape[1]), hb.shape), atol=1e-9)
     eps = 1e-6 * np.abs(x).max()
     for k in range(cone.m):
         e = np.zeros(cone.m)

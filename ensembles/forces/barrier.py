@@ -71,3 +71,18 @@ def barrier_contraction(cone, x, mats):
     trmd = np.einsum("bii,i->b", mats, dvec)[:, None]
     out[idx] = 2.0 * dvec * mdx / g ** 2 - 2.0 * xdmdx * dx / g ** 3 + trmd * dx / g ** 2
     return out
+
+
+def inverse_hessian(cone, x):
+    """Inverse Hessian blocks (z, w, w) at an interior x, in closed form: mu = 0: f^2; mu > 0,
+    with H = D x x^T D / g^2 - D / g (``barrier_contraction``) and x^T D x = 2 g, Sherman-Morrison
+    gives H^-1 = x x^T - g D^-1."""
+    idx = block_indices(cone)
+    xb = x[idx]
+    if not cone.frictional:
+        return (xb[:, 0] ** 2)[:, None, None]
+    dvec = np.concatenate([[2.0 * cone.mu ** 2], -2.0 * np.ones(cone.d - 1)])
+    g = 0.5 * np.sum(dvec * xb * xb, axis=1)
+    out = xb[:, :, None] * xb[:, None, :]
+    out[:, np.arange(idx.shape[1]), np.arange(idx.shape[1])] -= g[:, None] / dvec
+    return out

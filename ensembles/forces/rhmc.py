@@ -42,7 +42,7 @@ from tqdm.auto import tqdm
 
 from ..errors import InvalidInputError, SamplerError
 from ..provenance import versions
-from .barrier import barrier, barrier_contraction, block_indices
+from .barrier import barrier, barrier_contraction, block_indices, inverse_hessian
 from .ldl_kernels import assemble_block_products, block_quadratic, ldl_solve, selected_inverse
 from .null_projector import NullProjector
 from .sparse_centre import analytic_centre
@@ -73,9 +73,8 @@ class _Point:
     factor of K(x)."""
     __slots__ = ("x", "hb", "gi", "factor", "logdet", "grad_v", "z")
 
-    def __init__(self, x, hb):
-        self.x, self.hb = x, hb
-        self.gi = np.linalg.inv(hb)
+    def __init__(self, x, hb, gi):
+        self.x, self.hb, self.gi = x, hb, gi
         self.factor = None
         self.grad_v = None
         self.z = None
@@ -128,7 +127,7 @@ class BarrierGeometry:
     def point(self, x):
         """_Point at x, or None outside the cones."""
         val, _, hb = barrier(self.cone, x)
-        return None if not np.isfinite(val) else _Point(x, hb)
+        return None if not np.isfinite(val) else _Point(x, hb, inverse_hessian(self.cone, x))
 
     def _gmul(self, pt, v):
         out = np.empty(self.cone.m)
