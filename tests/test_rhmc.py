@@ -8,7 +8,7 @@ from scipy import sparse
 
 from ensembles.errors import InvalidInputError
 from ensembles.forces import Cluster, SingleGrain, random_grain
-from ensembles.forces import rhmc
+from ensembles.forces import barrier_metric, rhmc
 from ensembles.forces.barrier import barrier, barrier_contraction, block_indices, inverse_hessian
 from ensembles.forces.ldl_kernels import ldl_solve, selected_inverse, supernodes
 from stat_checks import assert_mean, assert_same_law
@@ -81,8 +81,8 @@ def test_barrier_contraction_is_the_derivative_of_the_hessian(d, mu):
 @pytest.fixture(scope="module")
 def fcc_geometry():
     cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
-    rows, e, q, starts = rhmc.constraint_rows(cl)
-    return cl, rhmc.BarrierGeometry(cl.cone, rows, e, q), starts
+    rows, e, q, starts = barrier_metric.constraint_rows(cl)
+    return cl, barrier_metric.BarrierGeometry(cl.cone, rows, e, q), starts
 
 
 def test_hamiltonian_gradients_match_finite_differences(fcc_geometry):
