@@ -1,7 +1,7 @@
 """The cluster force network ensemble against the DEM (paper Fig. 2, from the sampler's side).
 
     python -m studies.cluster_fne --out results/cluster [--packing DIR ...] [--shells 5 | --interior]
-                                  [--boundary free stress] [--samples 4000] [--seed 1]
+                                  [--boundary free stress] [--samples N] [--seed 1]
                                   [--method auto|rhmc] [--burn N]
 
 Per packing: a cluster of the grain nearest the packing's centre plus ``shells`` contact shells,
@@ -31,6 +31,7 @@ import numpy as np
 from ensembles.errors import InfeasibleContactsError
 from ensembles.forces import Cluster
 from ensembles.forces.cluster import select_shells
+from ensembles.forces.ensemble import RHMC_MIN_DOF
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat
 
@@ -38,6 +39,9 @@ from . import data, plots
 
 PAPER = {"k_f_slope": 0.63, "k_f_intercept": -0.5, "per_z_alpha_inv_N": 0.0036}
 BATCHES = 10      # per chain, for the error of pooled per-class fits
+#: Default samples per cluster: rhmc trajectories (175 grains: 400 gave share ESS 141-286) or
+#: local-move sweeps.
+RHMC_SAMPLES, LOCAL_SAMPLES = 400, 4000
 
 
 def centre_grain(pk, table):
@@ -81,8 +85,11 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     ids = table.id[m] if shells is None else select_shells(pk, centre_grain(pk, table), shells)
     cl = Cluster.from_packing(pk, grains=ids, mu=float(pk.meta.get("parameters", {}).get("mu", 0.5)),
                               boundary=boundary, basis="sparse" if method == "rhmc" else "auto")
+    rhmc = method == "rhmc" or (method == "auto" and (cl.cone.sparse or cl.dof >= RHMC_MIN_DOF))
+    if samples is None:       # one rhmc sample is a trajectory (~1 effective sample of a share)
+        samples = RHMC_SAMPLES if rhmc else LOCAL_SAMPLES
     kw = {}
-    if method == "rhmc":      # long runs: progress bar, and a checkpoint to resume from
+    if rhmc:                  # long runs: progress bar, and a checkpoint to resume from
         kw = {"progress": True}
         if checkpoint_dir is not None:
             kw["checkpoint"] = os.path.join(checkpoint_dir, f"checkpoint_P{pk.meta.get('pressure')}_"
@@ -199,7 +206,8 @@ def main(argv=None) -> int:
     ap.add_argument("--interior", action="store_true",
                     help="the whole interior (non-rattlers) as one cluster instead of shells")
     ap.add_argument("--boundary", nargs="+", default=["free", "stress"])
-    ap.add_argument("--samples", type=int, default=4000)
+    ap.add_argument("--samples", type=int, default=None,
+                    help=f"per cluster (default {RHMC_SAMPLES} for rhmc, {LOCAL_SAMPLES} otherwise)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--method", default="auto",
                     help="sampler: auto (local moves) or rhmc (Riemannian HMC: what mixes on 1000+ grains)")
