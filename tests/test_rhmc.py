@@ -219,3 +219,21 @@ def test_rhmc_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, shor
         cl.sample(1.0, 40, seed=4, chains=2, method="rhmc", burn=5, checkpoint=path)
     with pytest.raises(InvalidInputError, match="checkpoint is for method='rhmc'"):
         cl.sample(1.0, 40, seed=4, method="local", checkpoint=path)
+
+
+def test_rhmc_checkpoint_knows_its_target(tmp_path, short_trajectories):
+    """Same grains and arguments but other prescribed boundary forces: another target, refused."""
+    pk0 = fcc_ball()
+    grains = list(range(1, 14))
+    free = Cluster.from_packing(pk0, grains=grains, mu=0.5)
+    s = free.sample(1.0, 100, seed=1, method="rounded")
+    path = tmp_path / "run.npz"
+    kw = dict(seed=2, method="rhmc", burn=2, checkpoint=path)
+    one = Cluster.from_packing(_with_dem_forces(pk0, free, (s.normal[-1], s.tangential[-1])),
+                               grains=grains, mu=0.5, boundary="fixed", basis="sparse")
+    out = one.sample(1.0, 4, **kw)
+    assert 0.0 <= out.ess["stuck_fraction"] <= 1.0
+    other = Cluster.from_packing(_with_dem_forces(pk0, free, (s.normal[-2], s.tangential[-2])),
+                                 grains=grains, mu=0.5, boundary="fixed", basis="sparse")
+    with pytest.raises(InvalidInputError, match="belongs to another run"):
+        other.sample(1.0, 4, **kw)

@@ -255,6 +255,8 @@ class ForceEnsemble:
             out = self._package(x, chains, seconds, self.setup_seconds + setup, "rhmc", alpha,
                                 1 if thin is None else int(thin), steps, seed, rejected)
             out.ess["rhmc_chains"] = chains_info
+            # rejected trajectories (left the cones, or no convergence) per trajectory
+            out.ess["stuck_fraction"] = rejected / max(sum(c["trajectories"] for c in chains_info), 1)
             return out
         if self.cone.sparse:
             moves = GLOBAL_MOVES if global_moves is None else int(global_moves)

@@ -34,6 +34,7 @@ import os
 import time
 
 import numpy as np
+from scipy import sparse
 from tqdm.auto import tqdm
 
 from ..errors import InvalidInputError, SamplerError
@@ -181,7 +182,7 @@ class RHMCChain:
 
     def end_adaptation(self):
         if self._adapt_t:
-            self.h = float(np.exp(self._log_h_avg))
+            self.h = float(np.exp(np.clip(self._log_h_avg, np.log(1e-4), np.log(2.0))))
 
     _COUNTERS = ("trajectories", "accepted", "rejected", "steps", "iterations", "_adapt_t",
                  "_log_h_avg", "h")
@@ -207,7 +208,13 @@ class RHMCChain:
 
 def _signature(ens, alpha, n, chains, chain_seeds, thin, burn, step_size, trajectory_time):
     ids = getattr(ens, "grain_ids", None)
+    cone = ens.cone
+    a = sparse.csr_matrix(cone.A)
+    digest = hashlib.sha1()      # the target itself: balance rows, pressure vector, boundary forces
+    for arr in (a.data, a.indices, a.indptr, cone.c, np.zeros(0) if cone.anchor is None else cone.anchor):
+        digest.update(np.ascontiguousarray(arr).tobytes())
     return json.dumps({
+        "target": digest.hexdigest(),
         "alpha": float(alpha), "n": int(n), "chains": int(chains),
         "chain_seeds": [int(c) for c in chain_seeds], "thin": thin, "burn": burn,
         "step_size": step_size, "trajectory_time": trajectory_time, "m": int(ens.cone.m),
