@@ -42,3 +42,14 @@ def assert_same_law(chain_values, reference, chains=1, levels=(0.1, 0.25, 0.5, 0
         r, rse = ref_mean_se((ref <= qv).astype(float))
         assert_mean((np.asarray(chain_values) <= qv).astype(float), r, rse, chains,
                     what=f"{what} P(<= q{lev})")
+
+
+def assert_cluster_law(a, b, grains=(), contacts=(), chains=2, reference_chains=2):
+    """Two cluster runs (ForceSamples) in the same law: chosen grains' pressures p_i and contacts'
+    slice ratios f_j / p, each by ``assert_same_law`` against the chain ``b``."""
+    for g in grains:
+        assert_same_law(a.grain_pressure[:, g], b.grain_pressure[:, g], chains=chains,
+                        reference_iid=False, reference_chains=reference_chains, what=f"p of grain {g}")
+    for k in contacts:
+        assert_same_law(a.ratios[:, k], b.ratios[:, k], chains=chains, reference_iid=False,
+                        reference_chains=reference_chains, what=f"f_{k}/p")

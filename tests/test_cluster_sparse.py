@@ -8,7 +8,7 @@ from ensembles.errors import InvalidInputError, SamplerError
 from ensembles.forces import Cluster
 from ensembles.forces import cluster as cluster_module
 from ensembles.forces.null_projector import DEPENDENT_PIVOT, NullProjector
-from stat_checks import assert_mean, assert_same_law
+from stat_checks import assert_cluster_law, assert_mean
 from test_cluster import _with_dem_forces, fcc_ball, two_grains
 
 
@@ -77,12 +77,7 @@ def test_sparse_local_same_law_as_dense_factorised(mu):
     b = dense.sample(1.0, 20000, seed=6, chains=2, method="factorised")
     assert a.method == "local" and sp.dof == dense.dof
     assert_mean(a.pressure, sp.dof, chains=2, what="total p")
-    for g in (0, 2):
-        assert_same_law(a.grain_pressure[:, g], b.grain_pressure[:, g], chains=2,
-                        reference_iid=False, reference_chains=2, what=f"p of grain {g}")
-    for k in (0, 7):
-        assert_same_law(a.ratios[:, k], b.ratios[:, k], chains=2, reference_iid=False,
-                        reference_chains=2, what=f"f_{k}/p")
+    assert_cluster_law(a, b, grains=(0, 2), contacts=(0, 7))
 
 
 def test_sparse_global_moves_alone_same_law():
@@ -92,11 +87,7 @@ def test_sparse_global_moves_alone_same_law():
     dense = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5, basis="dense")
     a = sp.sample(1.0, 20000, seed=1, chains=2, method="local", global_moves=4)
     b = dense.sample(1.0, 20000, seed=2, chains=2, method="factorised")
-    for k in (0, 4):
-        assert_same_law(a.ratios[:, k], b.ratios[:, k], chains=2, reference_iid=False,
-                        reference_chains=2, what=f"f_{k}/p")
-    assert_same_law(a.grain_pressure[:, 0], b.grain_pressure[:, 0], chains=2,
-                    reference_iid=False, reference_chains=2, what="p of grain 1")
+    assert_cluster_law(a, b, grains=(0,), contacts=(0, 4))
 
 
 @pytest.mark.parametrize("boundary", ["stress", "fixed"])

@@ -11,7 +11,7 @@ from ensembles.forces import Cluster, SingleGrain, random_grain
 from ensembles.forces import barrier_metric, rhmc
 from ensembles.forces.barrier import barrier, barrier_contraction, block_indices, inverse_hessian
 from ensembles.forces.ldl_kernels import ldl_solve, selected_inverse, supernodes
-from stat_checks import assert_mean, assert_same_law
+from stat_checks import assert_cluster_law, assert_mean
 from test_cluster import _with_dem_forces, fcc_ball, two_grains
 
 
@@ -140,12 +140,7 @@ def test_rhmc_same_law_as_dense_factorised(mu, n, short_trajectories):
     assert a.method == "rhmc" and cl.dof == dense.dof
     assert all(0.5 < c["acceptance"] <= 1.0 for c in a.ess["rhmc_chains"])
     assert_mean(a.pressure, cl.dof, chains=2, what="total p")
-    for g in (0, 2):
-        assert_same_law(a.grain_pressure[:, g], b.grain_pressure[:, g], chains=2,
-                        reference_iid=False, reference_chains=2, what=f"p of grain {g}")
-    for k in (0, 5):
-        assert_same_law(a.ratios[:, k], b.ratios[:, k], chains=2, reference_iid=False,
-                        reference_chains=2, what=f"f_{k}/p")
+    assert_cluster_law(a, b, grains=(0, 2), contacts=(0, 5))
 
 
 @pytest.mark.slow
@@ -154,9 +149,7 @@ def test_rhmc_two_grains_dense_basis(short_trajectories):
     cl = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5, basis="dense")
     a = cl.sample(1.0, 3000, seed=1, chains=2, method="rhmc")
     b = cl.sample(1.0, 20000, seed=2, chains=2, method="factorised")
-    for k in (0, 4):
-        assert_same_law(a.ratios[:, k], b.ratios[:, k], chains=2, reference_iid=False,
-                        reference_chains=2, what=f"f_{k}/p")
+    assert_cluster_law(a, b, contacts=(0, 4))
 
 
 @pytest.mark.parametrize("boundary", ["stress", "fixed"])
@@ -217,6 +210,9 @@ def test_rhmc_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, shor
     assert resumed.ess["rhmc_chains"] == full.ess["rhmc_chains"]
     with pytest.raises(InvalidInputError, match="belongs to another run"):
         cl.sample(1.0, 40, seed=4, chains=2, method="rhmc", burn=5, checkpoint=path)
+    with pytest.raises(InvalidInputError, match="checkpoint's folder does not exist"):
+        cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", burn=5,
+                  checkpoint=tmp_path / "missing" / "run.npz")
     with pytest.raises(InvalidInputError, match="checkpoint is for method='rhmc'"):
         cl.sample(1.0, 40, seed=4, method="local", checkpoint=path)
 

@@ -203,7 +203,8 @@ def constraint_rows(ens):
     boundaries)."""
     cone = ens.cone
     a = sparse.csr_matrix(cone.A)
-    proj = NullProjector(a, np.ones(cone.m))
+    # the rank does not depend on the metric: a sparse cluster's own projector already knows
+    proj = getattr(ens, "projector", None) or NullProjector(a, np.ones(cone.m))
     rows = a[proj.independent]
     if cone.affine:
         e = rows @ cone.anchor

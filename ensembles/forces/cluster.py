@@ -363,8 +363,10 @@ class Cluster(ForceEnsemble):
         return (f"Cluster(grains={self.n_grains}, contacts={self.cone.z}, mu={self.mu:g}, "
                 f"boundary={self.boundary}, dof={self.dof})")
 
-    def _package(self, x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck=0):
-        samples = super()._package(x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck)
+    def _package(self, x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck=0,
+                 attempts=None):
+        samples = super()._package(x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck,
+                                   attempts)
         samples.grain_pressure = (self._incidence @ samples.normal.T).T + self.fixed_pressure
         return samples
 

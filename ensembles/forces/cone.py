@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import SamplerError
 from .geometry import tangent_basis
 
 
@@ -107,3 +108,18 @@ def build_cone(normals: np.ndarray, mu: float) -> ForceCone:
     null = _null_space(a, m)
     slice_null = _null_space(np.vstack([a, c]), m)
     return ForceCone(normals, float(mu), tang, a, c, null, slice_null)
+
+
+def to_force_units(stored, cone, dof, alpha, ss, total_pressure, sampler):
+    """Chain points (units alpha = 1) in place to force units: on a cone the chain ran on the slice
+    {p = 1}, so each point is scaled by p ~ Gamma(dof) drawn exactly (child of the SeedSequence
+    ``ss``) or by ``total_pressure``; then / alpha. Non-finite forces raise SamplerError naming
+    ``sampler``."""
+    if not cone.affine:
+        p = (np.random.default_rng(ss.spawn(1)[0]).gamma(dof, 1.0, size=len(stored))
+             if total_pressure is None else np.full(len(stored), total_pressure * alpha))
+        stored *= p[:, None]
+    if not np.all(np.isfinite(stored)):
+        raise SamplerError(f"the {sampler} produced non-finite forces")
+    stored /= alpha
+    return stored

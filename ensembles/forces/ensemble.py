@@ -162,9 +162,6 @@ class ForceEnsemble:
         if method in ("local", "rhmc") and self.cone.single:
             raise InvalidInputError(f"the {method} sampler is for clusters; a single grain has "
                                     "exact and factorised samplers (use method='auto')")
-        if method == "rhmc" and self.f_max is not None:
-            raise InvalidInputError("the rhmc sampler needs a cone without a force cap; use "
-                                    "method='rounded' or 'plain'")
         if self.cone.sparse:
             if method not in ("auto", "local", "rhmc"):
                 raise InvalidInputError(
@@ -252,11 +249,11 @@ class ForceEnsemble:
             x, seconds, setup, steps, rejected, chains_info = sample_rhmc(
                 self, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
                 checkpoint=None if checkpoint is None else str(checkpoint))
+            # stuck: rejected trajectories (left the cones, or no convergence) per trajectory
             out = self._package(x, chains, seconds, self.setup_seconds + setup, "rhmc", alpha,
-                                1 if thin is None else int(thin), steps, seed, rejected)
+                                1 if thin is None else int(thin), steps, seed, rejected,
+                                attempts=sum(c["trajectories"] for c in chains_info))
             out.ess["rhmc_chains"] = chains_info
-            # rejected trajectories (left the cones, or no convergence) per trajectory
-            out.ess["stuck_fraction"] = rejected / max(sum(c["trajectories"] for c in chains_info), 1)
             return out
         if self.cone.sparse:
             moves = GLOBAL_MOVES if global_moves is None else int(global_moves)
@@ -338,13 +335,15 @@ class ForceEnsemble:
         return self._package(stored, chains, seconds, self.setup_seconds + setup, method, alpha,
                              thin, steps, seed, stuck)
 
-    def _package(self, x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck=0):
-        """ForceSamples from stored points x (n, m) in force units."""
+    def _package(self, x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck=0,
+                 attempts=None):
+        """ForceSamples from stored points x (n, m) in force units; ``stuck`` of ``attempts``
+        moves (default: ``steps``) did not move."""
         f, t = self.cone.split(x)
         samples = ForceSamples(f.copy(), t, x[:, :self.cone.z] @ self.cone.c[:self.cone.z], chains,
                                seconds, setup, method, alpha, self.dof, thin, steps, seed)
         samples.ess = _summary_ess(samples)
-        samples.ess["stuck_fraction"] = stuck / max(steps, 1)
+        samples.ess["stuck_fraction"] = stuck / max(steps if attempts is None else attempts, 1)
         return samples
 
     def _sample_exact(self, alpha, n, chains, ss, seed):

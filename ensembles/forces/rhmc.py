@@ -38,6 +38,7 @@ from scipy import sparse
 from tqdm.auto import tqdm
 
 from ..errors import InvalidInputError, SamplerError
+from .cone import to_force_units
 from ..provenance import versions
 from .barrier_metric import CG_TOL, BarrierGeometry, CGNotConverged, constraint_rows
 
@@ -85,7 +86,7 @@ def _midpoint_step(geo, pt, w, h):
     sw = max(float(np.linalg.norm(dw0)), 1e-300)
     y = np.concatenate([dx0 / sx, dw0 / sw])
     dys, dfs = [], []
-    y_prev = f_prev = None
+    f_prev = g_prev = None
     change = 1.0
     for it in range(1, FIXED_POINT_ITERS + 1):
         try:
@@ -100,13 +101,13 @@ def _midpoint_step(geo, pt, w, h):
         change = np.linalg.norm(f[:m]) / max(np.linalg.norm(gy[:m]), 1e-300)
         if change < FIXED_POINT_TOL:
             return gy[:m] * sx + x, gy[m:] * sw + w, it
-        if y_prev is not None:
+        if f_prev is not None:
             dys.append(gy - g_prev)
             dfs.append(f - f_prev)
             if len(dfs) > _ANDERSON:
                 dys.pop(0)
                 dfs.pop(0)
-        y_prev, f_prev, g_prev = y, f, gy
+        f_prev, g_prev = f, gy
         if dfs:
             df = np.array(dfs).T
             gamma = np.linalg.lstsq(df, f, rcond=None)[0]
@@ -257,6 +258,9 @@ def sample_rhmc(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, to
     points = [np.zeros(0)] * chains
     summaries = []
     signature = _signature(ens, alpha, n, chains, chain_seeds, thin, burn, step_size, t_traj)
+    if checkpoint is not None and not os.path.isdir(os.path.dirname(os.path.abspath(checkpoint))):
+        raise InvalidInputError(f"the checkpoint's folder does not exist: {checkpoint} (create it "
+                                "first; the run would fail at its first save)")
     if checkpoint is not None and os.path.exists(checkpoint):
         with np.load(checkpoint) as saved:
             meta = json.loads(str(saved["state"]))
@@ -306,13 +310,7 @@ def sample_rhmc(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, to
         if len(summaries) <= c:
             summaries.append(chain.summary())
     bar.close()
-    if not cone.affine:
-        p = (np.random.default_rng(ss.spawn(1)[0]).gamma(ens.dof, 1.0, size=n)
-             if total_pressure is None else np.full(n, total_pressure * alpha))
-        stored *= p[:, None]
-    if not np.all(np.isfinite(stored)):
-        raise SamplerError("the RHMC sampler produced non-finite forces")
-    stored /= alpha
+    to_force_units(stored, cone, ens.dof, alpha, ss, total_pressure, "RHMC sampler")
     steps = sum(s["steps"] for s in summaries)
     rejected = sum(s["rejected"] for s in summaries)
     return stored, time.perf_counter() - t0, setup, steps, rejected, summaries

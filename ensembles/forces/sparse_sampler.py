@@ -21,7 +21,7 @@ import time
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..errors import SamplerError
+from .cone import to_force_units
 from .kernels import run_chain, run_local_chain, seed_kernel_rng
 
 #: Global (projected Gaussian) moves per sweep by default.
@@ -94,12 +94,6 @@ def sample_sparse(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, 
             done += size
             bar.update(size)
     bar.close()
-    if not cone.affine:
-        p = (np.random.default_rng(ss.spawn(1)[0]).gamma(ens.dof, 1.0, size=n)
-             if total_pressure is None else np.full(n, total_pressure * alpha))
-        stored *= p[:, None]
-    if not np.all(np.isfinite(stored)):
-        raise SamplerError("the sparse local sampler produced non-finite forces")
-    stored /= alpha
+    to_force_units(stored, cone, ens.dof, alpha, ss, total_pressure, "sparse local sampler")
     steps = (burn + per_chain) * thin * chains * (local.n + global_moves)
     return stored, time.perf_counter() - t0, setup, steps, stuck
