@@ -8,7 +8,7 @@ from scipy import sparse
 
 from ensembles.errors import InvalidInputError
 from ensembles.forces import Cluster, SingleGrain, random_grain
-from ensembles.forces import barrier_metric, rhmc
+from ensembles.forces import barrier_metric, chains, rhmc
 from ensembles.forces.barrier import barrier, barrier_contraction, block_indices, inverse_hessian
 from ensembles.forces.ldl_kernels import ldl_solve, selected_inverse, supernodes
 from stat_checks import assert_cluster_law, assert_mean
@@ -192,7 +192,7 @@ def test_rhmc_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, shor
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
     full = cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", burn=5)
     path = tmp_path / "run.npz"
-    monkeypatch.setattr(rhmc, "CHECKPOINT_SECONDS", 0.0)      # save after every trajectory
+    monkeypatch.setattr(chains, "CHECKPOINT_SECONDS", 0.0)      # save after every trajectory
     calls = {"n": 0}
     step = rhmc.RHMCChain.step
 

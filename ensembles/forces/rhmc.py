@@ -28,18 +28,13 @@ the number of steps per trajectory is drawn uniformly around ``TRAJECTORY_TIME``
 """
 from __future__ import annotations
 
-import hashlib
-import json
-import os
 import time
 
 import numpy as np
-from scipy import sparse
-from tqdm.auto import tqdm
 
-from ..errors import InvalidInputError, SamplerError
+from ..errors import SamplerError
+from .chains import run_chains, signature
 from .cone import to_force_units
-from ..provenance import versions
 from .barrier_metric import CG_TOL, BarrierGeometry, CGNotConverged, constraint_rows
 
 #: Integration time per trajectory (metric units). On a 175-grain cluster (dof 393), step 0.1:
@@ -56,8 +51,6 @@ _ANDERSON = 5
 #: An accepted point whose constraint residual |E x - e| / (|E| |x|) exceeds this is projected
 #: back onto the set (smallest correction in the metric; tests ask for 1e-9).
 RESTORE_ABOVE = 1e-11
-#: Seconds between checkpoint writes (``sample_rhmc(checkpoint=...)``).
-CHECKPOINT_SECONDS = 120.0
 
 
 def _midpoint_step(geo, pt, w, h):
@@ -141,8 +134,9 @@ def trajectory(geo, pt, w, h, steps):
 class RHMCChain:
     """One chain's state: a factorised point, the step size, counters."""
 
-    def __init__(self, geo, x, step_size=STEP_SIZE, trajectory_time=TRAJECTORY_TIME):
+    def __init__(self, geo, x, step_size=STEP_SIZE, trajectory_time=TRAJECTORY_TIME, adaptive=True):
         self.geo = geo
+        self.adaptive = adaptive
         pt = geo.point(np.asarray(x, dtype=float).copy())
         if pt is None or not geo.factorise(pt):
             raise SamplerError("the RHMC start point is not strictly inside the cones")
@@ -172,13 +166,17 @@ class RHMCChain:
                 restored = geo.restore(self.pt)
                 if restored is not None:
                     self.pt = restored
-        if adapt:
+        if adapt and self.adaptive:
             # Robbins-Monro on log h, averaged iterate used after burn-in
             self._adapt_t += 1
             t = self._adapt_t
             log_h = np.log(self.h) + (accept_prob - TARGET_ACCEPT) / (t + 4) ** 0.6
             self.h = float(np.exp(np.clip(log_h, np.log(1e-4), np.log(2.0))))
             self._log_h_avg += (log_h - self._log_h_avg) / t
+        return self.pt.x
+
+    @property
+    def x(self):
         return self.pt.x
 
     def end_adaptation(self):
@@ -207,40 +205,11 @@ class RHMCChain:
                 "fixed_point_iterations_per_step": self.iterations / max(self.steps, 1)}
 
 
-def _signature(ens, alpha, n, chains, chain_seeds, thin, burn, step_size, trajectory_time):
-    ids = getattr(ens, "grain_ids", None)
-    cone = ens.cone
-    a = sparse.csr_matrix(cone.A)
-    digest = hashlib.sha1()      # the target itself: balance rows, pressure vector, boundary forces
-    for arr in (a.data, a.indices, a.indptr, cone.c, np.zeros(0) if cone.anchor is None else cone.anchor):
-        digest.update(np.ascontiguousarray(arr).tobytes())
-    return json.dumps({
-        "target": digest.hexdigest(),
-        "alpha": float(alpha), "n": int(n), "chains": int(chains),
-        "chain_seeds": [int(c) for c in chain_seeds], "thin": thin, "burn": burn,
-        "step_size": step_size, "trajectory_time": trajectory_time, "m": int(ens.cone.m),
-        "dof": int(ens.dof), "mu": float(ens.cone.mu), "boundary": getattr(ens, "boundary", None),
-        "grains": None if ids is None else hashlib.sha1(np.asarray(ids, np.int64).tobytes()).hexdigest(),
-    }, sort_keys=True)
-
-
-def _save(path, signature, stored, chain_states, points, summaries):
-    tmp = f"{path}.tmp"
-    with open(tmp, "wb") as fh:
-        np.savez(fh, stored=stored, state=np.array(json.dumps(
-            {"signature": signature, "chains": chain_states, "summaries": summaries,
-             "versions": versions()})), **{f"x{c}": x for c, x in enumerate(points)})
-    os.replace(tmp, path)
-
-
 def sample_rhmc(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
                 step_size=None, trajectory_time=None, checkpoint=None):
     """Samples of a cluster ``ens`` by RHMC (module docstring). Returns (stored points in force
     units, seconds, set-up seconds, integrator steps, rejected trajectories, chain summaries).
-    ``checkpoint``: a file (.npz) written atomically every ``CHECKPOINT_SECONDS`` and at the end
-    of each chain (stored samples, each chain's point, step size, counters and generator
-    state); a run given the same file and arguments resumes where it stopped, with the same
-    samples an uninterrupted run gives."""
+    ``checkpoint``: a file (.npz) the run saves itself to and resumes from (``chains.run_chains``)."""
     cone = ens.cone
     t_setup = time.perf_counter()
     rows, e, q, starts = constraint_rows(ens)
@@ -248,69 +217,19 @@ def sample_rhmc(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, to
         e, starts = e * alpha, [s * alpha for s in starts]
     geo = BarrierGeometry(cone, rows, e, q)
     setup = time.perf_counter() - t_setup
-    per_chain = n // chains
     thin = 1 if thin is None else int(thin)
-    burn = max(20, per_chain // 10) if burn is None else int(burn)
+    burn = max(20, (n // chains) // 10) if burn is None else int(burn)
     h0 = STEP_SIZE if step_size is None else float(step_size)
     t_traj = TRAJECTORY_TIME if trajectory_time is None else float(trajectory_time)
-    stored = np.empty((n, cone.m))
-    states = [None] * chains                  # per chain: counters, done (burn, samples), rng
-    points = [np.zeros(0)] * chains
-    summaries = []
-    signature = _signature(ens, alpha, n, chains, chain_seeds, thin, burn, step_size, t_traj)
-    if checkpoint is not None and not os.path.isdir(os.path.dirname(os.path.abspath(checkpoint))):
-        raise InvalidInputError(f"the checkpoint's folder does not exist: {checkpoint} (create it "
-                                "first; the run would fail at its first save)")
-    if checkpoint is not None and os.path.exists(checkpoint):
-        with np.load(checkpoint) as saved:
-            meta = json.loads(str(saved["state"]))
-            if meta["signature"] != signature:
-                raise InvalidInputError(
-                    f"the checkpoint {checkpoint} belongs to another run (other cluster, seed or "
-                    "arguments): pass another path, or remove it to start afresh")
-            stored[:] = saved["stored"]
-            states = meta["chains"]
-            points = [saved[f"x{c}"] for c in range(chains)]
-            summaries = meta["summaries"]
-    t0 = time.perf_counter()
-    last_save = t0
-    done_total = sum(0 if st is None else st["done"][1] for st in states)
-    bar = tqdm(total=n, initial=done_total, disable=not progress, desc=f"rhmc dof={ens.dof}",
-               unit="sample")
-    for c in range(chains):
-        chain = RHMCChain(geo, starts[c % 2], h0, t_traj)
-        rng = np.random.default_rng(chain_seeds[c])
-        burned, kept = 0, 0
-        if states[c] is not None:
-            chain.restart(points[c], states[c]["chain"])
-            rng.bit_generator.state = states[c]["rng"]
-            burned, kept = states[c]["done"]
-        while burned < burn * thin or kept < per_chain:
-            if burned < burn * thin:
-                chain.step(rng, adapt=step_size is None)
-                burned += 1
-                if burned == burn * thin:
-                    chain.end_adaptation()
-            else:
-                for _ in range(thin):
-                    chain.step(rng)
-                stored[c * per_chain + kept] = chain.pt.x
-                kept += 1
-                bar.update(1)
-            if checkpoint is not None:
-                states[c] = {"chain": chain.state(), "rng": rng.bit_generator.state,
-                             "done": [burned, kept]}
-                points[c] = chain.pt.x
-                now = time.perf_counter()
-                finished = burned == burn * thin and kept == per_chain
-                if finished or now - last_save > CHECKPOINT_SECONDS:
-                    _save(checkpoint, signature, stored, states, points,
-                          summaries + ([chain.summary()] if finished else []))
-                    last_save = now
-        if len(summaries) <= c:
-            summaries.append(chain.summary())
-    bar.close()
+    sig = signature(ens, alpha, n, chains, chain_seeds, thin, burn, step_size=step_size,
+                    trajectory_time=t_traj)
+
+    def make_chain(c):
+        return RHMCChain(geo, starts[c % 2], h0, t_traj, adaptive=step_size is None)
+    stored, seconds, summaries = run_chains(make_chain, cone.m, n, chains, chain_seeds, thin, burn,
+                                            sig=sig, name=f"rhmc dof={ens.dof}", progress=progress,
+                                            checkpoint=checkpoint)
     to_force_units(stored, cone, ens.dof, alpha, ss, total_pressure, "RHMC sampler")
     steps = sum(s["steps"] for s in summaries)
     rejected = sum(s["rejected"] for s in summaries)
-    return stored, time.perf_counter() - t0, setup, steps, rejected, summaries
+    return stored, seconds, setup, steps, rejected, summaries
