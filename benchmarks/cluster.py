@@ -9,7 +9,8 @@ Clusters are contact shells around the grain nearest the packing's centre, grown
 reach each target size; ``interior`` is every interior non-rattler grain (dem_reference.analyse).
 Method ``sparse`` is the local sampler on a cluster built with basis='sparse' (no dense
 null-space basis: sparse factorisation, projected Gaussian moves); ``rhmc`` is Riemannian HMC
-(ensembles.forces.rhmc) on the same sparse cluster, one sample per trajectory. Both run beyond
+(ensembles.forces.rhmc) on the same sparse cluster, one sample per trajectory; ``billiard`` the
+billiard walk (ensembles.forces.billiard, free boundaries), one sample per path. These run beyond
 ensembles.forces.cluster.MAX_DENSE_VARIABLES. Per cluster: grains, contacts, dof, set-up seconds (constraints, null
 space, interior point, rounding), sampling seconds, ESS of every grain's pressure (worst and
 median) and the cost per effective sample of the worst grain, for each sampler method on the same
@@ -50,7 +51,7 @@ def grains_near(packing, target):
 def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=None):
     seed, shells, ids = grains_near(packing, target)
     t0 = time.perf_counter()
-    sparse = method in ("sparse", "rhmc")
+    sparse = method in ("sparse", "rhmc", "billiard")
     cl = Cluster.from_packing(packing, grains=ids, mu=mu, boundary=boundary,
                               basis="sparse" if sparse else "dense")
     if not sparse:
@@ -60,7 +61,7 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=
     setup = time.perf_counter() - t0
     f_dem = -np.sum(cl.contacts.dem_force * cl.contacts.normal, axis=1)
     kw = ({"global_moves": global_moves, "method": "local"} if method == "sparse" else
-          {"method": method, "burn": burn} if method == "rhmc" else {"method": method})
+          {"method": method, "burn": burn} if method in ("rhmc", "billiard") else {"method": method})
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
     v = cl.mixing_values(s)
     e = np.array([ess(s.per_chain(v[:, i])) for i in range(cl.n_grains)])
@@ -74,7 +75,7 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=
             "ess_of": "p_i/P" if boundary == "free" else "p_i",
             "cv_median": float(np.median(cv)),
             "rhat_median": float(np.median(rhat)), "rhat_max": float(rhat.max()),
-            "rhmc_chains": s.ess.get("rhmc_chains"),
+            "rhmc_chains": s.ess.get("rhmc_chains"), "billiard_chains": s.ess.get("billiard_chains"),
             "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
@@ -89,13 +90,15 @@ def main(argv=None):
     ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--boundary", default="free")
     ap.add_argument("--methods", nargs="+", default=["local", "rounded"],
-                    help="sampler methods (dense basis), 'sparse' and 'rhmc' (sparse basis)")
+                    help="sampler methods (dense basis), 'sparse', 'rhmc' and 'billiard' (sparse basis)")
     ap.add_argument("--global-moves", type=int, default=None,
                     help="projected Gaussian moves per sweep of the sparse sampler")
     ap.add_argument("--rhmc-samples", type=int, default=None,
                     help="samples (trajectories) for rhmc, default --samples")
+    ap.add_argument("--billiard-samples", type=int, default=None,
+                    help="samples (paths) for billiard, default --samples")
     ap.add_argument("--burn", type=int, default=None,
-                    help="rhmc: burn-in trajectories per chain (default: the sampler's)")
+                    help="rhmc, billiard: burn-in steps per chain (default: the sampler's)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     if args.packing:
@@ -112,7 +115,9 @@ def main(argv=None):
     print("|" + "---|" * 15)
     for target in args.sizes:
         for method in args.methods:
-            samples = args.rhmc_samples if method == "rhmc" and args.rhmc_samples else args.samples
+            samples = (args.rhmc_samples if method == "rhmc" and args.rhmc_samples else
+                       args.billiard_samples if method == "billiard" and args.billiard_samples else
+                       args.samples)
             r = run(packing, target, args.mu, samples, args.boundary, method, args.global_moves,
                     args.burn)
             rows.append(r)

@@ -41,10 +41,11 @@ from ..stats.mcmc import ess as _ess
 from .exact import EXACT_MAX_DIM, SliceTriangulation
 from .kernels import run_chain, run_local_chain, seed_kernel_rng
 from .rounding import round_affine, round_slice
+from .billiard import sample_billiard
 from .rhmc import sample_rhmc
 from .sparse_sampler import GLOBAL_MOVES, sample_sparse
 
-METHODS = ("auto", "exact", "factorised", "rounded", "local", "rhmc", "plain")
+METHODS = ("auto", "exact", "factorised", "rounded", "local", "rhmc", "billiard", "plain")
 #: Clusters with at least this many force degrees of freedom sample with rhmc under 'auto' (and
 #: every sparse-basis cluster does): on 175 grains (dof 393) of the 55.5 Pa packing it gave 1.6x
 #: the worst grain's share ESS/s of the local sampler and split R-hat <= 1.04 (local: 2.24); on 15
@@ -159,15 +160,18 @@ class ForceEnsemble:
     def _resolve_method(self, method):
         if method not in METHODS:
             raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
-        if method in ("local", "rhmc") and self.cone.single:
+        if method == "billiard" and self.cone.affine:
+            raise InvalidInputError("the billiard sampler runs on the slice of free-boundary "
+                                    "clusters; with prescribed boundary forces use method='rhmc'")
+        if method in ("local", "rhmc", "billiard") and self.cone.single:
             raise InvalidInputError(f"the {method} sampler is for clusters; a single grain has "
                                     "exact and factorised samplers (use method='auto')")
         if self.cone.sparse:
-            if method not in ("auto", "local", "rhmc"):
+            if method not in ("auto", "local", "rhmc", "billiard"):
                 raise InvalidInputError(
                     f"this cluster has no dense null-space basis (basis='sparse', {self.cone.m} "
-                    f"force variables): only the local and rhmc samplers run on it, got "
-                    f"method={method!r}")
+                    f"force variables): only the local, rhmc and billiard samplers run on it, "
+                    f"got method={method!r}")
             return "rhmc" if method == "auto" else method
         if method == "auto":
             if not self.cone.single and self.f_max is None and self.dof >= RHMC_MIN_DOF:
@@ -224,12 +228,12 @@ class ForceEnsemble:
                 (burn is not None and (int(burn) != burn or burn < 0)):
             raise InvalidInputError(f"thin must be >= 1 and burn >= 0 (integers), got thin={thin}, burn={burn}")
         method = self._resolve_method(method)
-        if method in ("local", "rhmc") and direction != "coordinate":
+        if method in ("local", "rhmc", "billiard") and direction != "coordinate":
             raise InvalidInputError(f"the {method} sampler chooses its own directions: leave "
                                     "direction='coordinate' (the default)")
         if total_pressure is not None:
             total_pressure = _check_positive("total_pressure", total_pressure)
-            if method not in ("factorised", "local", "rhmc") or self.cone.affine:
+            if method not in ("factorised", "local", "rhmc", "billiard") or self.cone.affine:
                 raise InvalidInputError("fixed total pressure needs the factorised, local or rhmc sampler "
                                         "on a cone (no cap, no prescribed boundary forces); got "
                                         f"method={method!r}")
@@ -238,8 +242,9 @@ class ForceEnsemble:
             raise InvalidInputError("global_moves is for sparse clusters' local sampler "
                                     "(basis='sparse', method='local') and must be an integer >= 1, "
                                     f"got {global_moves!r} with method={method!r}")
-        if checkpoint is not None and method != "rhmc":
-            raise InvalidInputError(f"checkpoint is for method='rhmc' (long runs), got method={method!r}")
+        if checkpoint is not None and method not in ("rhmc", "billiard"):
+            raise InvalidInputError("checkpoint is for method='rhmc' or 'billiard' (long runs), got "
+                                    f"method={method!r}")
         n, chains = int(n), int(chains)
         per_chain = n // chains
         ss = np.random.SeedSequence(seed)
@@ -254,6 +259,16 @@ class ForceEnsemble:
                                 1 if thin is None else int(thin), steps, seed, rejected,
                                 attempts=sum(c["trajectories"] for c in chains_info))
             out.ess["rhmc_chains"] = chains_info
+            return out
+        if method == "billiard":
+            x, seconds, setup, reflections, refused, chains_info = sample_billiard(
+                self, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
+                checkpoint=None if checkpoint is None else str(checkpoint))
+            # stuck: refused paths (too many reflections) per path
+            out = self._package(x, chains, seconds, self.setup_seconds + setup, "billiard", alpha,
+                                1 if thin is None else int(thin), reflections, seed, refused,
+                                attempts=sum(c["trajectories"] for c in chains_info))
+            out.ess["billiard_chains"] = chains_info
             return out
         if self.cone.sparse:
             moves = GLOBAL_MOVES if global_moves is None else int(global_moves)

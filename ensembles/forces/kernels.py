@@ -279,3 +279,37 @@ def run_local_chain(x, cptr, con, blk, local_rates, directions, rates, z, dm1, m
         for a in range(m):
             out[it, a] = x[a]
     return stuck
+
+
+@njit(cache=True)
+def first_hit(x, u, z, dm1, mu, last):
+    """Smallest s >= 0 at which x + s u leaves the product of cones, and the contact whose cone it
+    leaves (-1: never, s = inf). ``last``: a contact x lies on the boundary of (just reflected
+    from, -1 if none): its constraint is taken as exactly active there, so that round-off in its
+    margin cannot stop the path at s = 0 (the billiard sampler)."""
+    best = INF
+    hit = -1
+    mu2 = mu * mu
+    for j in range(z):
+        f = x[j]
+        b = u[j]
+        if mu > 0.0:
+            a = mu2 * b * b
+            h = mu2 * f * b
+            c = mu2 * f * f
+            k0 = z + j * dm1
+            for i in range(k0, k0 + dm1):
+                a -= u[i] * u[i]
+                h -= x[i] * u[i]
+                c -= x[i] * x[i]
+            if j == last:
+                c = 0.0
+            lo, hi = soc_interval(a, h, c, f, b, -INF, INF)
+        else:
+            hi = INF
+            if b < 0.0:
+                hi = 0.0 if j == last else max(-f / b, 0.0)
+        if hi < best:
+            best = hi
+            hit = j
+    return best, hit

@@ -93,13 +93,23 @@ class NullProjector:
         w = g - self._bt @ self._lu.solve(self._b @ g)
         return w - self._bt @ self._lu.solve(self._b @ w) if refine else w
 
-    def direction(self, g: np.ndarray) -> np.ndarray:
-        """Force-space directions S P g for y-space vectors g, (m,) or (m, G) columns (standard
-        Gaussians for moves; a block of columns costs one pair of triangular solves per pass)."""
+    @property
+    def metric(self):
+        """S, sparse (m, m): a y-space vector w is the force-space vector S w."""
+        return self._s
+
+    def project(self, g: np.ndarray) -> np.ndarray:
+        """P g in y-space: g's component in the null space (and in the slice, with
+        ``slice_row``); g (m,) or (m, G) columns."""
         w = self._project(g)
         if self._v is not None:
             w -= np.multiply.outer(self._v, self._v @ w)
-        return self._s @ w
+        return w
+
+    def direction(self, g: np.ndarray) -> np.ndarray:
+        """Force-space directions S P g for y-space vectors g, (m,) or (m, G) columns (standard
+        Gaussians for moves; a block of columns costs one pair of triangular solves per pass)."""
+        return self._s @ self.project(g)
 
     def restore(self, x: np.ndarray, rhs: np.ndarray | None = None) -> np.ndarray:
         """x moved back onto {A x = rhs} (rhs: one entry per row of A, 0 if None) by the smallest

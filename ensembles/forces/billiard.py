@@ -1,0 +1,217 @@
+"""Billiard walk on a cluster's slice {p = 1}, in rounded coordinates adapted during burn-in.
+
+Target (free boundaries, units alpha = 1): uniform on the slice {A x = 0, c . x = 1, x in K};
+the total p ~ Gamma(dof) is drawn exactly afterwards, as in the factorised sampler.
+
+One step (Gryazina & Polyak 2014): a random direction w, uniform on the unit sphere of the
+slice's tangent space (a projected Gaussian), and a path length l drawn independently of the
+state; the point moves straight along w and reflects specularly where it meets a cone, until
+it has travelled l. The billiard flow preserves volume and |w| and is reversible (w -> -w), so
+the uniform law is invariant; a path with more than ``max_reflections`` reflections is refused
+(the point stays), which keeps reversibility because the reversed path has as many.
+
+The geometry is the null-space projector's (``null_projector.NullProjector``): coordinates
+y = S^-1 x with S block diagonal (one block per contact), directions w in y-space, x moves
+along S w, and the reflection at contact j uses the unit normal P S grad g_j of the section (one
+pair of triangular solves per reflection, the step's main cost). S is where mixing is won or
+lost: at the analytic centre's Dikin metric, contacts whose typical force differs from their
+centre value by 20x (a 175-grain cluster) mix 10x slower than the rest. So during burn-in S is
+re-estimated ``ROUNDS`` times from the chain's own per-contact covariance (S_j = C_j^(1/2)),
+then frozen: the kept samples come from a fixed, valid Markov chain.
+
+Why billiards: on the slices of 175-1184-grain clusters, Riemannian HMC in the barrier metric
+(``rhmc``) costs 20 s per trajectory at 1184 grains (a factorisation per step); a reflection
+costs a triangular solve (1.3 ms there). Measurements: benchmarks/RESULTS.md.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import InvalidInputError, SamplerError
+from .barrier import barrier, block_indices, block_matrix
+from .barrier_metric import constraint_rows
+from .chains import run_chains, signature
+from .cone import to_force_units
+from .kernels import first_hit
+from .null_projector import NullProjector
+from .sparse_centre import inverse_sqrt
+
+#: Mean path length per step, in units of sqrt(dof) in the rounded coordinates (each contact's
+#: forces have unit covariance there).
+LENGTH = 5.0
+#: Re-roundings during burn-in (at equal intervals of its first 3/4; the last quarter runs with
+#: the final metric).
+ROUNDS = 3
+#: A path with more reflections than this many times the burn-in's mean is refused.
+MAX_REFLECTION_FACTOR = 50
+#: Before that mean is known (burn-in), a path with more reflections than this is refused.
+MAX_REFLECTIONS_BURN = 200_000
+#: A kept point whose residual |A x| / (|A| |x|) exceeds this is projected back onto the slice.
+RESTORE_ABOVE = 1e-11
+
+
+def _sqrt_blocks(cov):
+    """C^(1/2) per contact block (symmetric positive semi-definite C, floored)."""
+    lam, vec = np.linalg.eigh(cov)
+    lam = np.maximum(lam, 1e-12 * lam.max(axis=1, keepdims=True))
+    return np.einsum("cij,cj,ckj->cik", vec, np.sqrt(lam), vec)
+
+
+class BilliardChain:
+    """One chain: its point on the slice, its metric blocks (z, w, w) and counters."""
+
+    def __init__(self, cone, x, blocks, length, burn):
+        self.cone = cone
+        self._idx = block_indices(cone)
+        self.x = np.asarray(x, dtype=float).copy()
+        self.length = float(length)
+        self.burn = int(burn)
+        self.trajectories = self.accepted = self.rejected = self.reflections = 0
+        self.max_reflections = MAX_REFLECTIONS_BURN
+        self._window = [0, 0.0, None, None]          # reflections, count, sum x_j, sum x_j x_j^T
+        self._reset_window()
+        self._set_metric(blocks)
+
+    def _set_metric(self, blocks):
+        self.blocks = np.ascontiguousarray(blocks, dtype=float)
+        cone = self.cone
+        self.proj = NullProjector(cone.A, block_matrix(cone, self.blocks), slice_row=cone.c)
+        self._s = self.proj.metric
+
+    def _reset_window(self):
+        z, w = self._idx.shape
+        self._window = [0, 0, np.zeros((z, w)), np.zeros((z, w, w))]
+
+    def _normal(self, x, j):
+        """y-space normal S grad g_j at x (the outward direction is its negative)."""
+        cone = self.cone
+        idx = self._idx[j]
+        if cone.frictional:
+            g = -2.0 * x[idx]
+            g[0] = 2.0 * cone.mu ** 2 * x[idx[0]]
+        else:
+            g = np.ones(1)
+        out = np.zeros(cone.m)
+        out[idx] = self.blocks[j] @ g
+        return out
+
+    def _path(self, w, ell):
+        """Follow the billiard from self.x along y-direction w for length ell. Returns (end point
+        or None if refused, reflections)."""
+        cone = self.cone
+        z, dm1, mu = cone.z, max(cone.d - 1, 1), cone.mu
+        x = self.x.copy()
+        last, k = -1, 0
+        while True:
+            u = self._s @ w
+            s, j = first_hit(x, u, z, dm1, mu, last)
+            if s >= ell:
+                x += ell * u
+                return x, k
+            if j < 0 or k >= self.max_reflections:
+                return None, k
+            x += s * u
+            ell -= s
+            k += 1
+            n = self.proj.project(self._normal(x, j))
+            nn = n @ n
+            if not nn > 0.0:
+                return None, k
+            w = w - (2.0 * (w @ n) / nn) * n
+            last = j
+
+    def step(self, rng, adapt=False):
+        w = self.proj.project(rng.standard_normal(self.cone.m))
+        w /= np.linalg.norm(w)
+        x, k = self._path(w, self.length * rng.uniform(0.5, 1.5))
+        self.trajectories += 1
+        self.reflections += k
+        if x is None:
+            self.rejected += 1
+        else:
+            self.accepted += 1
+            if self.proj.residual(x) > RESTORE_ABOVE:
+                self.proj.restore(x)
+            self.x = x / (self.cone.c @ x)
+        if adapt:
+            self._adapt(k)
+
+    def _adapt(self, k):
+        """Collect this window's per-contact moments; re-round at the window's end."""
+        t = self.trajectories
+        win = self._window
+        win[0] += k
+        win[1] += 1
+        xb = self.x[self._idx]
+        win[2] += xb
+        win[3] += xb[:, :, None] * xb[:, None, :]
+        every = max(1, (3 * self.burn) // (4 * ROUNDS))
+        if t % every == 0 and t // every <= ROUNDS and win[1] >= 2:
+            mean = win[2] / win[1]
+            cov = win[3] / win[1] - mean[:, :, None] * mean[:, None, :]
+            self._set_metric(_sqrt_blocks(cov))
+            self._reset_window()
+
+    def end_adaptation(self):
+        win = self._window
+        mean_k = win[0] / max(win[1], 1) if win[1] else self.reflections / max(self.trajectories, 1)
+        self.max_reflections = int(max(1000, MAX_REFLECTION_FACTOR * mean_k))
+
+    _COUNTERS = ("trajectories", "accepted", "rejected", "reflections", "max_reflections")
+
+    def state(self):
+        win = self._window
+        return {**{k: getattr(self, k) for k in self._COUNTERS}, "blocks": self.blocks.tolist(),
+                "window": [win[0], win[1], win[2].tolist(), win[3].tolist()]}
+
+    def restart(self, x, state):
+        for k in self._COUNTERS:
+            setattr(self, k, state[k])
+        win = state["window"]
+        self._window = [win[0], win[1], np.array(win[2]), np.array(win[3])]
+        self._set_metric(np.array(state["blocks"]))
+        self.x = np.asarray(x, dtype=float).copy()
+
+    def summary(self):
+        return {"trajectories": self.trajectories, "rejected": self.rejected,
+                "reflections_per_step": self.reflections / max(self.trajectories, 1),
+                "max_reflections": self.max_reflections, "length": self.length}
+
+
+def dikin_blocks(cone, x):
+    """S blocks of the Dikin metric H(x)^(-1/2) (the first metric, at the analytic centre)."""
+    _, _, hb = barrier(cone, x)
+    if hb is None:
+        raise SamplerError("the billiard's start point is not strictly inside the cones")
+    return inverse_sqrt(hb)
+
+
+def sample_billiard(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
+                    length=None, checkpoint=None):
+    """Samples of a free-boundary cluster ``ens`` by the billiard walk (module docstring).
+    Returns (stored points in force units, seconds, set-up seconds, reflections, refused paths,
+    chain summaries). ``checkpoint``: see ``chains.run_chains``."""
+    cone = ens.cone
+    if cone.affine:
+        raise InvalidInputError("the billiard sampler runs on the slice of free-boundary clusters; "
+                                "with prescribed boundary forces use method='rhmc'")
+    t_setup = time.perf_counter()
+    _, _, _, starts = constraint_rows(ens)
+    blocks = dikin_blocks(cone, starts[0])
+    setup = time.perf_counter() - t_setup
+    thin = 1 if thin is None else int(thin)
+    burn = max(40, (n // chains) // 5) if burn is None else int(burn)
+    ell = LENGTH * np.sqrt(ens.dof) if length is None else float(length)
+    sig = signature(ens, alpha, n, chains, chain_seeds, thin, burn, sampler="billiard", length=ell)
+
+    def make_chain(c):
+        return BilliardChain(cone, starts[c % 2], blocks, ell, burn * thin)
+    stored, seconds, summaries = run_chains(make_chain, cone.m, n, chains, chain_seeds, thin, burn,
+                                            sig=sig, name=f"billiard dof={ens.dof}",
+                                            progress=progress, checkpoint=checkpoint)
+    to_force_units(stored, cone, ens.dof, alpha, ss, total_pressure, "billiard sampler")
+    reflections = sum(s["reflections_per_step"] * s["trajectories"] for s in summaries)
+    rejected = sum(s["rejected"] for s in summaries)
+    return stored, seconds, setup, int(round(reflections)), rejected, summaries

@@ -1,0 +1,130 @@
+"""The billiard sampler (ensembles.forces.billiard): chord kernel, law, constraints, resume."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ensembles.errors import InvalidInputError
+from ensembles.forces import Cluster, SingleGrain, billiard, chains, random_grain
+from ensembles.forces.kernels import first_hit
+from stat_checks import assert_cluster_law, assert_mean
+from test_cluster import fcc_ball, two_grains
+
+
+def _inside(cone, x):
+    f, t = x[:cone.z], x[cone.z:].reshape(cone.z, -1)
+    return np.all(f >= 0) and (not cone.frictional or
+                               np.all(np.sum(t ** 2, axis=1) <= (cone.mu * f) ** 2))
+
+
+@pytest.mark.parametrize("d,mu", [(3, 0.5), (2, 0.3), (3, 0.0)])
+def test_first_hit_is_where_the_line_leaves_the_cones(d, mu):
+    """Against bisection on the membership test, for random directions from an interior point;
+    a point on a cone's boundary moving inward is not stopped there (``last``)."""
+    g = SingleGrain(random_grain(6 if d == 3 else 5, d=d, rng=np.random.default_rng(2)), mu=mu)
+    cone, x = g.cone, g.interior.x
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        u = rng.standard_normal(cone.m)
+        s, j = first_hit(x, u, cone.z, max(d - 1, 1), mu, -1)
+        assert 0 < s < np.inf and 0 <= j < cone.z
+        assert _inside(cone, x + (1 - 1e-9) * s * u) and not _inside(cone, x + (1 + 1e-6) * s * u)
+        # from the hit point back along -u (its cone taken as active): the whole chord
+        behind, _ = first_hit(x, -u, cone.z, max(d - 1, 1), mu, -1)
+        back, _ = first_hit(x + s * u, -u, cone.z, max(d - 1, 1), mu, j)
+        assert back == pytest.approx(s + behind, rel=1e-9)
+
+
+@pytest.fixture()
+def short_burn(monkeypatch):
+    monkeypatch.setattr(billiard, "ROUNDS", 2)
+
+
+@pytest.mark.parametrize("mu,n", [(0.5, 2000), pytest.param(0.0, 3000, marks=pytest.mark.slow)])
+def test_billiard_same_law_as_dense_factorised(mu, n):
+    """4 fcc grains, free boundaries: per-grain p and slice ratios f_j / p against the dense
+    factorised chain; the total p is Gamma(dof); no path refused."""
+    kw = dict(grains=[1, 2, 3, 4], mu=mu)
+    cl = Cluster.from_packing(fcc_ball(), basis="sparse", **kw)
+    dense = Cluster.from_packing(fcc_ball(), basis="dense", **kw)
+    a = cl.sample(1.0, n, seed=5, chains=2, method="billiard")
+    b = dense.sample(1.0, 20000, seed=6, chains=2, method="factorised")
+    assert a.method == "billiard" and cl.dof == dense.dof
+    assert all(c["rejected"] == 0 and c["reflections_per_step"] > 1 for c in a.ess["billiard_chains"])
+    assert_mean(a.pressure, cl.dof, chains=2, what="total p")
+    assert_cluster_law(a, b, grains=(0, 2), contacts=(0, 5))
+
+
+@pytest.mark.slow
+def test_billiard_two_grains_dense_basis():
+    """Only the balance rows are used: a dense-basis cluster runs it too."""
+    cl = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5, basis="dense")
+    a = cl.sample(1.0, 3000, seed=1, chains=2, method="billiard")
+    b = cl.sample(1.0, 20000, seed=2, chains=2, method="factorised")
+    assert_cluster_law(a, b, contacts=(0, 4))
+
+
+def test_billiard_keeps_every_sample_balanced_and_in_its_cones(short_burn):
+    """13 grains: every kept network balances every grain to 1e-9 (relative) and lies in the
+    friction cones; the metric is re-estimated in burn-in and then fixed."""
+    cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
+    out = cl.sample(1.0, 200, seed=2, chains=2, method="billiard", burn=20)
+    x = np.concatenate([out.normal, np.einsum("cak,nca->nck", cl.cone.tangents, out.tangential)
+                        .reshape(len(out.normal), -1)], axis=1)
+    rel = np.abs(cl.cone.A @ x.T) / np.maximum(abs(cl.cone.A) @ np.abs(x.T), 1e-300)
+    assert rel.max() < 1e-9
+    assert np.all(np.linalg.norm(out.tangential, axis=2) <= 0.5 * out.normal * (1 + 1e-9) + 1e-12)
+    assert np.std(cl.mixing_values(out)[:, 0]) > 0
+
+
+def test_billiard_same_seed_same_samples(short_burn):
+    cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
+    a = cl.sample(1.0, 20, seed=9, method="billiard", burn=8)
+    b = cl.sample(1.0, 20, seed=9, method="billiard", burn=8)
+    assert np.array_equal(a.normal, b.normal) and np.array_equal(a.tangential, b.tangential)
+    c = cl.sample(1.0, 20, seed=9, method="billiard", burn=8, total_pressure=3.0)
+    np.testing.assert_allclose(c.pressure, 3.0)
+
+
+def test_billiard_refuses_what_it_cannot_sample():
+    g = SingleGrain(random_grain(6, rng=np.random.default_rng(1)), mu=0.5)
+    with pytest.raises(InvalidInputError, match="billiard sampler is for clusters"):
+        g.sample(1.0, 10, method="billiard")
+    pk = fcc_ball()
+    cl = Cluster.from_packing(pk, grains=[1, 2, 3, 4], mu=0.5)
+    with pytest.raises(InvalidInputError, match="chooses its own directions"):
+        cl.sample(1.0, 10, method="billiard", direction="gaussian")
+    s = cl.sample(1.0, 50, seed=1, method="rounded")
+    from test_cluster import _with_dem_forces
+    fixed = Cluster.from_packing(_with_dem_forces(pk, cl, (s.normal[-1], s.tangential[-1])),
+                                 grains=[1, 2, 3, 4], mu=0.5, boundary="stress")
+    with pytest.raises(InvalidInputError, match="free-boundary clusters"):
+        fixed.sample(1.0, 10, method="billiard")
+
+
+def test_billiard_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, short_burn):
+    """Killed during burn-in (metric half adapted) and again while sampling, the run resumes from
+    its checkpoint and ends with the samples of an uninterrupted run."""
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
+    kw = dict(seed=3, chains=2, method="billiard", burn=12)
+    full = cl.sample(1.0, 40, **kw)
+    path = tmp_path / "run.npz"
+    monkeypatch.setattr(chains, "CHECKPOINT_SECONDS", 0.0)      # save after every path
+    step = billiard.BilliardChain.step
+    for die_at in (7, 40):        # chain 0's burn-in (after one re-rounding); chain 1's samples
+        calls = {"n": 0}
+
+        def dying_step(self, rng, adapt=False):
+            calls["n"] += 1
+            if calls["n"] == die_at:
+                raise KeyboardInterrupt
+            return step(self, rng, adapt)
+        monkeypatch.setattr(billiard.BilliardChain, "step", dying_step)
+        with pytest.raises(KeyboardInterrupt):
+            cl.sample(1.0, 40, checkpoint=path, **kw)
+    monkeypatch.setattr(billiard.BilliardChain, "step", step)
+    resumed = cl.sample(1.0, 40, checkpoint=path, **kw)
+    assert np.array_equal(resumed.normal, full.normal)
+    assert resumed.ess["billiard_chains"] == full.ess["billiard_chains"]
+    with pytest.raises(InvalidInputError, match="belongs to another run"):
+        cl.sample(1.0, 40, checkpoint=path, **{**kw, "seed": 4})
