@@ -2,7 +2,7 @@
 
     python -m studies.cluster_fne --out results/cluster [--packing DIR ...] [--shells 5 | --interior]
                                   [--boundary free stress] [--samples N] [--seed 1]
-                                  [--method auto|rhmc] [--burn N]
+                                  [--method auto|local|rhmc|billiard] [--burn N]
 
 Per packing: a cluster of the grain nearest the packing's centre plus ``shells`` contact shells,
 or (``--interior``) every interior non-rattler grain (sparse basis, ``basis='auto'``),
@@ -15,9 +15,10 @@ as 1/alpha exactly, so the second choice of alpha (sampled mean p of the inner g
 only rescales alpha^-1: it is reported from the same samples. With fixed boundary stress the
 scale is set by the boundary, and alpha changes the shape: only the DEM alpha is sampled.
 Also: the correlation, grain by grain, of the DEM pressure with the sampled mean pressure.
-``--method rhmc`` (Riemannian HMC, ensembles.forces.rhmc; sparse basis) is the sampler that mixes
-on clusters of 1000+ grains; it shows progress and checkpoints each cluster's run in --out
-(checkpoint_P*.npz: rerun the same command to resume a killed run).
+On clusters of 1000+ grains the samplers that mix are the billiard walk (free boundaries,
+ensembles.forces.billiard) and Riemannian HMC (ensembles.forces.rhmc); ``--method auto`` picks
+them there. Their runs show progress and checkpoint each cluster in --out (checkpoint_P*.npz:
+rerun the same command to resume a killed run).
 Writes cluster_fne.json, cluster_fne.md and fig2_sampler_P*.png/pdf.
 """
 from __future__ import annotations
@@ -31,7 +32,6 @@ import numpy as np
 from ensembles.errors import InfeasibleContactsError
 from ensembles.forces import Cluster
 from ensembles.forces.cluster import select_shells
-from ensembles.forces.ensemble import RHMC_MIN_DOF
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat
 
@@ -39,9 +39,9 @@ from . import data, plots
 
 PAPER = {"k_f_slope": 0.63, "k_f_intercept": -0.5, "per_z_alpha_inv_N": 0.0036}
 BATCHES = 10      # per chain, for the error of pooled per-class fits
-#: Default samples per cluster: rhmc trajectories (175 grains: 400 gave share ESS 141-286) or
-#: local-move sweeps.
-RHMC_SAMPLES, LOCAL_SAMPLES = 400, 4000
+#: Default samples per cluster: rhmc trajectories or billiard paths (175 grains: 400 rhmc
+#: trajectories gave share ESS 141-286) or local-move sweeps.
+LONG_SAMPLES, LOCAL_SAMPLES = 400, 4000
 
 
 def centre_grain(pk, table):
@@ -84,16 +84,18 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     alpha = 1.0 / g.theta
     ids = table.id[m] if shells is None else select_shells(pk, centre_grain(pk, table), shells)
     cl = Cluster.from_packing(pk, grains=ids, mu=float(pk.meta.get("parameters", {}).get("mu", 0.5)),
-                              boundary=boundary, basis="sparse" if method == "rhmc" else "auto")
-    rhmc = method == "rhmc" or (method == "auto" and (cl.cone.sparse or cl.dof >= RHMC_MIN_DOF))
-    if samples is None:       # one rhmc sample is a trajectory (~1 effective sample of a share)
-        samples = RHMC_SAMPLES if rhmc else LOCAL_SAMPLES
+                              boundary=boundary,
+                              basis="sparse" if method in ("rhmc", "billiard") else "auto")
+    chosen = cl.method_for(method)
+    long_run = chosen in ("rhmc", "billiard")
+    if samples is None:       # one sample is a trajectory or a path (~1 effective sample of a share)
+        samples = LONG_SAMPLES if long_run else LOCAL_SAMPLES
     kw = {}
-    if rhmc:                  # long runs: progress bar, and a checkpoint to resume from
+    if long_run:              # progress bar, and a checkpoint to resume from
         kw = {"progress": True}
         if checkpoint_dir is not None:
             kw["checkpoint"] = os.path.join(checkpoint_dir, f"checkpoint_P{pk.meta.get('pressure')}_"
-                                            f"{boundary}_{'interior' if shells is None else shells}"
+                                            f"{boundary}_{'interior' if shells is None else shells}_{chosen}"
                                             f"_n{samples}_seed{seed}.npz")
     t0 = time.perf_counter()
     s = cl.sample(alpha, samples, seed=seed, chains=chains, method=method, burn=burn, **kw)
@@ -124,7 +126,7 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
            "ess_worst": float(min(ess)), "ess_median": float(np.median(ess)),
            "ess_of": "p_i/P" if boundary == "free" else "p_i",
            "rhat_median": float(np.median(rhat)), "rhat_max": float(np.max(rhat)),
-           "method": s.method, "rhmc_chains": s.ess.get("rhmc_chains"),
+           "method": s.method, "chains_info": s.ess.get(f"{s.method}_chains"),
            "sampled": sampled,
            "dem_same_grains": {int(c): {"grains": int(dem_same.counts[c]), "k": f.k, "k_err": f.k_err,
                                         "alpha_inv": f.theta, "alpha_inv_err": f.theta_err}
@@ -207,10 +209,11 @@ def main(argv=None) -> int:
                     help="the whole interior (non-rattlers) as one cluster instead of shells")
     ap.add_argument("--boundary", nargs="+", default=["free", "stress"])
     ap.add_argument("--samples", type=int, default=None,
-                    help=f"per cluster (default {RHMC_SAMPLES} for rhmc, {LOCAL_SAMPLES} otherwise)")
+                    help=f"per cluster (default {LONG_SAMPLES} for rhmc and billiard, {LOCAL_SAMPLES} otherwise)")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--method", default="auto",
-                    help="sampler: auto (local moves) or rhmc (Riemannian HMC: what mixes on 1000+ grains)")
+    ap.add_argument("--method", default="auto", choices=("auto", "local", "rhmc", "billiard"),
+                    help="sampler (ForceEnsemble.sample's method; auto: local moves on small clusters, "
+                         "billiard walk (free) or Riemannian HMC (stress) on large ones)")
     ap.add_argument("--burn", type=int, default=None, help="burn-in per chain (default: the sampler's)")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)

@@ -128,3 +128,16 @@ def test_billiard_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, 
     assert resumed.ess["billiard_chains"] == full.ess["billiard_chains"]
     with pytest.raises(InvalidInputError, match="belongs to another run"):
         cl.sample(1.0, 40, checkpoint=path, **{**kw, "seed": 4})
+
+
+def test_auto_picks_billiard_on_free_and_rhmc_on_prescribed_sparse_clusters():
+    pk, grains = fcc_ball(), list(range(1, 14))
+    free = Cluster.from_packing(pk, grains=grains, mu=0.5, basis="sparse")
+    assert free.method_for() == "billiard" and free.method_for("rhmc") == "rhmc"
+    s = Cluster.from_packing(pk, grains=grains, mu=0.5).sample(1.0, 50, seed=1, method="rounded")
+    from test_cluster import _with_dem_forces
+    stress = Cluster.from_packing(_with_dem_forces(pk, free, (s.normal[-1], s.tangential[-1])),
+                                  grains=grains, mu=0.5, boundary="stress", basis="sparse")
+    assert stress.method_for() == "rhmc"
+    with pytest.raises(InvalidInputError, match="free-boundary clusters"):
+        stress.method_for("billiard")

@@ -121,7 +121,7 @@ def test_sparse_cluster_refuses_other_samplers_and_bad_arguments():
     pk, grains = fcc_ball(), list(range(1, 14))
     sp = Cluster.from_packing(pk, grains=grains, mu=0.5, basis="sparse")
     for method in ("factorised", "rounded", "plain"):
-        with pytest.raises(InvalidInputError, match="only the local and rhmc samplers"):
+        with pytest.raises(InvalidInputError, match="only the local, rhmc and billiard samplers"):
             sp.sample(1.0, 10, method=method)
     with pytest.raises(InvalidInputError, match="global_moves"):
         sp.sample(1.0, 10, method="local", global_moves=0)

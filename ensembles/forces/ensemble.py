@@ -2,7 +2,7 @@
 
 A ``ForceEnsemble`` holds a force cone (``cone.ForceCone``: balance rows, pressure weights, null
 spaces) or, for clusters with prescribed boundary forces, an affine section of one, with an
-interior point. Its ``sample`` runs one of four samplers; the three Markov chains share one
+interior point. Its ``sample`` runs one of these samplers; the hit-and-run chains share one
 kernel (``kernels.run_chain``):
 
 - ``exact`` (default for frictionless single grains without a cap whose slice has dimension
@@ -23,6 +23,11 @@ kernel (``kernels.run_chain``):
   only sampler there.
 - ``plain``: hit-and-run in orthonormal null-space coordinates (the textbook method; it
   stagnates on near-degenerate grains and is kept as a reference).
+
+- ``rhmc`` (default for large clusters with prescribed boundary forces): Riemannian HMC in the
+  metric of the cones' log barrier (``rhmc``).
+- ``billiard`` (default for large free-boundary clusters): the billiard walk on the slice in
+  coordinates rounded from the chain's own burn-in (``billiard``); p ~ Gamma(dof) exactly.
 
 Every step is drawn exactly from the density along its chord (a truncated exponential).
 Internally forces are in units of 1/alpha, so alpha and force scales over many decades are alike.
@@ -46,10 +51,11 @@ from .rhmc import sample_rhmc
 from .sparse_sampler import GLOBAL_MOVES, sample_sparse
 
 METHODS = ("auto", "exact", "factorised", "rounded", "local", "rhmc", "billiard", "plain")
-#: Clusters with at least this many force degrees of freedom sample with rhmc under 'auto' (and
-#: every sparse-basis cluster does): on 175 grains (dof 393) of the 55.5 Pa packing it gave 1.6x
-#: the worst grain's share ESS/s of the local sampler and split R-hat <= 1.04 (local: 2.24); on 15
-#: grains (dof 41) the local sampler was 7x faster (benchmarks/RESULTS.md).
+#: Clusters with at least this many force degrees of freedom (and every sparse-basis cluster)
+#: sample under 'auto' with the billiard walk (free boundaries) or rhmc (prescribed boundary
+#: forces): on 175 grains (dof 393) of the 55.5 Pa packing rhmc gave 1.6x the worst grain's share
+#: ESS/s of the local sampler and split R-hat <= 1.04 (local: 2.24), the billiard 5x rhmc's; on 15
+#: grains (dof 41) the local sampler was 7x faster than rhmc (benchmarks/RESULTS.md).
 RHMC_MIN_DOF = 300
 _CHUNK = 1 << 15
 
@@ -157,6 +163,16 @@ class ForceEnsemble:
         lm = self.local_moves()
         return lm.n > 0 and lm.mean_support < 0.25 * self.cone.z
 
+    def _large_cluster_method(self):
+        """auto on large clusters: the billiard walk on slices (free boundaries), rhmc on affine
+        sets (prescribed boundary forces)."""
+        return "rhmc" if self.cone.affine else "billiard"
+
+    def method_for(self, method: str = "auto") -> str:
+        """The sampler ``sample(method=method)`` runs on this grain or cluster (resolves 'auto';
+        raises InvalidInputError where ``sample`` would)."""
+        return self._resolve_method(method)
+
     def _resolve_method(self, method):
         if method not in METHODS:
             raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
@@ -172,10 +188,10 @@ class ForceEnsemble:
                     f"this cluster has no dense null-space basis (basis='sparse', {self.cone.m} "
                     f"force variables): only the local, rhmc and billiard samplers run on it, "
                     f"got method={method!r}")
-            return "rhmc" if method == "auto" else method
+            return self._large_cluster_method() if method == "auto" else method
         if method == "auto":
             if not self.cone.single and self.f_max is None and self.dof >= RHMC_MIN_DOF:
-                return "rhmc"
+                return self._large_cluster_method()
             if not self.cone.single and self.f_max is None and self._local_pays():
                 return "local"
             if self.f_max is not None or self.cone.affine:
@@ -212,9 +228,11 @@ class ForceEnsemble:
         'coordinate' (a random rounded coordinate per step) or 'gaussian' (random direction).
         ``global_moves``: the local sampler of sparse clusters (``basis='sparse'``,
         ``method='local'``): projected Gaussian moves per sweep (default
-        ``sparse_sampler.GLOBAL_MOVES``). ``method='auto'`` is rhmc on sparse clusters and on
-        clusters with ``RHMC_MIN_DOF`` or more degrees of freedom. ``checkpoint``: rhmc only, a file the
-        run saves itself to every few minutes and resumes from (``rhmc.sample_rhmc``).
+        ``sparse_sampler.GLOBAL_MOVES``). ``method='billiard'``: the billiard walk on the slice
+        (``billiard``; free-boundary clusters). ``method='auto'`` is billiard (free boundaries) or
+        rhmc (prescribed boundaries) on sparse clusters and on clusters with ``RHMC_MIN_DOF`` or
+        more degrees of freedom. ``checkpoint``: rhmc and billiard only, a file the run saves
+        itself to every few minutes and resumes from (``chains.run_chains``).
         Same seed, same arguments: bitwise the same samples.
         """
         alpha = _check_positive("alpha", alpha)
