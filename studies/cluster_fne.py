@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from ensembles.errors import InfeasibleContactsError
+from ensembles.errors import InfeasibleContactsError, InvalidInputError
 from ensembles.forces import Cluster
 from ensembles.forces.cluster import select_shells
 from ensembles.provenance import provenance, write_json_atomic
@@ -66,9 +66,19 @@ def pooled_class_fits(p, z, chains, min_grains=3):
         batches = vals.reshape(chains * BATCHES, n // (chains * BATCHES), cols.size)
         kb = np.array([_kt(b.ravel()) for b in batches])
         se = kb.std(axis=0, ddof=1) / np.sqrt(len(kb))
+        # the chain's own mixing of the fitted quantity: ESS of the class's k, sample by sample
+        k_t = vals.mean(axis=1) ** 2 / vals.var(axis=1, ddof=1)
         out[int(c)] = {"grains": int(cols.size), "k": k, "k_err": float(se[0]), "alpha_inv": theta,
-                       "alpha_inv_err": float(se[1]), "mean_p": float(vals.mean())}
+                       "alpha_inv_err": float(se[1]), "mean_p": float(vals.mean()),
+                       "k_ess": _series_ess(k_t, chains)}
     return out
+
+
+def _series_ess(v, chains):
+    try:
+        return float(_ess(v.reshape(chains, -1)))
+    except InvalidInputError:     # a constant series (e.g. one sample per chain): no estimate
+        return float("nan")
 
 
 def _kt(x):
@@ -185,8 +195,8 @@ def figure(results, path_base):
 
 def table_lines(results):
     lines = ["| P_wall | boundary | grains (inner) | dof | z | grains in class | k sampled | k DEM (same grains) | "
-             "k DEM (interior) | alpha^-1 sampled (N) | alpha^-1 DEM (interior) (N) |",
-             "|" + "---|" * 11]
+             "k DEM (interior) | alpha^-1 sampled (N) | alpha^-1 DEM (interior) (N) | ESS of k |",
+             "|" + "---|" * 12]
     for r in results:
         for c in sorted(r["sampled"]):
             s = r["sampled"][c]
@@ -196,7 +206,8 @@ def table_lines(results):
             a2 = f"{d2['alpha_inv']:.2e}" if d2 else "-"
             lines.append(f"| {r['P_wall']} | {r['boundary']} | {r['grains']} ({r['inner_grains']}) | "
                          f"{r['dof']} | {c} | {s['grains']} | {s['k']:.2f}({s['k_err']:.2f}) | {f1} | "
-                         f"{f2} | {s['alpha_inv']:.2e}({s['alpha_inv_err']:.0e}) | {a2} |")
+                         f"{f2} | {s['alpha_inv']:.2e}({s['alpha_inv_err']:.0e}) | {a2} | "
+                         f"{s.get('k_ess', float('nan')):.0f} |")
     return lines
 
 

@@ -25,7 +25,7 @@ def test_cluster_study_writes_table_json_and_figure(tmp_path):
     res = json.load(open(tmp_path / "cluster_fne.json"))["clusters"][0]
     assert res["boundary"] == "free" and res["dof"] > 0 and res["inner_grains"] > 0
     assert -1 <= res["corr_dem_p_vs_sampled_mean"] <= 1
-    assert all(np.isfinite(v["k"]) and v["k"] > 0 for v in res["sampled"].values())
+    assert all(np.isfinite(v["k"]) and v["k"] > 0 and v["k_ess"] > 1 for v in res["sampled"].values())
     assert (tmp_path / "fig2_sampler_P55.5.png").stat().st_size > 0
 
 

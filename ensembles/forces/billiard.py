@@ -204,7 +204,8 @@ def sample_billiard(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress
     thin = 1 if thin is None else int(thin)
     burn = max(40, (n // chains) // 5) if burn is None else int(burn)
     ell = LENGTH * np.sqrt(ens.dof) if length is None else float(length)
-    sig = signature(ens, alpha, n, chains, chain_seeds, thin, burn, sampler="billiard", length=ell)
+    sig = signature(ens, alpha, n, chains, chain_seeds, thin, burn, sampler="billiard", length=ell,
+                    rounds=ROUNDS, max_reflection_factor=MAX_REFLECTION_FACTOR)
 
     def make_chain(c):
         return BilliardChain(cone, starts[c % 2], blocks, ell, burn * thin)
