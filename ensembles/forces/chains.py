@@ -92,8 +92,10 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
             summaries = meta["summaries"]
     t0 = time.perf_counter()
     last_save = t0
-    done_total = sum(0 if st is None else st["done"][1] for st in states)
-    bar = tqdm(total=n, initial=done_total, disable=not progress, desc=name, unit="sample")
+    # progress in transitions, burn-in included (a long burn-in shows as progress too)
+    done_total = sum(0 if st is None else st["done"][0] + st["done"][1] * thin for st in states)
+    bar = tqdm(total=chains * (burn + per_chain) * thin, initial=done_total, disable=not progress,
+               desc=f"{name} (burn-in {burn} per chain)", unit="step")
     for c in range(chains):
         chain = make_chain(c)
         rng = np.random.default_rng(chain_seeds[c])
@@ -106,6 +108,7 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
             if burned < burn * thin:
                 chain.step(rng, adapt=True)
                 burned += 1
+                bar.update(1)
                 if burned == burn * thin:
                     chain.end_adaptation()
             else:
@@ -113,7 +116,7 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
                     chain.step(rng)
                 stored[c * per_chain + kept] = chain.x
                 kept += 1
-                bar.update(1)
+                bar.update(thin)
             if checkpoint is not None:
                 states[c] = {"chain": chain.state(), "rng": rng.bit_generator.state,
                              "done": [burned, kept]}
