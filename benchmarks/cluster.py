@@ -2,7 +2,8 @@
 
     python benchmarks/cluster.py --packing DIR [--sizes 10 100 1000 interior] [--samples 2000]
                                  [--mu 0.5] [--methods local rounded sparse rhmc] [--global-moves 8]
-                                 [--rhmc-samples 200] [--burn 20]
+                                 [--rhmc-samples 200] [--billiard-samples 400]
+                                 [--burn rhmc:10 billiard:40]
     python benchmarks/cluster.py --synthetic 5000 ...      (a synthetic packing, geometry only)
 
 Clusters are contact shells around the grain nearest the packing's centre, grown until they
@@ -79,6 +80,16 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=
             "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
+def burn_for(specs, method):
+    """Burn-in of ``method`` from --burn's values (N, or METHOD:N); None: the sampler's default."""
+    burn = None
+    for spec in specs:
+        name, _, value = spec.rpartition(":")
+        if name in ("", method):
+            burn = int(value)
+    return burn
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     src = ap.add_mutually_exclusive_group(required=True)
@@ -97,8 +108,9 @@ def main(argv=None):
                     help="samples (trajectories) for rhmc, default --samples")
     ap.add_argument("--billiard-samples", type=int, default=None,
                     help="samples (paths) for billiard, default --samples")
-    ap.add_argument("--burn", type=int, default=None,
-                    help="rhmc, billiard: burn-in steps per chain (default: the sampler's)")
+    ap.add_argument("--burn", nargs="+", default=[],
+                    help="rhmc, billiard: burn-in steps per chain (default: the sampler's): N for "
+                         "both, or METHOD:N each (e.g. rhmc:10 billiard:40)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     if args.packing:
@@ -119,7 +131,7 @@ def main(argv=None):
                        args.billiard_samples if method == "billiard" and args.billiard_samples else
                        args.samples)
             r = run(packing, target, args.mu, samples, args.boundary, method, args.global_moves,
-                    args.burn)
+                    burn_for(args.burn, method))
             rows.append(r)
             print(f"| {method} | {target} | {r['grains']} | {r['contacts']} | {r['dof']} | "
                   f"{r['setup_s']:.2f} | {r['sample_s']:.2f} | {r['ess_worst']:.0f} | "

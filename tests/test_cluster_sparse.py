@@ -73,7 +73,9 @@ def test_sparse_local_same_law_as_dense_factorised(mu):
     sp = Cluster.from_packing(fcc_ball(), basis="sparse", **kw)
     sp.local_radius = 0
     dense = Cluster.from_packing(fcc_ball(), basis="dense", **kw)
-    a = sp.sample(1.0, 20000, seed=5, chains=2, method="local")
+    # the slice ratio f_0 / p mixes slowly here (ESS 20-70 per 20000 sweeps, by seed and
+    # round-off): 80000 sweeps keep the ESS-based tolerance meaningful
+    a = sp.sample(1.0, 80000, seed=5, chains=2, method="local")
     b = dense.sample(1.0, 20000, seed=6, chains=2, method="factorised")
     assert a.method == "local" and sp.dof == dense.dof
     assert_mean(a.pressure, sp.dof, chains=2, what="total p")

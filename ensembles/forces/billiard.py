@@ -19,9 +19,12 @@ centre value by 20x (a 175-grain cluster) mix 10x slower than the rest. So durin
 re-estimated ``ROUNDS`` times from the chain's own per-contact covariance (S_j = C_j^(1/2)),
 then frozen: the kept samples come from a fixed, valid Markov chain.
 
-Why billiards: on the slices of 175-1184-grain clusters, Riemannian HMC in the barrier metric
-(``rhmc``) costs 20 s per trajectory at 1184 grains (a factorisation per step); a reflection
-costs a triangular solve (1.3 ms there). Measurements: benchmarks/RESULTS.md.
+Why billiards: Riemannian HMC in the barrier metric (``rhmc``) needs a sparse factorisation, a
+selected inverse and several CG solves per integrator step (0.6 s at 1184 grains, ~20 steps
+per trajectory); a reflection here needs one pair of triangular solves with a factor computed
+once per metric (1.3 ms at 1184 grains). Measured on the 55.5 Pa packing (benchmarks/RESULTS.md):
+on 175 grains 5-17x rhmc's worst-grain and ~4x its median share ESS per second, on 1184 grains
+see there. Not for prescribed boundary forces (density exp(-alpha p) on an affine set: rhmc).
 """
 from __future__ import annotations
 

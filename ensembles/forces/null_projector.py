@@ -21,6 +21,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import splu
+import cvxopt
+from cvxopt import cholmod
 
 from ..errors import SamplerError
 
@@ -30,6 +32,27 @@ REGULARISATION = 1e-14
 #: delta (1 + |a|^2), a its coefficients on earlier rows: ~1e-14 to 2e-11 on packings' clusters,
 #: whose independent rows gave pivots >= 3e-5 (tests/test_cluster_sparse.py checks the gap).
 DEPENDENT_PIVOT = 1e-8
+
+
+class _Cholesky:
+    """Supernodal sparse Cholesky factor (CHOLMOD, through cvxopt) of a positive definite
+    matrix; ``solve`` takes (r,) or (r, G) arrays."""
+
+    def __init__(self, mat):
+        coo = mat.tocoo()
+        self._a = cvxopt.spmatrix(coo.data, coo.row.astype(int), coo.col.astype(int), mat.shape)
+        cholmod.options["supernodal"] = 2
+        self._f = cholmod.symbolic(self._a)
+        try:
+            cholmod.numeric(self._a, self._f)
+        except ArithmeticError:
+            raise SamplerError("the balance rows' normal matrix is not positive definite "
+                               "(independent rows misjudged); report this cluster") from None
+
+    def solve(self, rhs):
+        x = cvxopt.matrix(np.asarray(rhs, dtype=float))
+        cholmod.solve(self._f, x)
+        return np.array(x).reshape(np.shape(rhs))
 
 
 class NullProjector:
@@ -61,22 +84,29 @@ class NullProjector:
         norms = np.sqrt(np.asarray(b.multiply(b).sum(axis=1)).ravel())
         self._rownorm = norms
         self._b = (sparse.diags(1.0 / norms) @ b).tocsr()   # unit rows: same null space
-        self._bt = self._b.T.tocsr()
+        bt = self._b.T.tocsr()
         self.delta = REGULARISATION
-        normal = (self._b @ self._bt).tocsc() + self.delta * sparse.identity(a.shape[0], format="csc")
+        normal = (self._b @ bt).tocsc() + self.delta * sparse.identity(a.shape[0], format="csc")
         try:
-            self._lu = splu(normal, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                            options=dict(SymmetricMode=True))
+            lu = splu(normal, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                      options=dict(SymmetricMode=True))
         except RuntimeError as err:
             raise SamplerError(f"sparse factorisation of the balance rows failed ({err})") from None
-        pivots = np.abs(self._lu.U.diagonal())
+        pivots = np.abs(lu.U.diagonal())
         self.rank = int(a.shape[0] - np.sum(pivots < DEPENDENT_PIVOT))
         # the rows at the large pivots (factorisation order, perm_r[i] = position of row i) are
         # independent and span the others
-        at_position = np.argsort(self._lu.perm_r)
+        at_position = np.argsort(lu.perm_r)
         self.independent = np.sort(np.flatnonzero(self._rows)[at_position[pivots >= DEPENDENT_PIVOT]])
         self.pivots = pivots
-        self.fill = int(self._lu.L.nnz + self._lu.U.nnz)
+        self.fill = int(lu.L.nnz + lu.U.nnz)
+        # solves: a supernodal Cholesky factor (CHOLMOD) of the independent rows' normal matrix,
+        # positive definite, 1.5x faster per solve than the LU factor (7104 and 20334 rows,
+        # benchmarks/RESULTS.md); the LU above gives the rank and which rows are independent
+        self._ind = np.sort(at_position[pivots >= DEPENDENT_PIVOT])    # rows of a
+        self._bi = self._b[self._ind]
+        self._bit = self._bi.T.tocsr()
+        self._chol = _Cholesky((self._bi @ self._bit).tocsc())
         self._v = None
         if slice_row is not None:
             v = self._project(smat.T @ np.asarray(slice_row, dtype=float), refine=True)
@@ -90,8 +120,8 @@ class NullProjector:
     def _project(self, g: np.ndarray, refine: bool = False) -> np.ndarray:
         """P g; one pass leaves |B w| ~ 1e-13 |w| (packing clusters), ``refine`` a second pass
         ~ 1e-16 (moves do without: the chain is restored onto its set every few sweeps)."""
-        w = g - self._bt @ self._lu.solve(self._b @ g)
-        return w - self._bt @ self._lu.solve(self._b @ w) if refine else w
+        w = g - self._bit @ self._chol.solve(self._bi @ g)
+        return w - self._bit @ self._chol.solve(self._bi @ w) if refine else w
 
     @property
     def metric(self):
@@ -114,9 +144,10 @@ class NullProjector:
     def restore(self, x: np.ndarray, rhs: np.ndarray | None = None) -> np.ndarray:
         """x moved back onto {A x = rhs} (rhs: one entry per row of A, 0 if None) by the smallest
         correction in the S^-1 metric, in place; returns x."""
-        b = 0.0 if rhs is None else rhs[self._rows]
-        for _ in range(2):
-            x -= self._s @ (self._bt @ self._lu.solve((self._a @ x - b) / self._rownorm))
+        b = 0.0 if rhs is None else rhs[self._rows][self._ind]
+        a, norm = self._a[self._ind], self._rownorm[self._ind]
+        for _ in range(2):     # the independent rows suffice: the others are their combinations
+            x -= self._s @ (self._bit @ self._chol.solve((a @ x - b) / norm))
         return x
 
     def residual(self, x: np.ndarray, rhs: np.ndarray | None = None) -> float:
