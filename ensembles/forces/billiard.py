@@ -49,7 +49,9 @@ LENGTH = 5.0
 ROUNDS = 3
 #: A path with more reflections than this many times the burn-in's mean is refused.
 MAX_REFLECTION_FACTOR = 50
-#: Before that mean is known (burn-in), a path with more reflections than this is refused.
+#: In burn-in, a path with more reflections than this is refused, or (after 5 paths) than
+#: 4 x MAX_REFLECTION_FACTOR times the mean so far, if smaller (a path trapped near a cone's
+#: apex would otherwise cost an hour on a whole interior: ~15 ms per reflection there).
 MAX_REFLECTIONS_BURN = 200_000
 #: A kept point whose residual |A x| / (|A| |x|) exceeds this is projected back onto the slice.
 RESTORE_ABOVE = 1e-11
@@ -140,6 +142,10 @@ class BilliardChain:
             self.x = x / (self.cone.c @ x)
         if adapt:
             self._adapt(k)
+            if self.trajectories >= 5:
+                mean_k = self.reflections / self.trajectories
+                self.max_reflections = int(min(MAX_REFLECTIONS_BURN,
+                                               max(1000, 4 * MAX_REFLECTION_FACTOR * mean_k)))
 
     def _adapt(self, k):
         """Collect this window's per-contact moments; re-round at the window's end."""
