@@ -68,7 +68,8 @@ def test_billiard_keeps_every_sample_balanced_and_in_its_cones(short_burn):
     """13 grains: every kept network balances every grain to 1e-9 (relative) and lies in the
     friction cones; the metric is re-estimated in burn-in and then fixed."""
     cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
-    out = cl.sample(1.0, 200, seed=2, chains=2, method="billiard", burn=20)
+    out = cl.sample(1.0, 200, seed=2, chains=2, method="billiard", burn=30)
+    assert all(c["max_reflections"] < billiard.MAX_REFLECTIONS_BURN for c in out.ess["billiard_chains"])
     x = np.concatenate([out.normal, np.einsum("cak,nca->nck", cl.cone.tangents, out.tangential)
                         .reshape(len(out.normal), -1)], axis=1)
     rel = np.abs(cl.cone.A @ x.T) / np.maximum(abs(cl.cone.A) @ np.abs(x.T), 1e-300)
@@ -106,12 +107,14 @@ def test_billiard_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, 
     """Killed during burn-in (metric half adapted) and again while sampling, the run resumes from
     its checkpoint and ends with the samples of an uninterrupted run."""
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
-    kw = dict(seed=3, chains=2, method="billiard", burn=12)
+    kw = dict(seed=3, chains=2, method="billiard", burn=40)
     full = cl.sample(1.0, 40, **kw)
     path = tmp_path / "run.npz"
     monkeypatch.setattr(chains, "CHECKPOINT_SECONDS", 0.0)      # save after every path
     step = billiard.BilliardChain.step
-    for die_at in (7, 40):        # chain 0's burn-in (after one re-rounding); chain 1's samples
+    # chain 0's burn-in after its first re-rounding (at 15 paths); then, counted from the
+    # resumed step 19, chain 1's fifth sample (chain 0: 60 steps, chain 1: 40 burn-in + 20)
+    for die_at in (20, 86):
         calls = {"n": 0}
 
         def dying_step(self, rng, adapt=False):
@@ -141,3 +144,9 @@ def test_auto_picks_billiard_on_free_and_rhmc_on_prescribed_sparse_clusters():
     assert stress.method_for() == "rhmc"
     with pytest.raises(InvalidInputError, match="free-boundary clusters"):
         stress.method_for("billiard")
+
+
+def test_billiard_without_burn_in_keeps_the_burn_in_cap():
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
+    out = cl.sample(1.0, 10, seed=1, method="billiard", burn=0)
+    assert out.ess["billiard_chains"][0]["max_reflections"] == billiard.MAX_REFLECTIONS_BURN

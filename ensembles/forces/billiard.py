@@ -12,7 +12,7 @@ the uniform law is invariant; a path with more than ``max_reflections`` reflecti
 
 The geometry is the null-space projector's (``null_projector.NullProjector``): coordinates
 y = S^-1 x with S block diagonal (one block per contact), directions w in y-space, x moves
-along S w, and the reflection at contact j uses the unit normal P S grad g_j of the section (one
+along S w, and the reflection at contact j uses the normal P S grad g_j of the section (one
 pair of triangular solves per reflection, the step's main cost). S is where mixing is won or
 lost: at the analytic centre's Dikin metric, contacts whose typical force differs from their
 centre value by 20x (a 175-grain cluster) mix 10x slower than the rest. So during burn-in S is
@@ -22,7 +22,7 @@ then frozen: the kept samples come from a fixed, valid Markov chain.
 Why billiards: Riemannian HMC in the barrier metric (``rhmc``) needs a sparse factorisation, a
 selected inverse and several CG solves per integrator step (0.6 s at 1184 grains, ~20 steps
 per trajectory); a reflection here needs one pair of triangular solves with a factor computed
-once per metric (1.3 ms at 1184 grains). Measured on the 55.5 Pa packing (benchmarks/RESULTS.md):
+once per metric (~1 ms at 1184 grains). Measured on the 55.5 Pa packing (benchmarks/RESULTS.md):
 on 175 grains 5-17x rhmc's worst-grain and ~4x its median share ESS per second, on 1184 grains
 2x both: the advantage shrinks with size. Not for prescribed boundary forces (density exp(-alpha p) on an affine set: rhmc).
 """
@@ -47,21 +47,27 @@ LENGTH = 5.0
 #: Re-roundings during burn-in (at equal intervals of its first 3/4; the last quarter runs with
 #: the final metric).
 ROUNDS = 3
+#: A re-rounding needs at least this many paths in its window (else the metric stays).
+MIN_WINDOW = 10
 #: A path with more reflections than this many times the burn-in's mean is refused.
 MAX_REFLECTION_FACTOR = 50
 #: In burn-in, a path with more reflections than this is refused, or (after 5 paths) than
 #: 4 x MAX_REFLECTION_FACTOR times the mean so far, if smaller (a path trapped near a cone's
-#: apex would otherwise cost an hour on a whole interior: ~15 ms per reflection there).
+#: apex would otherwise cost an hour on a whole interior, where a reflection takes ~10 ms).
 MAX_REFLECTIONS_BURN = 200_000
 #: A kept point whose residual |A x| / (|A| |x|) exceeds this is projected back onto the slice.
 RESTORE_ABOVE = 1e-11
 
 
-def _sqrt_blocks(cov):
-    """C^(1/2) per contact block (symmetric positive semi-definite C, floored)."""
-    lam, vec = np.linalg.eigh(cov)
+def _sqrt_blocks(cov, previous):
+    """C^(1/2) per contact block (symmetric positive semi-definite C, eigenvalues floored at 1e-12
+    of the largest); a block whose C is zero or not finite keeps its ``previous`` one."""
+    ok = np.all(np.isfinite(cov), axis=(1, 2))
+    lam, vec = np.linalg.eigh(np.where(ok[:, None, None], cov, 0.0))
+    ok &= lam.max(axis=1) > 0
     lam = np.maximum(lam, 1e-12 * lam.max(axis=1, keepdims=True))
-    return np.einsum("cij,cj,ckj->cik", vec, np.sqrt(lam), vec)
+    new = np.einsum("cij,cj,ckj->cik", vec, np.sqrt(np.maximum(lam, 0.0)), vec)
+    return np.where(ok[:, None, None], new, previous)
 
 
 class BilliardChain:
@@ -75,11 +81,12 @@ class BilliardChain:
         self.burn = int(burn)
         self.trajectories = self.accepted = self.rejected = self.reflections = 0
         self.max_reflections = MAX_REFLECTIONS_BURN
-        self._window = [0, 0.0, None, None]          # reflections, count, sum x_j, sum x_j x_j^T
-        self._reset_window()
+        self._reset_window()       # reflections, paths, sum x_j, sum x_j x_j^T since the last rounding
         self._set_metric(blocks)
 
     def _set_metric(self, blocks):
+        if not np.all(np.isfinite(blocks)):
+            raise SamplerError("the billiard's metric is not finite; report this cluster")
         self.blocks = np.ascontiguousarray(blocks, dtype=float)
         cone = self.cone
         self.proj = NullProjector(cone.A, block_matrix(cone, self.blocks), slice_row=cone.c)
@@ -115,7 +122,7 @@ class BilliardChain:
             if s >= ell:
                 x += ell * u
                 return x, k
-            if j < 0 or k >= self.max_reflections:
+            if k >= self.max_reflections:
                 return None, k
             x += s * u
             ell -= s
@@ -133,6 +140,8 @@ class BilliardChain:
         x, k = self._path(w, self.length * rng.uniform(0.5, 1.5))
         self.trajectories += 1
         self.reflections += k
+        if x is not None and not np.all(np.isfinite(x)):
+            raise SamplerError("a billiard path produced non-finite forces; report this cluster")
         if x is None:
             self.rejected += 1
         else:
@@ -157,15 +166,17 @@ class BilliardChain:
         win[2] += xb
         win[3] += xb[:, :, None] * xb[:, None, :]
         every = max(1, (3 * self.burn) // (4 * ROUNDS))
-        if t % every == 0 and t // every <= ROUNDS and win[1] >= 2:
+        if t % every == 0 and t // every <= ROUNDS and win[1] >= MIN_WINDOW:
             mean = win[2] / win[1]
             cov = win[3] / win[1] - mean[:, :, None] * mean[:, None, :]
-            self._set_metric(_sqrt_blocks(cov))
+            self._set_metric(_sqrt_blocks(cov, self.blocks))
             self._reset_window()
 
     def end_adaptation(self):
         win = self._window
-        mean_k = win[0] / max(win[1], 1) if win[1] else self.reflections / max(self.trajectories, 1)
+        if not self.trajectories:          # no burn-in: the burn-in cap stays
+            return
+        mean_k = win[0] / win[1] if win[1] else self.reflections / self.trajectories
         self.max_reflections = int(max(1000, MAX_REFLECTION_FACTOR * mean_k))
 
     _COUNTERS = ("trajectories", "accepted", "rejected", "reflections", "max_reflections")
@@ -213,6 +224,8 @@ def sample_billiard(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress
     thin = 1 if thin is None else int(thin)
     burn = max(40, (n // chains) // 5) if burn is None else int(burn)
     ell = LENGTH * np.sqrt(ens.dof) if length is None else float(length)
+    if not (np.isfinite(ell) and ell > 0):
+        raise InvalidInputError(f"the billiard's path length must be finite and > 0, got {length!r}")
     sig = signature(ens, alpha, n, chains, chain_seeds, thin, burn, sampler="billiard", length=ell,
                     rounds=ROUNDS, max_reflection_factor=MAX_REFLECTION_FACTOR)
 

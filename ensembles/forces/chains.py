@@ -13,7 +13,7 @@ Checkpoints (``run_chains(checkpoint=...)``): an npz written atomically every
 ``CHECKPOINT_SECONDS`` and at the end of each chain, with the stored samples, each chain's point,
 its state and generator state, and a signature of the target and the run's arguments; a run
 given the same file and arguments resumes where it stopped and ends with bitwise the samples of
-an uninterrupted run; another run's file is refused.
+an uninterrupted run on the same machine and libraries; another run's file is refused.
 """
 from __future__ import annotations
 
@@ -104,6 +104,8 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
             chain.restart(points[c], states[c]["chain"])
             rng.bit_generator.state = states[c]["rng"]
             burned, kept = states[c]["done"]
+        elif burn * thin == 0:
+            chain.end_adaptation()
         while burned < burn * thin or kept < per_chain:
             if burned < burn * thin:
                 chain.step(rng, adapt=True)
@@ -118,12 +120,12 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
                 kept += 1
                 bar.update(thin)
             if checkpoint is not None:
-                states[c] = {"chain": chain.state(), "rng": rng.bit_generator.state,
-                             "done": [burned, kept]}
-                points[c] = chain.x
                 now = time.perf_counter()
                 finished = burned == burn * thin and kept == per_chain
                 if finished or now - last_save > CHECKPOINT_SECONDS:
+                    states[c] = {"chain": chain.state(), "rng": rng.bit_generator.state,
+                                 "done": [burned, kept]}
+                    points[c] = chain.x
                     _save(checkpoint, sig, stored, states, points,
                           summaries + ([chain.summary()] if finished else []))
                     last_save = now

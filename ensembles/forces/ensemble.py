@@ -54,7 +54,7 @@ METHODS = ("auto", "exact", "factorised", "rounded", "local", "rhmc", "billiard"
 #: Clusters with at least this many force degrees of freedom (and every sparse-basis cluster)
 #: sample under 'auto' with the billiard walk (free boundaries) or rhmc (prescribed boundary
 #: forces): on 175 grains (dof 393) of the 55.5 Pa packing rhmc gave 1.6x the worst grain's share
-#: ESS/s of the local sampler and split R-hat <= 1.04 (local: 2.24), the billiard 5x rhmc's; on 15
+#: ESS/s of the local sampler and split R-hat <= 1.04 (local: 2.24), the billiard 5-17x rhmc's; on 15
 #: grains (dof 41) the local sampler was 7x faster than rhmc (benchmarks/RESULTS.md).
 RHMC_MIN_DOF = 300
 _CHUNK = 1 << 15
@@ -223,7 +223,9 @@ class ForceEnsemble:
         ``thin``: steps between stored samples (default: one sweep, dof steps; for the local
         sampler: sweeps, default 1; for rhmc: trajectories, default 1). ``burn``: stored
         samples discarded per chain (default: 10% of n per chain, at least 50; rhmc: at least
-        20, during which its step size adapts). ``method='rhmc'``: Riemannian HMC in the barrier
+        20, during which its step size adapts; billiard: 20%, at least 40, during which its
+        metric is re-rounded). For rhmc and billiard ``thin`` counts trajectories or paths
+        (default 1). ``method='rhmc'``: Riemannian HMC in the barrier
         metric (``rhmc``; clusters, dense or sparse basis). ``direction``:
         'coordinate' (a random rounded coordinate per step) or 'gaussian' (random direction).
         ``global_moves``: the local sampler of sparse clusters (``basis='sparse'``,
@@ -252,9 +254,9 @@ class ForceEnsemble:
         if total_pressure is not None:
             total_pressure = _check_positive("total_pressure", total_pressure)
             if method not in ("factorised", "local", "rhmc", "billiard") or self.cone.affine:
-                raise InvalidInputError("fixed total pressure needs the factorised, local or rhmc sampler "
-                                        "on a cone (no cap, no prescribed boundary forces); got "
-                                        f"method={method!r}")
+                raise InvalidInputError("fixed total pressure needs the factorised, local, rhmc or "
+                                        "billiard sampler on a cone (no cap, no prescribed boundary "
+                                        f"forces); got method={method!r}")
         if global_moves is not None and (not self.cone.sparse or method != "local"
                                          or int(global_moves) != global_moves or global_moves < 1):
             raise InvalidInputError("global_moves is for sparse clusters' local sampler "

@@ -1,4 +1,5 @@
-"""Numba kernels of hit-and-run on force cones: chord ends, the exact step along a chord, chains.
+"""Numba kernels of hit-and-run on force cones: chord ends, the exact step along a chord, chains;
+and the exit time along a ray (``first_hit``, the billiard sampler).
 
 Pure functions on arrays. Layout of a point x (length m): normal magnitudes f_0..f_{z-1}, then,
 when mu > 0, tangential coordinates tau_j (d-1 each). Units are scaled so that alpha = 1: the
@@ -305,6 +306,7 @@ def first_hit(x, u, z, dm1, mu, last):
             if j == last:
                 c = 0.0
             lo, hi = soc_interval(a, h, c, f, b, -INF, INF)
+            hi = max(hi, 0.0)        # round-off just outside: stop here, never go back
         else:
             hi = INF
             if b < 0.0:

@@ -6,15 +6,17 @@ samplers need less: random directions in the null space and a way back onto the 
 when round-off drifts. Both come from one sparse factorisation.
 
 In scaled coordinates y = S^-1 x (S: the Dikin metric H^(-1/2) of the barrier at the analytic
-centre, block diagonal, from ``sparse_centre``; or a positive diagonal D, e.g. the contacts'
-forces), B = A S with its rows scaled to unit length (the null space is the same) and the normal
-matrix M = B B^T + delta I are factorised once (SuperLU, symmetric mode). A Gaussian g in y-space
-projects onto null(B) as w = g - B^T M^{-1} B g; the direction in force space is u = S w.
-Dependent rows of A (a few in near-isostatic clusters) give M eigenvalues
-~ delta along combinations v with B^T v = 0, so whatever the solve returns there does not reach
-w: the projection stays exact, and the number of such pivots gives the rank of A and the cone's
-dimension. Directions drawn this way form a fixed symmetric distribution independent of the
-state, so hit-and-run along them leaves the target invariant.
+centre, block diagonal, from ``sparse_centre``; a sampler's own block metric; or a positive
+diagonal D, e.g. the contacts' forces), B = A S with its rows scaled to unit length (the null
+space is the same). The normal matrix M = B B^T + delta I is factorised once by SuperLU
+(symmetric mode): dependent rows of A (a few in near-isostatic clusters) give pivots ~ delta,
+and the number of the others is the rank of A and so the cone's dimension; ``restore`` solves
+with this factor over all rows (least squares when the right-hand side is slightly
+inconsistent, as the DEM's is). Projections, the hot path, solve with a supernodal Cholesky
+factor (CHOLMOD) of the independent rows' B_I B_I^T, positive definite: a Gaussian g in y-space
+projects onto null(B) as w = g - B_I^T (B_I B_I^T)^{-1} B_I g (checked against all rows once),
+and the direction in force space is u = S w. Directions drawn this way form a fixed symmetric
+distribution independent of the state, so hit-and-run along them leaves the target invariant.
 """
 from __future__ import annotations
 
@@ -41,13 +43,19 @@ class _Cholesky:
     def __init__(self, mat):
         coo = mat.tocoo()
         self._a = cvxopt.spmatrix(coo.data, coo.row.astype(int), coo.col.astype(int), mat.shape)
+        saved = cholmod.options.get("supernodal")
         cholmod.options["supernodal"] = 2
-        self._f = cholmod.symbolic(self._a)
         try:
+            self._f = cholmod.symbolic(self._a)
             cholmod.numeric(self._a, self._f)
         except ArithmeticError:
             raise SamplerError("the balance rows' normal matrix is not positive definite "
                                "(independent rows misjudged); report this cluster") from None
+        finally:       # a process-wide setting (cvxopt's): leave it as it was
+            if saved is None:
+                cholmod.options.pop("supernodal", None)
+            else:
+                cholmod.options["supernodal"] = saved
 
     def solve(self, rhs):
         x = cvxopt.matrix(np.asarray(rhs, dtype=float))
@@ -88,7 +96,7 @@ class NullProjector:
         self.delta = REGULARISATION
         normal = (self._b @ bt).tocsc() + self.delta * sparse.identity(a.shape[0], format="csc")
         try:
-            lu = splu(normal, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+            self._lu = lu = splu(normal, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                       options=dict(SymmetricMode=True))
         except RuntimeError as err:
             raise SamplerError(f"sparse factorisation of the balance rows failed ({err})") from None
@@ -107,6 +115,12 @@ class NullProjector:
         self._bi = self._b[self._ind]
         self._bit = self._bi.T.tocsr()
         self._chol = _Cholesky((self._bi @ self._bit).tocsc())
+        g = np.random.default_rng(0).standard_normal(self.m)    # the rows left out must follow
+        w = self._project(g)
+        if np.linalg.norm(self._b @ w) > 1e-9 * np.linalg.norm(g):
+            raise SamplerError("the balance rows left out as dependent are not (projection residual "
+                               f"{np.linalg.norm(self._b @ w) / np.linalg.norm(g):.1e}); report this "
+                               "cluster")
         self._v = None
         if slice_row is not None:
             v = self._project(smat.T @ np.asarray(slice_row, dtype=float), refine=True)
@@ -144,10 +158,9 @@ class NullProjector:
     def restore(self, x: np.ndarray, rhs: np.ndarray | None = None) -> np.ndarray:
         """x moved back onto {A x = rhs} (rhs: one entry per row of A, 0 if None) by the smallest
         correction in the S^-1 metric, in place; returns x."""
-        b = 0.0 if rhs is None else rhs[self._rows][self._ind]
-        a, norm = self._a[self._ind], self._rownorm[self._ind]
-        for _ in range(2):     # the independent rows suffice: the others are their combinations
-            x -= self._s @ (self._bit @ self._chol.solve((a @ x - b) / norm))
+        b = 0.0 if rhs is None else rhs[self._rows]
+        for _ in range(2):     # all rows, regularised LU: least squares for an inconsistent rhs
+            x -= self._s @ (self._b.T @ self._lu.solve((self._a @ x - b) / self._rownorm))
         return x
 
     def residual(self, x: np.ndarray, rhs: np.ndarray | None = None) -> float:
