@@ -17,7 +17,8 @@ pair of triangular solves per reflection, the step's main cost). S is where mixi
 lost: at the analytic centre's Dikin metric, contacts whose typical force differs from their
 centre value by 20x (a 175-grain cluster) mix 10x slower than the rest. So during burn-in S is
 re-estimated ``ROUNDS`` times from the chain's own per-contact covariance (S_j = C_j^(1/2)),
-then frozen: the kept samples come from a fixed, valid Markov chain.
+then frozen (each estimate shrunk towards the previous metric): the kept samples come from a
+fixed, valid Markov chain.
 
 Why billiards: Riemannian HMC in the barrier metric (``rhmc``) needs a sparse factorisation, a
 selected inverse and several CG solves per integrator step (0.6 s at 1184 grains, ~20 steps
@@ -47,13 +48,16 @@ LENGTH = 5.0
 #: Re-roundings during burn-in (at equal intervals of its first 3/4; the last quarter runs with
 #: the final metric).
 ROUNDS = 3
-#: A re-rounding needs at least this many paths in its window (else the metric stays).
+#: A re-rounding needs at least this many paths in its window (else the metric stays), and the
+#: previous metric enters its covariance as this many pseudo-samples: a window of a slowly moving
+#: chain can be nearly flat in some contact's block (whole interior, 25-path windows, no
+#: shrinkage: block eigenvalue ratios 1e-6, and a path trapped for 200000 reflections).
 MIN_WINDOW = 10
 #: A path with more reflections than this many times the burn-in's mean is refused.
-MAX_REFLECTION_FACTOR = 50
+MAX_REFLECTION_FACTOR = 10
 #: In burn-in, a path with more reflections than this is refused, or (after 5 paths) than
-#: 4 x MAX_REFLECTION_FACTOR times the mean so far, if smaller (a path trapped near a cone's
-#: apex would otherwise cost an hour on a whole interior, where a reflection takes ~10 ms).
+#: 2 x MAX_REFLECTION_FACTOR times the mean so far, if smaller (a trapped path would otherwise
+#: cost half an hour on a whole interior, where a reflection takes ~10 ms).
 MAX_REFLECTIONS_BURN = 200_000
 #: A kept point whose residual |A x| / (|A| |x|) exceeds this is projected back onto the slice.
 RESTORE_ABOVE = 1e-11
@@ -154,7 +158,7 @@ class BilliardChain:
             if self.trajectories >= 5:
                 mean_k = self.reflections / self.trajectories
                 self.max_reflections = int(min(MAX_REFLECTIONS_BURN,
-                                               max(1000, 4 * MAX_REFLECTION_FACTOR * mean_k)))
+                                               max(1000, 2 * MAX_REFLECTION_FACTOR * mean_k)))
 
     def _adapt(self, k):
         """Collect this window's per-contact moments; re-round at the window's end."""
@@ -169,6 +173,8 @@ class BilliardChain:
         if t % every == 0 and t // every <= ROUNDS and win[1] >= MIN_WINDOW:
             mean = win[2] / win[1]
             cov = win[3] / win[1] - mean[:, :, None] * mean[:, None, :]
+            prior = np.einsum("cij,ckj->cik", self.blocks, self.blocks)      # S_prev^2
+            cov = (win[1] * cov + MIN_WINDOW * prior) / (win[1] + MIN_WINDOW)
             self._set_metric(_sqrt_blocks(cov, self.blocks))
             self._reset_window()
 
