@@ -25,7 +25,8 @@ selected inverse and several CG solves per integrator step (0.6 s at 1184 grains
 per trajectory); a reflection here needs one pair of triangular solves with a factor computed
 once per metric (~1 ms at 1184 grains). Measured on the 55.5 Pa packing (benchmarks/RESULTS.md):
 on 175 grains 5-17x rhmc's worst-grain and ~4x its median share ESS per second, on 1184 grains
-2x both: the advantage shrinks with size. Not for prescribed boundary forces (density exp(-alpha p) on an affine set: rhmc).
+2x both: the advantage shrinks with size. Not for prescribed boundary forces (density
+exp(-alpha p) on an affine set: rhmc).
 """
 from __future__ import annotations
 
