@@ -270,25 +270,17 @@ class ForceEnsemble:
         ss = np.random.SeedSequence(seed)
         setup_seed, *chain_seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(chains + 1)]
         k = self.dof
-        if method == "rhmc":
-            x, seconds, setup, steps, rejected, chains_info = sample_rhmc(
+        if method in ("rhmc", "billiard"):
+            run = sample_rhmc if method == "rhmc" else sample_billiard
+            x, seconds, setup, steps, refused, chains_info = run(
                 self, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
                 checkpoint=None if checkpoint is None else str(checkpoint))
-            # stuck: rejected trajectories (left the cones, or no convergence) per trajectory
-            out = self._package(x, chains, seconds, self.setup_seconds + setup, "rhmc", alpha,
-                                1 if thin is None else int(thin), steps, seed, rejected,
+            # stuck: refused trajectories or paths (left the cones, no convergence, too many
+            # reflections) per trajectory or path; steps: integrator steps or reflections
+            out = self._package(x, chains, seconds, self.setup_seconds + setup, method, alpha,
+                                1 if thin is None else int(thin), steps, seed, refused,
                                 attempts=sum(c["trajectories"] for c in chains_info))
-            out.ess["rhmc_chains"] = chains_info
-            return out
-        if method == "billiard":
-            x, seconds, setup, reflections, refused, chains_info = sample_billiard(
-                self, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
-                checkpoint=None if checkpoint is None else str(checkpoint))
-            # stuck: refused paths (too many reflections) per path
-            out = self._package(x, chains, seconds, self.setup_seconds + setup, "billiard", alpha,
-                                1 if thin is None else int(thin), reflections, seed, refused,
-                                attempts=sum(c["trajectories"] for c in chains_info))
-            out.ess["billiard_chains"] = chains_info
+            out.ess[f"{method}_chains"] = chains_info
             return out
         if self.cone.sparse:
             moves = GLOBAL_MOVES if global_moves is None else int(global_moves)

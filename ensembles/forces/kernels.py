@@ -71,6 +71,22 @@ def soc_interval(a, h, c, f, b, lo, hi):
     return _halfspace(f, b, lo, hi)  # only the nappe condition binds
 
 
+@njit(cache=True, inline="always")
+def cone_quadratic(x, u, j, z, dm1, mu2):
+    """Coefficients (a, h, c) of mu^2 f^2 - |tau|^2 = a s^2 + 2 h s + c along x + s u, contact j."""
+    f = x[j]
+    b = u[j]
+    a = mu2 * b * b
+    h = mu2 * f * b
+    c = mu2 * f * f
+    k0 = z + j * dm1
+    for i in range(k0, k0 + dm1):
+        a -= u[i] * u[i]
+        h -= x[i] * u[i]
+        c -= x[i] * x[i]
+    return a, h, c
+
+
 @njit(cache=True)
 def chord(x, u, uinv, z, dm1, mu, fmax):
     """Interval [lo, hi] (lo <= 0 <= hi) of s with x + s u in the cone (capped at fmax if finite).
@@ -83,17 +99,8 @@ def chord(x, u, uinv, z, dm1, mu, fmax):
     if mu > 0.0:
         mu2 = mu * mu
         for j in range(z):
-            f = x[j]
-            b = u[j]
-            a = mu2 * b * b
-            h = mu2 * f * b
-            c = mu2 * f * f
-            k0 = z + j * dm1
-            for i in range(k0, k0 + dm1):
-                a -= u[i] * u[i]
-                h -= x[i] * u[i]
-                c -= x[i] * x[i]
-            lo, hi = soc_interval(a, h, c, f, b, lo, hi)
+            a, h, c = cone_quadratic(x, u, j, z, dm1, mu2)
+            lo, hi = soc_interval(a, h, c, x[j], u[j], lo, hi)
     else:
         for j in range(z):           # f_j + s u_j >= 0, branch-free
             r = -x[j] * uinv[j]
@@ -295,14 +302,7 @@ def first_hit(x, u, z, dm1, mu, last):
         f = x[j]
         b = u[j]
         if mu > 0.0:
-            a = mu2 * b * b
-            h = mu2 * f * b
-            c = mu2 * f * f
-            k0 = z + j * dm1
-            for i in range(k0, k0 + dm1):
-                a -= u[i] * u[i]
-                h -= x[i] * u[i]
-                c -= x[i] * x[i]
+            a, h, c = cone_quadratic(x, u, j, z, dm1, mu2)
             if j == last:
                 c = 0.0
             lo, hi = soc_interval(a, h, c, f, b, -INF, INF)
