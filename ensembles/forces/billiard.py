@@ -30,6 +30,7 @@ exp(-alpha p) on an affine set: rhmc).
 """
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -60,8 +61,23 @@ MAX_REFLECTION_FACTOR = 10
 #: 2 x MAX_REFLECTION_FACTOR times the mean so far, if smaller (a trapped path would otherwise
 #: cost half an hour on a whole interior, where a reflection takes ~10 ms).
 MAX_REFLECTIONS_BURN = 200_000
+#: Bytes of projector columns (``BilliardChain._columns``) one chain keeps: m x w doubles per
+#: contact, m^2 doubles for all (0.66 GB at 1184 grains, ~5 GB for a packing's whole interior);
+#: contacts beyond the cap have their columns recomputed at every reflection. None: a quarter
+#: of the machine's physical memory (2 GiB where that is unknown).
+CACHE_BYTES = None
 #: A kept point whose residual |A x| / (|A| |x|) exceeds this is projected back onto the slice.
 RESTORE_ABOVE = 1e-11
+
+
+def cache_limit() -> int:
+    """The column cache's size in bytes: ``CACHE_BYTES``, or a quarter of physical memory."""
+    if CACHE_BYTES is not None:
+        return int(CACHE_BYTES)
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 4
+    except (AttributeError, ValueError, OSError):
+        return 2 * 1024 ** 3
 
 
 def _sqrt_blocks(cov, previous):
@@ -96,13 +112,15 @@ class BilliardChain:
         cone = self.cone
         self.proj = NullProjector(cone.A, block_matrix(cone, self.blocks), slice_row=cone.c)
         self._s = self.proj.metric
+        self._cache, self._cache_bytes, self._cache_limit = {}, 0, cache_limit()
 
     def _reset_window(self):
         z, w = self._idx.shape
         self._window = [0, 0, np.zeros((z, w)), np.zeros((z, w, w))]
 
     def _normal(self, x, j):
-        """y-space normal S grad g_j at x (the outward direction is its negative)."""
+        """Contact j's block of the y-space normal S grad g_j at x (the outward direction is its
+        negative; the rest of the vector is zero)."""
         cone = self.cone
         idx = self._idx[j]
         if cone.frictional:
@@ -110,13 +128,32 @@ class BilliardChain:
             g[0] = 2.0 * cone.mu ** 2 * x[idx[0]]
         else:
             g = np.ones(1)
-        out = np.zeros(cone.m)
-        out[idx] = self.blocks[j] @ g
-        return out
+        return self.blocks[j] @ g
+
+    def _columns(self, j):
+        """P E_j, (m, w): the projector's columns at contact j's coordinates, computed once per
+        metric and kept while the cache has room (``cache_limit``). Computed the same way whether
+        kept or not, so the chain's numbers do not depend on the cache (a resumed run, with an
+        empty cache, repeats an uninterrupted one bitwise)."""
+        cols = self._cache.get(j)
+        if cols is None:
+            idx = self._idx[j]
+            e = np.zeros((self.cone.m, len(idx)))
+            e[idx, np.arange(len(idx))] = 1.0
+            cols = np.ascontiguousarray(self.proj.project(e))
+            if self._cache_bytes + cols.nbytes <= self._cache_limit:
+                self._cache[j] = cols
+                self._cache_bytes += cols.nbytes
+        return cols
 
     def _path(self, w, ell):
         """Follow the billiard from self.x along y-direction w for length ell. Returns (end point
-        or None if refused, reflections)."""
+        or None if refused, reflections).
+
+        The reflection at contact j: with h = S_j grad g_j (contact j's block of the y-space
+        normal, zero elsewhere) the section's normal is n = P E_j h, and since P is a symmetric
+        projector and w = P w, w . n = w_j . h and n . n = h . P_jj h: the update
+        w -= 2 (w . n) / (n . n) n needs P's columns at contact j only (``_columns``)."""
         cone = self.cone
         z, dm1, mu = cone.z, max(cone.d - 1, 1), cone.mu
         x = self.x.copy()
@@ -132,11 +169,13 @@ class BilliardChain:
             x += s * u
             ell -= s
             k += 1
-            n = self.proj.project(self._normal(x, j))
-            nn = n @ n
+            h = self._normal(x, j)
+            idx = self._idx[j]
+            cols = self._columns(j)
+            nn = h @ (cols[idx] @ h)
             if not nn > 0.0:
                 return None, k
-            w = w - (2.0 * (w @ n) / nn) * n
+            w = w - (2.0 * (w[idx] @ h) / nn) * (cols @ h)
             last = j
 
     def step(self, rng, adapt=False):
