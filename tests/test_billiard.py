@@ -103,10 +103,14 @@ def test_billiard_refuses_what_it_cannot_sample():
         fixed.sample(1.0, 10, method="billiard")
 
 
-def test_billiard_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, short_burn):
+@pytest.mark.parametrize("cached", [None, 3])
+def test_billiard_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, short_burn, cached):
     """Killed during burn-in (metric half adapted) and again while sampling, the run resumes from
-    its checkpoint and ends with the samples of an uninterrupted run."""
+    its checkpoint and ends with the samples of an uninterrupted run; with the projector's
+    columns cached for every contact, or for only 3 (the resumed chain caches the same 3)."""
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
+    if cached is not None:
+        monkeypatch.setattr(billiard, "CACHE_BYTES", 8 * cl.cone.m * 3 * cached)
     kw = dict(seed=3, chains=2, method="billiard", burn=40)
     full = cl.sample(1.0, 40, **kw)
     path = tmp_path / "run.npz"
@@ -150,3 +154,20 @@ def test_billiard_without_burn_in_keeps_the_burn_in_cap():
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
     out = cl.sample(1.0, 10, seed=1, method="billiard", burn=0)
     assert out.ess["billiard_chains"][0]["max_reflections"] == billiard.MAX_REFLECTIONS_BURN
+
+
+@pytest.mark.parametrize("mu", [0.5, 0.0])
+def test_billiard_cache_size_changes_only_round_off(monkeypatch, mu):
+    """Reflections from cached projector columns (all contacts, a few, none: one projection per
+    reflection) give the same path to round-off (before the billiard's chaos amplifies it)."""
+    cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=mu, basis="sparse")
+    width = 3 if mu > 0 else 1
+    runs = []
+    for contacts in (None, 5, 0):
+        monkeypatch.setattr(billiard, "CACHE_BYTES",
+                            None if contacts is None else 8 * cl.cone.m * width * contacts)
+        runs.append(cl.sample(1.0, 3, seed=4, chains=1, method="billiard", burn=1))
+    assert runs[0].ess["billiard_chains"][0]["reflections_per_step"] > 5
+    for other in runs[1:]:
+        np.testing.assert_allclose(other.normal, runs[0].normal, rtol=1e-8)
+        assert other.ess["billiard_chains"] == runs[0].ess["billiard_chains"]

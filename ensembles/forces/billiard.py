@@ -40,7 +40,7 @@ from .barrier import barrier, block_indices, block_matrix
 from .barrier_metric import constraint_rows
 from .chains import run_chains, signature
 from .cone import to_force_units
-from .kernels import first_hit
+from .billiard_kernels import DONE, NEED_COLUMNS, billiard_path, normal_dot, section_normal
 from .null_projector import NullProjector
 from .sparse_centre import inverse_sqrt
 
@@ -112,71 +112,76 @@ class BilliardChain:
         cone = self.cone
         self.proj = NullProjector(cone.A, block_matrix(cone, self.blocks), slice_row=cone.c)
         self._s = self.proj.metric
-        self._cache, self._cache_bytes, self._cache_limit = {}, 0, cache_limit()
+        self._inverse = np.linalg.inv(self.blocks)
+        # projector columns per contact (billiard_kernels): a slot per contact while the cache has
+        # room, assigned at the contact's first reflection under this metric (the assignment is
+        # part of the chain's state, so a resumed chain caches the same contacts and repeats the
+        # same arithmetic); the OS commits a slot's memory when it is filled
+        m, width = cone.m, self._idx.shape[1]
+        slots = int(min(cone.z, cache_limit() // (8 * m * width)))
+        self._cache = np.empty((max(slots, 1), m, width))
+        self._pjj = np.empty((max(slots, 1), width, width))
+        self._slots = slots
+        self._assigned = np.full(cone.z, -1, dtype=np.int64)     # slot of each contact, or -1
+        self._slot_of = np.full(cone.z, -1, dtype=np.int64)      # filled slot, or -1 (the kernel's)
+        self._used = 0
 
     def _reset_window(self):
         z, w = self._idx.shape
         self._window = [0, 0, np.zeros((z, w)), np.zeros((z, w, w))]
 
-    def _normal(self, x, j):
-        """Contact j's block of the y-space normal S grad g_j at x (the outward direction is its
-        negative; the rest of the vector is zero)."""
-        cone = self.cone
+    def _unit_columns(self, j):
+        """P E_j, (m, w) in y-space: the projector's columns at contact j's variables."""
         idx = self._idx[j]
-        if cone.frictional:
-            g = -2.0 * x[idx]
-            g[0] = 2.0 * cone.mu ** 2 * x[idx[0]]
-        else:
-            g = np.ones(1)
-        return self.blocks[j] @ g
+        e = np.zeros((self.cone.m, len(idx)))
+        e[idx, np.arange(len(idx))] = 1.0
+        return self.proj.project(e)
 
-    def _columns(self, j):
-        """P E_j, (m, w): the projector's columns at contact j's coordinates, computed once per
-        metric and kept while the cache has room (``cache_limit``). Computed the same way whether
-        kept or not, so the chain's numbers do not depend on the cache (a resumed run, with an
-        empty cache, repeats an uninterrupted one bitwise)."""
-        cols = self._cache.get(j)
-        if cols is None:
-            idx = self._idx[j]
-            e = np.zeros((self.cone.m, len(idx)))
-            e[idx, np.arange(len(idx))] = 1.0
-            cols = np.ascontiguousarray(self.proj.project(e))
-            if self._cache_bytes + cols.nbytes <= self._cache_limit:
-                self._cache[j] = cols
-                self._cache_bytes += cols.nbytes
-        return cols
+    def _reflect_here(self, x, u, j):
+        """Reflect u at contact j when its columns have no room in the cache: n = P E_j h from
+        one projection (as many solves as one column)."""
+        idx = self._idx[j]
+        h = section_normal(x, j, self._idx, self.blocks, self.cone.mu)
+        e = np.zeros(self.cone.m)
+        e[idx] = h
+        n = self.proj.project(e)
+        nn = n @ n
+        if not nn > 0.0:
+            return False
+        u -= (2.0 * normal_dot(u, j, h, self._idx, self._inverse) / nn) * (self._s @ n)
+        return True
 
     def _path(self, w, ell):
-        """Follow the billiard from self.x along y-direction w for length ell. Returns (end point
-        or None if refused, reflections).
-
-        The reflection at contact j: with h = S_j grad g_j (contact j's block of the y-space
-        normal, zero elsewhere) the section's normal is n = P E_j h, and since P is a symmetric
-        projector and w = P w, w . n = w_j . h and n . n = h . P_jj h: the update
-        w -= 2 (w . n) / (n . n) n needs P's columns at contact j only (``_columns``)."""
+        """Follow the billiard from self.x along y-direction w for length ell
+        (``billiard_kernels.billiard_path``). Returns (end point or None if refused, reflections)."""
         cone = self.cone
-        z, dm1, mu = cone.z, max(cone.d - 1, 1), cone.mu
         x = self.x.copy()
-        last, k = -1, 0
+        u = self._s @ w
+        k, last, pending = 0, -1, -1
         while True:
-            u = self._s @ w
-            s, j = first_hit(x, u, z, dm1, mu, last)
-            if s >= ell:
-                x += ell * u
+            status, ell, k, last, j = billiard_path(
+                x, u, ell, k, self.max_reflections, last, pending, self._idx, self.blocks,
+                self._inverse, cone.z, max(cone.d - 1, 1), cone.mu, self._slot_of, self._cache,
+                self._pjj)
+            pending = -1
+            if status == DONE:
                 return x, k
-            if k >= self.max_reflections:
+            if status != NEED_COLUMNS:
                 return None, k
-            x += s * u
-            ell -= s
-            k += 1
-            h = self._normal(x, j)
-            idx = self._idx[j]
-            cols = self._columns(j)
-            nn = h @ (cols[idx] @ h)
-            if not nn > 0.0:
+            if self._assigned[j] < 0 and self._used < self._slots:
+                self._assigned[j] = self._used
+                self._used += 1
+            slot = self._assigned[j]
+            if slot >= 0:           # fill the slot, then the kernel reflects
+                cols = self._unit_columns(j)
+                self._pjj[slot] = cols[self._idx[j]]
+                self._cache[slot] = self._s @ cols
+                self._slot_of[j] = slot
+                pending = j
+            elif self._reflect_here(x, u, j):
+                last = j
+            else:
                 return None, k
-            w = w - (2.0 * (w[idx] @ h) / nn) * (cols @ h)
-            last = j
 
     def step(self, rng, adapt=False):
         w = self.proj.project(rng.standard_normal(self.cone.m))
@@ -230,7 +235,8 @@ class BilliardChain:
     def state(self):
         win = self._window
         return {**{k: getattr(self, k) for k in self._COUNTERS}, "blocks": self.blocks.tolist(),
-                "window": [win[0], win[1], win[2].tolist(), win[3].tolist()]}
+                "window": [win[0], win[1], win[2].tolist(), win[3].tolist()],
+                "slots": self._assigned.tolist()}
 
     def restart(self, x, state):
         for k in self._COUNTERS:
@@ -238,6 +244,11 @@ class BilliardChain:
         win = state["window"]
         self._window = [win[0], win[1], np.array(win[2]), np.array(win[3])]
         self._set_metric(np.array(state["blocks"]))
+        if "slots" in state:   # the cache's assignment (filled again as contacts are hit)
+            assigned = np.array(state["slots"], dtype=np.int64)
+            assigned[assigned >= self._slots] = -1          # a machine with a smaller cache
+            self._assigned = assigned
+            self._used = int(assigned.max() + 1)
         self.x = np.asarray(x, dtype=float).copy()
 
     def summary(self):
