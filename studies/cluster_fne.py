@@ -33,7 +33,7 @@ from ensembles.errors import InfeasibleContactsError, InvalidInputError
 from ensembles.forces import Cluster
 from ensembles.forces.cluster import select_shells
 from ensembles.provenance import provenance, write_json_atomic
-from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat
+from ensembles.stats import KGamma, ess as _ess, fit_by_class, fit_moments, split_rhat
 
 from . import data, plots
 
@@ -159,35 +159,57 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     return res
 
 
-def figure(results, path_base):
-    fig, (ax, bx) = plots.figure(2, (11, 4.2))
+def _histograms(ax, p, z, classes, fits, what):
+    """Per-class histograms of p (steps, sqrt(n) bins, 4-30) and the k-gamma of each class's fit (dashed)."""
     import matplotlib.pyplot as plt
-    res0 = results[0]
-    classes = sorted(c for c in res0["sampled"] if res0["sampled"][c]["grains"] >= 5)
     for col, c in zip(plt.cm.viridis(np.linspace(0, 1, max(len(classes), 1))), classes):
-        x = res0["_p"][:, res0["_z"] == c].ravel()
-        h, e = np.histogram(x, bins=40, density=True)
-        ax.plot(0.5 * (e[1:] + e[:-1]), h, "-", color=col, label=f"z={c} sampled ({res0['boundary']})")
-        d = res0["_dem_p"][res0["_z"] == c]
-        ax.plot(d, np.zeros_like(d) - 0.02 * h.max() * (1 + classes.index(c) * 0.3), "|", color=col)
-    ax.set_xlabel("p (N); ticks: DEM pressures of the same grains")
+        x = p[..., z == c].ravel()
+        h, e = np.histogram(x, bins=int(np.clip(np.sqrt(x.size), 4, 30)), density=True)
+        ax.stairs(h, e, color=col, label=f"z={c}")
+        f = fits.get(c)
+        if f is not None:
+            grid = np.linspace(e[0], e[-1], 200)
+            ax.plot(grid, KGamma(f["k"], f["alpha_inv"]).pdf(grid), "--", color=col, lw=0.8)
+    ax.set_xlabel("p (N)")
     ax.set_ylabel("density")
+    ax.set_title(what, fontsize=9)
     if classes:
         ax.legend(fontsize=7)
+
+
+def figure(results, path_base):
+    """Fig. 2 from the sampler's side: per-z pressure histograms of the sampled networks and of
+    the DEM (the same inner grains), each with its k-gamma fits (dashed); k and <p> alpha against
+    z for every boundary condition, the DEM's whole interior and the paper's k_f line."""
+    fig, (ax, dx, bx, mx) = plots.figure(4, (18, 4.2))
+    res0 = results[0]
+    classes = sorted(c for c in res0["sampled"] if res0["sampled"][c]["grains"] >= 5)
+    _histograms(ax, res0["_p"], res0["_z"], classes, res0["sampled"],
+                f"sampled ({res0['boundary']} boundary), dashed: k-gamma fits")
+    _histograms(dx, res0["_dem_p"], res0["_z"], classes, res0["dem_same_grains"],
+                "DEM, the same inner grains, dashed: k-gamma fits")
+    alpha = res0["alpha"]
     for res, fmt in zip(results, ("o", "s", "^")):
         cs = sorted(res["sampled"])
         bx.errorbar(cs, [res["sampled"][c]["k"] for c in cs], [res["sampled"][c]["k_err"] for c in cs],
                     fmt=fmt, label=f"sampler, {res['boundary']} boundary")
-    dem = res0["dem_interior"]
-    cs = sorted(dem)
-    bx.errorbar(cs, [dem[c]["k"] for c in cs], [dem[c]["k_err"] for c in cs], fmt="kD",
-                label="DEM, whole interior")
-    x = np.array(cs, float)
+        mx.plot(cs, [res["sampled"][c]["mean_p"] * alpha for c in cs], fmt,
+                label=f"sampler, {res['boundary']} boundary")
+    for key, fmt, label in (("dem_interior", "kD", "DEM, whole interior"),
+                            ("dem_same_grains", "kx", "DEM, the same inner grains")):
+        dem = res0[key]
+        cs = sorted(dem)
+        bx.errorbar(cs, [dem[c]["k"] for c in cs], [dem[c]["k_err"] for c in cs], fmt=fmt, label=label)
+        mx.plot(cs, [dem[c]["k"] * dem[c]["alpha_inv"] * alpha for c in cs], fmt, label=label)
+    x = np.array(sorted(res0["dem_interior"]), float)
     bx.plot(x, PAPER["k_f_slope"] * x + PAPER["k_f_intercept"], "k--", label="paper: 0.63 z - 0.5")
     bx.set_xlabel("contacts z")
     bx.set_ylabel("k")
     bx.set_yscale("log")
     bx.legend(fontsize=7)
+    mx.set_xlabel("contacts z")
+    mx.set_ylabel("<p> alpha (alpha: the DEM's)")
+    mx.legend(fontsize=7)
     fig.suptitle(f"P_wall = {res0['P_wall']} Pa: cluster of {res0['grains']} grains "
                  f"({res0['inner_grains']} inner) at the DEM's alpha")
     plots.save(fig, path_base)

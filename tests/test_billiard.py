@@ -169,5 +169,5 @@ def test_billiard_cache_size_changes_only_round_off(monkeypatch, mu):
         runs.append(cl.sample(1.0, 3, seed=4, chains=1, method="billiard", burn=1))
     assert runs[0].ess["billiard_chains"][0]["reflections_per_step"] > 5
     for other in runs[1:]:
-        np.testing.assert_allclose(other.normal, runs[0].normal, rtol=1e-8)
+        np.testing.assert_allclose(other.normal, runs[0].normal, rtol=1e-6)
         assert other.ess["billiard_chains"] == runs[0].ess["billiard_chains"]

@@ -181,3 +181,23 @@ def test_mixing_values_are_shares_with_free_boundaries():
     stress = Cluster.from_packing(pk, grains=list(range(1, 14)), mu=0.5, boundary="stress")
     t = stress.sample(1.0, 100, seed=4)
     assert stress.mixing_values(t) is t.grain_pressure
+
+
+@pytest.mark.parametrize("boundary", ["free", "stress"])
+def test_chain_starts_balance_and_lie_inside_on_a_dense_basis_packing_cluster(p55, boundary):
+    """The analytic centre that rhmc and the billiard start from (``constraint_rows``) on a
+    dense-basis cluster of the packing (dependent balance rows): on its constraint set to 1e-9
+    and strictly inside the cones (its Newton steps once drifted 11% off the set, and every
+    billiard path from there was refused)."""
+    from ensembles.forces.barrier import barrier
+    from ensembles.forces.barrier_metric import constraint_rows
+    cl = Cluster.from_packing(p55, seed_grain=_centre_grain(p55), shells=4, boundary=boundary,
+                              basis="dense")
+    a = cl.cone.A
+    rhs = 0.0 if cl.cone.anchor is None else a @ cl.cone.anchor
+    for x in constraint_rows(cl)[3]:
+        assert np.linalg.norm(a @ x - rhs) <= 1e-9 * np.linalg.norm(abs(a) @ np.abs(x))
+        assert barrier(cl.cone, x)[2] is not None
+    if boundary == "free":
+        out = cl.sample(1.0, 20, seed=1, chains=2, method="billiard", burn=10)
+        assert all(c["rejected"] == 0 for c in out.ess["billiard_chains"])

@@ -18,6 +18,7 @@ import numpy as np
 import qdldl
 from scipy import sparse
 
+from ..errors import SamplerError
 from .barrier import barrier, barrier_contraction, block_indices, inverse_hessian
 from .ldl_kernels import assemble_block_products, block_quadratic, ldl_solve, selected_inverse
 from .null_projector import NullProjector
@@ -211,12 +212,26 @@ def constraint_rows(ens):
         q = cone.c.copy()
         x0 = ens.interior.x
         centre = ens.centre if getattr(ens, "centre", None) is not None else \
-            analytic_centre(cone, x0)[0]
-        return rows, e, q, [centre, x0]
+            analytic_centre(cone, x0, independent=proj.independent)[0]
+        return rows, e, q, [_checked(ens, proj.restore(centre.copy(), a @ cone.anchor)), x0]
     rows = sparse.vstack([rows, sparse.csr_matrix(cone.c[None, :])]).tocsr()
     e = np.zeros(rows.shape[0])
     e[-1] = 1.0
     x0 = ens.interior.x / (cone.c @ ens.interior.x)
     centre = ens.centre if getattr(ens, "centre", None) is not None else \
-        analytic_centre(cone, x0, cone.c)[0]
-    return rows, e, np.zeros(cone.m), [centre / (cone.c @ centre), x0]
+        analytic_centre(cone, x0, cone.c, independent=proj.independent)[0]
+    centre = proj.restore(centre.copy())
+    return rows, e, np.zeros(cone.m), [_checked(ens, centre / (cone.c @ centre)), x0]
+
+
+def _checked(ens, x):
+    """A chain's start point x, refused unless it balances (1e-9 relative) and lies strictly
+    inside the cones (a start off the set would be dragged back by every restore)."""
+    cone = ens.cone
+    a = sparse.csr_matrix(cone.A)
+    rhs = 0.0 if cone.anchor is None else a @ cone.anchor
+    rel = np.linalg.norm(a @ x - rhs) / max(np.linalg.norm(abs(a) @ np.abs(x)), 1e-300)
+    if not (rel <= 1e-9 and barrier(cone, x)[2] is not None):
+        raise SamplerError(f"the cluster's analytic centre is off its constraint set (residual "
+                           f"{rel:.1e}) or outside the cones; report this cluster")
+    return x

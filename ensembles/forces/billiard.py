@@ -12,8 +12,11 @@ the uniform law is invariant; a path with more than ``max_reflections`` reflecti
 
 The geometry is the null-space projector's (``null_projector.NullProjector``): coordinates
 y = S^-1 x with S block diagonal (one block per contact), directions w in y-space, x moves
-along S w, and the reflection at contact j uses the normal P S grad g_j of the section (one
-pair of triangular solves per reflection, the step's main cost). S is where mixing is won or
+along S w, and the reflection at contact j uses the normal n = P E_j S_j grad g_j of the
+section, which needs only P's columns at contact j's variables: computed once per metric by a
+sparse solve per column at the contact's first reflection and cached (``CACHE_BYTES``), a
+reflection costs O(m) in a numba kernel (``billiard_kernels``) instead of a pair of triangular
+solves (1184 grains: ~80 us against ~1.4 ms, benchmarks/RESULTS.md). S is where mixing is won or
 lost: at the analytic centre's Dikin metric, contacts whose typical force differs from their
 centre value by 20x (a 175-grain cluster) mix 10x slower than the rest. So during burn-in S is
 re-estimated ``ROUNDS`` times from the chain's own per-contact covariance (S_j = C_j^(1/2)),
@@ -22,11 +25,10 @@ fixed, valid Markov chain.
 
 Why billiards: Riemannian HMC in the barrier metric (``rhmc``) needs a sparse factorisation, a
 selected inverse and several CG solves per integrator step (0.6 s at 1184 grains, ~20 steps
-per trajectory); a reflection here needs one pair of triangular solves with a factor computed
-once per metric (~1 ms at 1184 grains). Measured on the 55.5 Pa packing (benchmarks/RESULTS.md):
-on 175 grains 5-17x rhmc's worst-grain and ~4x its median share ESS per second, on 1184 grains
-2x both: the advantage shrinks with size. Not for prescribed boundary forces (density
-exp(-alpha p) on an affine set: rhmc).
+per trajectory); a reflection here is a pass over the cached columns once the cache is warm.
+Measured on the 55.5 Pa packing before the cache (benchmarks/RESULTS.md): on 175 grains 5-17x
+rhmc's worst-grain and ~4x its median share ESS per second, on 1184 grains 2x both. Not for
+prescribed boundary forces (density exp(-alpha p) on an affine set: rhmc).
 """
 from __future__ import annotations
 
@@ -55,7 +57,8 @@ ROUNDS = 3
 #: chain can be nearly flat in some contact's block (whole interior, 25-path windows, no
 #: shrinkage: block eigenvalue ratios 1e-6, and a path trapped for 200000 reflections).
 MIN_WINDOW = 10
-#: A path with more reflections than this many times the burn-in's mean is refused.
+#: A path with more reflections than this many times the burn-in's mean (at most
+#: MAX_REFLECTIONS_BURN) is refused.
 MAX_REFLECTION_FACTOR = 10
 #: In burn-in, a path with more reflections than this is refused, or (after 5 paths) than
 #: 2 x MAX_REFLECTION_FACTOR times the mean so far, if smaller (a trapped path would otherwise
@@ -228,7 +231,7 @@ class BilliardChain:
         if not self.trajectories:          # no burn-in: the burn-in cap stays
             return
         mean_k = win[0] / win[1] if win[1] else self.reflections / self.trajectories
-        self.max_reflections = int(max(1000, MAX_REFLECTION_FACTOR * mean_k))
+        self.max_reflections = int(min(MAX_REFLECTIONS_BURN, max(1000, MAX_REFLECTION_FACTOR * mean_k)))
 
     _COUNTERS = ("trajectories", "accepted", "rejected", "reflections", "max_reflections")
 

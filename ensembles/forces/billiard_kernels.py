@@ -17,6 +17,8 @@ from .kernels import first_hit
 
 #: Status codes of ``billiard_path``.
 DONE, TOO_MANY, NEED_COLUMNS, DEGENERATE = 0, 1, 2, 3
+#: Reflections in a row with zero flight after which a path is refused.
+MAX_STALLED = 100
 
 
 @njit(cache=True)
@@ -85,7 +87,9 @@ def billiard_path(x, u, ell, k, max_k, last, pending, idx, blocks, inverse, z, d
     (-1: none). Returns (status, ell left, k, last, contact): DONE (x is the end point), TOO_MANY,
     DEGENERATE (refuse the path), or NEED_COLUMNS: x is on the cone of ``contact``, whose columns
     are not in the cache; the caller reflects there (or fills a slot and calls again with
-    ``pending`` = contact)."""
+    ``pending`` = contact). A path that makes more than ``MAX_STALLED`` reflections in a row
+    without moving is DEGENERATE too (a property of the path and of its reverse alike)."""
+    stalled = 0
     while True:
         if pending >= 0:
             sl = slot_of[pending]
@@ -94,6 +98,9 @@ def billiard_path(x, u, ell, k, max_k, last, pending, idx, blocks, inverse, z, d
             last = pending
             pending = -1
         s, j = first_hit(x, u, z, dm1, mu, last)
+        stalled = stalled + 1 if s == 0.0 else 0
+        if stalled > MAX_STALLED:          # held at a corner (or just outside a cone) by round-off
+            return DEGENERATE, ell, k, last, j
         if s >= ell:
             for i in range(x.shape[0]):
                 x[i] += ell * u[i]

@@ -22,11 +22,15 @@ def inverse_sqrt(blocks):
     return np.einsum("cij,cj,ckj->cik", vec, 1.0 / np.sqrt(lam), vec)
 
 
-def analytic_centre(cone, x0, slice_row=None, iters=25, tol=1e-9):
+def analytic_centre(cone, x0, slice_row=None, iters=25, tol=1e-9, independent=None):
     """Minimum of the barrier on {A x = A x0} (and c . x = c . x0 with ``slice_row`` c) by damped
-    Newton, each step from the sparse KKT system [[H, E^T], [E, -delta I]] (delta absorbs
-    dependent rows). Returns (x, Hessian blocks at x, Newton steps)."""
+    Newton, each step from the sparse KKT system [[H, E^T], [E, -delta I]] (delta, 1e-12 of the
+    Schur complement's scale, absorbs dependent rows; ``independent``: indices of rows of A that
+    span the others, where known, to leave them out). Callers restore the result onto the set.
+    Returns (x, Hessian blocks at x, Newton steps)."""
     rows = sparse.csr_matrix(cone.A)
+    if independent is not None:
+        rows = rows[independent]
     if slice_row is not None:
         rows = sparse.vstack([rows, sparse.csr_matrix(slice_row[None, :])]).tocsr()
     r = rows.shape[0]
@@ -35,8 +39,12 @@ def analytic_centre(cone, x0, slice_row=None, iters=25, tol=1e-9):
     steps = 0
     for steps in range(1, iters + 1):
         hess = block_matrix(cone, hb)
-        scale = max(float(hess.diagonal().max()), 1.0)
-        kkt = sparse.bmat([[hess, rows.T], [rows, -1e-12 * scale * sparse.identity(r)]], format="csc")
+        # delta relative to the Schur complement E H^-1 E^T (its diagonal, from H's): relative to
+        # H itself it was ~1e8 times too large on the slice p = 1 and let each step drift ~10%
+        # off the constraint set (a 175-grain cluster's centre had |A x| / (|A| |x|) = 0.11)
+        schur = rows.multiply(rows) @ (1.0 / hess.diagonal())
+        delta = 1e-12 * max(float(schur.max()), 1e-300)
+        kkt = sparse.bmat([[hess, rows.T], [rows, -delta * sparse.identity(r)]], format="csc")
         step = splu(kkt).solve(np.concatenate([-grad, np.zeros(r)]))[:cone.m]
         dec = float(-grad @ step)
         if dec < tol:
