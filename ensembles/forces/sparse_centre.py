@@ -24,9 +24,11 @@ def inverse_sqrt(blocks):
 
 def analytic_centre(cone, x0, slice_row=None, iters=25, tol=1e-9, independent=None):
     """Minimum of the barrier on {A x = A x0} (and c . x = c . x0 with ``slice_row`` c) by damped
-    Newton, each step from the sparse KKT system [[H, E^T], [E, -delta I]] (delta, 1e-12 of the
-    Schur complement's scale, absorbs dependent rows; ``independent``: indices of rows of A that
-    span the others, where known, to leave them out). Callers restore the result onto the set.
+    Newton, each step through the sparse Schur complement E H^-1 E^T (``independent``: indices of
+    rows of A that span the others, where known, to leave the dependent ones out). The KKT form
+    [[H, E^T], [E, -delta I]] used before needed delta ~1e-12 of H for a fast factorisation and
+    then let each step drift off the set (a 175-grain cluster's centre had |A x| / (|A| |x|) =
+    0.11). Callers restore the result onto the set.
     Returns (x, Hessian blocks at x, Newton steps)."""
     rows = sparse.csr_matrix(cone.A)
     if independent is not None:
@@ -38,14 +40,16 @@ def analytic_centre(cone, x0, slice_row=None, iters=25, tol=1e-9, independent=No
     val, grad, hb = barrier(cone, x)
     steps = 0
     for steps in range(1, iters + 1):
-        hess = block_matrix(cone, hb)
-        # delta relative to the Schur complement E H^-1 E^T (its diagonal, from H's): relative to
-        # H itself it was ~1e8 times too large on the slice p = 1 and let each step drift ~10%
-        # off the constraint set (a 175-grain cluster's centre had |A x| / (|A| |x|) = 0.11)
-        schur = rows.multiply(rows) @ (1.0 / hess.diagonal())
-        delta = 1e-12 * max(float(schur.max()), 1e-300)
-        kkt = sparse.bmat([[hess, rows.T], [rows, -delta * sparse.identity(r)]], format="csc")
-        step = splu(kkt).solve(np.concatenate([-grad, np.zeros(r)]))[:cone.m]
+        # Newton step on the set: dx = H^-1 (-g - E^T lam), K lam = -E H^-1 g with the Schur
+        # complement K = E H^-1 E^T + delta I (positive semi-definite, sparse like A A^T: H is
+        # block diagonal; delta 1e-14 of its diagonal absorbs dependent rows, E dx ~ delta)
+        hinv = block_matrix(cone, np.linalg.inv(hb))
+        k = (rows @ hinv @ rows.T).tocsc()
+        delta = 1e-14 * max(float(k.diagonal().max()), 1e-300)
+        k = k + delta * sparse.identity(r, format="csc")
+        lam = splu(k, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                   options=dict(SymmetricMode=True)).solve(-(rows @ (hinv @ grad)))
+        step = hinv @ (-grad - rows.T @ lam)
         dec = float(-grad @ step)
         if dec < tol:
             break
