@@ -201,3 +201,17 @@ def test_chain_starts_balance_and_lie_inside_on_a_dense_basis_packing_cluster(p5
     if boundary == "free":
         out = cl.sample(1.0, 20, seed=1, chains=2, method="billiard", burn=10)
         assert all(c["rejected"] == 0 for c in out.ess["billiard_chains"])
+
+
+def test_chain_start_outside_the_cones_is_refused(monkeypatch):
+    """A centre the restore cannot bring inside the cones is refused with a typed error, not
+    sampled from."""
+    from ensembles.forces import barrier_metric
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="dense")
+    def outside(cone, x0, *args, **kw):
+        x = x0.copy()
+        x[0] = -10.0 * x[0]             # one normal force tensile
+        return x, None, 0
+    monkeypatch.setattr(barrier_metric, "analytic_centre", outside)
+    with pytest.raises(SamplerError, match="analytic centre is off its constraint set"):
+        barrier_metric.constraint_rows(cl)
