@@ -213,7 +213,7 @@ def constraint_rows(ens):
         x0 = ens.interior.x
         centre = ens.centre if getattr(ens, "centre", None) is not None else \
             analytic_centre(cone, x0, independent=proj.independent)[0]
-        return rows, e, q, [_checked(ens, proj.restore(centre.copy(), a @ cone.anchor)), x0]
+        return rows, e, q, [_checked(cone, proj, proj.restore(centre.copy(), a @ cone.anchor)), x0]
     rows = sparse.vstack([rows, sparse.csr_matrix(cone.c[None, :])]).tocsr()
     e = np.zeros(rows.shape[0])
     e[-1] = 1.0
@@ -221,16 +221,14 @@ def constraint_rows(ens):
     centre = ens.centre if getattr(ens, "centre", None) is not None else \
         analytic_centre(cone, x0, cone.c, independent=proj.independent)[0]
     centre = proj.restore(centre.copy())
-    return rows, e, np.zeros(cone.m), [_checked(ens, centre / (cone.c @ centre)), x0]
+    return rows, e, np.zeros(cone.m), [_checked(cone, proj, centre / (cone.c @ centre)), x0]
 
 
-def _checked(ens, x):
-    """A chain's start point x, refused unless it balances (1e-9 relative) and lies strictly
-    inside the cones (a start off the set would be dragged back by every restore)."""
-    cone = ens.cone
-    a = sparse.csr_matrix(cone.A)
-    rhs = 0.0 if cone.anchor is None else a @ cone.anchor
-    rel = np.linalg.norm(a @ x - rhs) / max(np.linalg.norm(abs(a) @ np.abs(x)), 1e-300)
+def _checked(cone, proj, x):
+    """A chain's start point x, refused unless it balances (1e-9 relative, ``proj.residual``) and
+    lies strictly inside the cones (a start off the set would be dragged back by every restore)."""
+    rhs = None if cone.anchor is None else sparse.csr_matrix(cone.A) @ cone.anchor
+    rel = proj.residual(x, rhs)
     if not (rel <= 1e-9 and barrier(cone, x)[2] is not None):
         raise SamplerError(f"the cluster's analytic centre is off its constraint set (residual "
                            f"{rel:.1e}) or outside the cones; report this cluster")
