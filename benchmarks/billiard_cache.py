@@ -1,6 +1,8 @@
 """The billiard's reflections with and without the projector's cached columns, side by side.
 
     python benchmarks/billiard_cache.py --packing dem_reference/packings/P55.5 --size 1000 --paths 30
+    python benchmarks/billiard_cache.py --packing dem_reference/packings/P55.5_N20000 --size interior \
+        --modes cache --repeat 1 --paths 20 --seconds 2400     # cost per path where the cache is short
 
 One cluster (contact shells around the grain nearest the packing's centre, as in
 benchmarks/cluster.py), one start and metric (the Dikin metric at the analytic centre), the same
@@ -14,6 +16,7 @@ the billiard's chaos). One process, one core; read the ratio.
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 
 import numpy as np
@@ -21,20 +24,39 @@ import numpy as np
 import dem_reference
 from cluster import grains_near
 from ensembles.forces import Cluster, billiard
+from ensembles.forces.barrier import block_indices
 from ensembles.forces.barrier_metric import constraint_rows
 
 
-def run(cone, start, blocks, length, paths, cache_bytes, seed=5):
+def max_rss_mb():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def run(cone, start, blocks, length, paths, cache_bytes, seed=5, budget=np.inf):
+    """``paths`` paths (fewer if ``budget`` seconds run out: the path that crosses it is the
+    last); prints each path's seconds, reflections and direct ones (contacts beyond the cap)."""
     billiard.CACHE_BYTES = cache_bytes
     chain = billiard.BilliardChain(cone, start, blocks, length, burn=0)
+    direct = [0]
+    reflect = chain._reflect_here
+
+    def counted(x, u, j):
+        direct[0] += 1
+        return reflect(x, u, j)
+    chain._reflect_here = counted
     rng = np.random.default_rng(seed)
     points = []
     t0 = time.perf_counter()
-    for _ in range(paths):
+    for p in range(paths):
+        before, t_path, k_path = direct[0], time.perf_counter(), chain.reflections
         chain.step(rng)
         points.append(chain.x.copy())
+        print(f"  path {p + 1}: {time.perf_counter() - t_path:.1f} s, {chain.reflections - k_path} "
+              f"reflections, {direct[0] - before} direct, {chain._used} contacts cached", flush=True)
+        if time.perf_counter() - t0 > budget:
+            break
     seconds = time.perf_counter() - t0
-    return seconds, chain.reflections, chain.rejected, chain._used, np.array(points)
+    return seconds, chain.reflections, chain.rejected, chain._used, np.array(points), direct[0]
 
 
 def main(argv=None):
@@ -43,25 +65,38 @@ def main(argv=None):
     ap.add_argument("--size", default="1000")
     ap.add_argument("--paths", type=int, default=30)
     ap.add_argument("--mu", type=float, default=0.5)
+    ap.add_argument("--modes", nargs="+", default=["no cache", "cache"], choices=["no cache", "cache"])
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--seconds", type=float, default=np.inf, help="time budget per run")
     args = ap.parse_args(argv)
     pk = dem_reference.load(args.packing)
     _, _, ids = grains_near(pk, args.size)
+    t0 = time.perf_counter()
     cl = Cluster.from_packing(pk, grains=ids, mu=args.mu, boundary="free", basis="sparse")
+    print(f"cluster set-up {time.perf_counter() - t0:.0f} s")
     cone = cl.cone
     start = constraint_rows(cl)[3][0]
     blocks = billiard.dikin_blocks(cone, start)
     length = billiard.LENGTH * np.sqrt(cl.dof)
-    print(f"{cl.n_grains} grains, {cone.z} contacts, m = {cone.m}, dof = {cl.dof}, {args.paths} paths")
+    width = block_indices(cone).shape[1]
+    print(f"{cl.n_grains} grains, {cone.z} contacts, m = {cone.m}, dof = {cl.dof}, {args.paths} "
+          f"paths; all columns {8 * cone.m * width * cone.z / 1e9:.2f} GB, cache cap "
+          f"{billiard.cache_limit() / 1e9:.2f} GB")
     saved = billiard.CACHE_BYTES
     out = {}
     try:
-        for label, cache in (("no cache", 0), ("cache", None)) * 2:
-            s, k, rej, used, pts = run(cone, start, blocks, length, args.paths, cache)
+        modes = {"no cache": 0, "cache": None}
+        for label in args.modes * args.repeat:
+            s, k, rej, used, pts, direct = run(cone, start, blocks, length, args.paths,
+                                               modes[label], budget=args.seconds)
             out.setdefault(label, []).append((s, k, pts))
-            print(f"{label:9s}: {s:7.2f} s, {k} reflections ({rej} paths refused), "
-                  f"{1e6 * s / max(k, 1):7.1f} us per reflection, {used} contacts cached")
+            print(f"{label:9s}: {s:7.2f} s, {len(pts)} paths, {k} reflections ({rej} paths "
+                  f"refused, {direct} direct), {1e6 * s / max(k, 1):7.1f} us per reflection, "
+                  f"{used} contacts cached; max RSS {max_rss_mb():.0f} MB", flush=True)
     finally:
         billiard.CACHE_BYTES = saved
+    if len(out) < 2:
+        return
     a, b = out["no cache"][0][2], out["cache"][0][2]
     drift = np.abs(a - b).max(axis=1) / np.abs(a).max(axis=1)
     print("relative difference of the two modes' points, path by path:",

@@ -10,7 +10,7 @@ from importlib import metadata
 
 import numpy as np
 
-PACKAGES = ("granular-ensembles", "numpy", "scipy", "numba", "clarabel", "cvxpy", "pyvoro2", "qdldl", "cvxopt", "tqdm")
+PACKAGES = ("granular-ensembles", "numpy", "scipy", "numba", "clarabel", "cvxpy", "pyvoro2", "qdldl", "cholespy", "tqdm")
 
 
 def versions() -> dict:

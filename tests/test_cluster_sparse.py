@@ -65,6 +65,21 @@ def test_projector_directions_stay_in_the_null_space_and_restore(p55):
         NullProjector(a, sparse.identity(cl.cone.m + 1))
 
 
+
+def test_projector_solves_blocks_of_columns_as_single_ones_and_refuses_indefinite(p55):
+    from scipy import sparse
+    from ensembles.forces.null_projector import SparseCholesky
+    cl = Cluster.from_packing(p55, seed_grain=_centre_grain(p55), shells=2, basis="sparse")
+    pr = cl.projector
+    g = np.random.default_rng(4).standard_normal((cl.cone.m, 7))
+    block = pr.project(g)           # one call for 7 columns (the billiard's fills)
+    single = np.column_stack([pr.project(g[:, k].copy()) for k in range(7)])
+    assert np.abs(block - single).max() <= 1e-12 * np.abs(single).max()
+    u = pr.direction(g)              # force space: balanced
+    assert np.abs(cl.cone.A @ u).max() <= 1e-12 * np.abs(cl.cone.A).max() * np.abs(u).max()
+    with pytest.raises(SamplerError, match="not positive definite"):
+        SparseCholesky(sparse.csc_matrix(np.array([[1.0, 2.0], [2.0, 1.0]])))
+
 @pytest.mark.parametrize("mu", [0.0, 0.5])
 def test_sparse_local_same_law_as_dense_factorised(mu):
     """4 fcc grains, free boundaries (the dense local test's cluster): sparse local moves plus

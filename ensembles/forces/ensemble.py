@@ -51,11 +51,12 @@ from .rhmc import sample_rhmc
 from .sparse_sampler import GLOBAL_MOVES, sample_sparse
 
 METHODS = ("auto", "exact", "factorised", "rounded", "local", "rhmc", "billiard", "plain")
-#: Clusters with at least this many force degrees of freedom (and every sparse-basis cluster)
-#: sample under 'auto' with the billiard walk (free boundaries) or rhmc (prescribed boundary
-#: forces): on 175 grains (dof 393) of the 55.5 Pa packing rhmc gave 1.6x the worst grain's share
-#: ESS/s of the local sampler and split R-hat <= 1.04 (local: 2.24), the billiard 5-17x rhmc's; on 15
-#: grains (dof 41) the local sampler was 7x faster than rhmc (benchmarks/RESULTS.md).
+#: Clusters with prescribed boundary forces and at least this many force degrees of freedom (and
+#: every sparse-basis cluster) sample under 'auto' with rhmc: on 175 grains (dof 393) of the 55.5 Pa
+#: packing rhmc gave 1.6x the worst grain's share ESS/s of the local sampler and split R-hat <=
+#: 1.04 (local: 2.24); on 15 grains (dof 41) the local sampler was 7x faster than rhmc. Free-boundary
+#: clusters (slice dimension >= 1, no cap) take the billiard walk at every size: 5.1x the local
+#: sampler's worst-grain share ESS/s on 15 grains, 360x on 175 (benchmarks/RESULTS.md).
 RHMC_MIN_DOF = 300
 _CHUNK = 1 << 15
 
@@ -190,6 +191,8 @@ class ForceEnsemble:
                     f"got method={method!r}")
             return self._large_cluster_method() if method == "auto" else method
         if method == "auto":
+            if not self.cone.single and self.f_max is None and not self.cone.affine and self.dof >= 2:
+                return "billiard"
             if not self.cone.single and self.f_max is None and self.dof >= RHMC_MIN_DOF:
                 return self._large_cluster_method()
             if not self.cone.single and self.f_max is None and self._local_pays():

@@ -12,7 +12,7 @@ space is the same). The normal matrix M = B B^T + delta I is factorised once by 
 (symmetric mode): dependent rows of A (a few in near-isostatic clusters) give pivots ~ delta,
 and the number of the others is the rank of A and so the cone's dimension; ``restore`` solves
 with this factor over all rows (least squares when the right-hand side is slightly
-inconsistent, as the DEM's is). Projections, the hot path, solve with a supernodal Cholesky
+inconsistent, as the DEM's is). Projections, the hot path, solve with a sparse Cholesky
 factor (CHOLMOD) of the independent rows' B_I B_I^T, positive definite: a Gaussian g in y-space
 projects onto null(B) as w = g - B_I^T (B_I B_I^T)^{-1} B_I g (checked against all rows once),
 and the direction in force space is u = S w. Directions drawn this way form a fixed symmetric
@@ -23,8 +23,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import splu
-import cvxopt
-from cvxopt import cholmod
+from cholespy import CholeskySolverD, MatrixType
 
 from ..errors import SamplerError
 
@@ -36,31 +35,27 @@ REGULARISATION = 1e-14
 DEPENDENT_PIVOT = 1e-8
 
 
-class _Cholesky:
-    """Supernodal sparse Cholesky factor (CHOLMOD, through cvxopt) of a positive definite
-    matrix; ``solve`` takes (r,) or (r, G) arrays."""
+class SparseCholesky:
+    """Sparse Cholesky factor (CHOLMOD, through cholespy) of a positive definite matrix;
+    ``solve`` takes (r,) or (r, G) arrays. A block of G columns is solved in one call: per
+    column 2.4x faster than cvxopt's CHOLMOD at G >= 30 and 1.5x at G = 3 on a whole interior's
+    20219 rows (benchmarks/projector_solve.py), which is what the billiard's column fills use."""
 
     def __init__(self, mat):
-        coo = mat.tocoo()
-        self._a = cvxopt.spmatrix(coo.data, coo.row.astype(int), coo.col.astype(int), mat.shape)
-        saved = cholmod.options.get("supernodal")
-        cholmod.options["supernodal"] = 2
+        low = sparse.tril(sparse.csr_matrix(mat)).tocoo()
         try:
-            self._f = cholmod.symbolic(self._a)
-            cholmod.numeric(self._a, self._f)
-        except ArithmeticError:
+            self._f = CholeskySolverD(low.shape[0], low.row.astype(np.int32),
+                                      low.col.astype(np.int32), low.data.astype(np.float64),
+                                      MatrixType.COO)
+        except ValueError:
             raise SamplerError("the balance rows' normal matrix is not positive definite "
                                "(independent rows misjudged); report this cluster") from None
-        finally:       # a process-wide setting (cvxopt's): leave it as it was
-            if saved is None:
-                cholmod.options.pop("supernodal", None)
-            else:
-                cholmod.options["supernodal"] = saved
 
     def solve(self, rhs):
-        x = cvxopt.matrix(np.asarray(rhs, dtype=float))
-        cholmod.solve(self._f, x)
-        return np.array(x).reshape(np.shape(rhs))
+        b = np.ascontiguousarray(rhs, dtype=np.float64)
+        x = np.empty_like(b)
+        self._f.solve(b, x)
+        return x
 
 
 class NullProjector:
@@ -108,13 +103,13 @@ class NullProjector:
         self.independent = np.sort(np.flatnonzero(self._rows)[at_position[pivots >= DEPENDENT_PIVOT]])
         self.pivots = pivots
         self.fill = int(lu.L.nnz + lu.U.nnz)
-        # solves: a supernodal Cholesky factor (CHOLMOD) of the independent rows' normal matrix,
-        # positive definite, 1.5x faster per solve than the LU factor (7104 and 20334 rows,
-        # benchmarks/RESULTS.md); the LU above gives the rank and which rows are independent
+        # solves: a Cholesky factor (CHOLMOD) of the independent rows' normal matrix, positive
+        # definite, faster per solve than the LU factor (benchmarks/RESULTS.md); the LU above
+        # gives the rank and which rows are independent
         self._ind = np.sort(at_position[pivots >= DEPENDENT_PIVOT])    # rows of a
         self._bi = self._b[self._ind]
         self._bit = self._bi.T.tocsr()
-        self._chol = _Cholesky((self._bi @ self._bit).tocsc())
+        self._chol = SparseCholesky((self._bi @ self._bit).tocsc())
         g = np.random.default_rng(0).standard_normal(self.m)    # the rows left out must follow
         w = self._project(g)
         if np.linalg.norm(self._b @ w) > 1e-9 * np.linalg.norm(g):
