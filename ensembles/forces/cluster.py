@@ -322,14 +322,12 @@ class Cluster(ForceEnsemble):
         analytic centre (``sparse_centre``), and the projector in the Dikin metric there
         (``null_projector``)."""
         anchor = None
-        unit = NullProjector(a, np.ones(a.shape[1]))     # the rank and independent rows
         if self.boundary != "free":   # the nearest consistent right-hand side, as in the dense path
-            anchor = unit.restore(x_dem.copy(), rhs)
+            anchor = NullProjector(a, np.ones(a.shape[1])).restore(x_dem.copy(), rhs)
         self.cone = ForceCone(normals, self.mu, tang, a, c, None, None, anchor=anchor, single=False)
         self.interior = self._interior(t_max, drop_pinned)
         slice_row = None if anchor is not None else c
-        x, blocks, self.centre_steps = analytic_centre(self.cone, self.interior.x, slice_row,
-                                                       independent=unit.independent)
+        x, blocks, self.centre_steps = analytic_centre(self.cone, self.interior.x, slice_row)
         self.projector = NullProjector(a, block_matrix(self.cone, inverse_sqrt(blocks)),
                                        slice_row=slice_row)
         x = self.projector.restore(x.copy(), None if anchor is None else a @ anchor)

@@ -13,28 +13,13 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import splu
 
-from ..errors import SamplerError
 from .barrier import barrier, block_matrix
-from .null_projector import SparseCholesky
 
 
 def inverse_sqrt(blocks):
     """H^(-1/2) block by block (symmetric positive definite blocks)."""
     lam, vec = np.linalg.eigh(blocks)
     return np.einsum("cij,cj,ckj->cik", vec, 1.0 / np.sqrt(lam), vec)
-
-
-def _schur_solve(k, rhs, independent):
-    """K lam = rhs: a Cholesky factor (CHOLMOD) when K's rows are independent (positive definite;
-    measured in benchmarks/RESULTS.md), else SuperLU in symmetric
-    mode, whose pivots ~ delta absorb dependent rows (and a Cholesky that fails on round-off)."""
-    if independent:
-        try:
-            return SparseCholesky(k).solve(rhs)
-        except SamplerError:
-            pass
-    return splu(k, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                options=dict(SymmetricMode=True)).solve(rhs)
 
 
 def analytic_centre(cone, x0, slice_row=None, iters=25, tol=1e-9, independent=None):
@@ -62,7 +47,8 @@ def analytic_centre(cone, x0, slice_row=None, iters=25, tol=1e-9, independent=No
         k = (rows @ hinv @ rows.T).tocsc()
         delta = 1e-14 * max(float(k.diagonal().max()), 1e-300)
         k = k + delta * sparse.identity(r, format="csc")
-        lam = _schur_solve(k, -(rows @ (hinv @ grad)), independent is not None)
+        lam = splu(k, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                   options=dict(SymmetricMode=True)).solve(-(rows @ (hinv @ grad)))
         step = hinv @ (-grad - rows.T @ lam)
         dec = float(-grad @ step)
         if dec < tol:
