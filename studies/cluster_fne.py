@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from ensembles.errors import InfeasibleContactsError, InvalidInputError
-from ensembles.forces import Cluster
+from ensembles.forces import Cluster, billiard
 from ensembles.forces.cluster import select_shells
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import KGamma, ess as _ess, fit_by_class, fit_moments, split_rhat
@@ -245,10 +245,16 @@ def main(argv=None) -> int:
                     help=f"per cluster (default {LONG_SAMPLES} for rhmc and billiard, {LOCAL_SAMPLES} otherwise)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--method", default="auto", choices=("auto", "local", "rhmc", "billiard"),
-                    help="sampler (ForceEnsemble.sample's method; auto: local moves on small clusters, "
-                         "billiard walk (free) or Riemannian HMC (stress) on large ones)")
+                    help="sampler (ForceEnsemble.sample's method; auto: the billiard walk with free "
+                         "boundaries, Riemannian HMC (stress) on large clusters, local moves on small)")
     ap.add_argument("--burn", type=int, default=None, help="burn-in per chain (default: the sampler's)")
+    ap.add_argument("--cache-gb", type=float, default=None,
+                    help="the billiard's column cache per chain (default: a quarter of the memory)")
     args = ap.parse_args(argv)
+    if args.cache_gb is not None:
+        if not args.cache_gb > 0:
+            ap.error("--cache-gb must be > 0")
+        billiard.CACHE_BYTES = int(args.cache_gb * 1e9)
     os.makedirs(args.out, exist_ok=True)
     everything, failed = [], []
     for folder in data.folders(args.packing):

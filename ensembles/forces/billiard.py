@@ -69,6 +69,12 @@ MAX_REFLECTIONS_BURN = 200_000
 #: contacts beyond the cap have their columns recomputed at every reflection. None: a quarter
 #: of the machine's physical memory (2 GiB where that is unknown).
 CACHE_BYTES = None
+#: With a cache too small for every contact, a contact gets a slot at its ADMIT_AFTER-th
+#: reflection under the metric (before that it reflects with one projection), so the slots go
+#: to the contacts hit most: reflections are concentrated (on 1184 grains the most-hit 18% of
+#: the contacts take 60% of them, 41% take 90%), and on the 8780-grain interior of
+#: P55.5_N20000, whose cache holds 18% of its contacts, first-come slots served only 39%.
+ADMIT_AFTER = 2
 #: A kept point whose residual |A x| / (|A| |x|) exceeds this is projected back onto the slice.
 RESTORE_ABOVE = 1e-11
 
@@ -117,14 +123,17 @@ class BilliardChain:
         self._s = self.proj.metric
         self._inverse = np.linalg.inv(self.blocks)
         # projector columns per contact (billiard_kernels): a slot per contact while the cache has
-        # room, assigned at the contact's first reflection under this metric (the assignment is
-        # part of the chain's state, so a resumed chain caches the same contacts and repeats the
-        # same arithmetic); the OS commits a slot's memory when it is filled
+        # room, assigned at the contact's first reflection under this metric (its ADMIT_AFTER-th
+        # when the cache cannot hold every contact); the assignment and the counts are part of
+        # the chain's state, so a resumed chain caches the same contacts and repeats the same
+        # arithmetic; the OS commits a slot's memory when it is filled
         m, width = cone.m, self._idx.shape[1]
         slots = int(min(cone.z, cache_limit() // (8 * m * width)))
         self._cache = np.empty((max(slots, 1), m, width))
         self._pjj = np.empty((max(slots, 1), width, width))
         self._slots = slots
+        self._admit = 1 if slots == cone.z else ADMIT_AFTER
+        self._misses = np.zeros(cone.z, dtype=np.int64)          # reflections without columns
         self._assigned = np.full(cone.z, -1, dtype=np.int64)     # slot of each contact, or -1
         self._slot_of = np.full(cone.z, -1, dtype=np.int64)      # filled slot, or -1 (the kernel's)
         self._used = 0
@@ -172,8 +181,10 @@ class BilliardChain:
             if status != NEED_COLUMNS:
                 return None, k
             if self._assigned[j] < 0 and self._used < self._slots:
-                self._assigned[j] = self._used
-                self._used += 1
+                self._misses[j] += 1
+                if self._misses[j] >= self._admit:
+                    self._assigned[j] = self._used
+                    self._used += 1
             slot = self._assigned[j]
             if slot >= 0:           # fill the slot, then the kernel reflects
                 cols = self._unit_columns(j)
@@ -239,7 +250,7 @@ class BilliardChain:
         win = self._window
         return {**{k: getattr(self, k) for k in self._COUNTERS}, "blocks": self.blocks.tolist(),
                 "window": [win[0], win[1], win[2].tolist(), win[3].tolist()],
-                "slots": self._assigned.tolist()}
+                "slots": self._assigned.tolist(), "misses": self._misses.tolist()}
 
     def restart(self, x, state):
         for k in self._COUNTERS:
@@ -252,6 +263,8 @@ class BilliardChain:
             assigned[assigned >= self._slots] = -1          # a machine with a smaller cache
             self._assigned = assigned
             self._used = int(assigned.max() + 1)
+        if "misses" in state:
+            self._misses = np.array(state["misses"], dtype=np.int64)
         self.x = np.asarray(x, dtype=float).copy()
 
     def summary(self):
