@@ -38,10 +38,12 @@ def run(cone, start, blocks, length, paths, cache_bytes, seed=5, budget=np.inf):
     billiard.CACHE_BYTES = cache_bytes
     chain = billiard.BilliardChain(cone, start, blocks, length, burn=0)
     direct = [0]
+    per_contact = np.zeros(cone.z, dtype=np.int64)
     reflect = chain._reflect_here
 
     def counted(x, u, j):
         direct[0] += 1
+        per_contact[j] += 1
         return reflect(x, u, j)
     chain._reflect_here = counted
     rng = np.random.default_rng(seed)
@@ -56,6 +58,11 @@ def run(cone, start, blocks, length, paths, cache_bytes, seed=5, budget=np.inf):
         if time.perf_counter() - t0 > budget:
             break
     seconds = time.perf_counter() - t0
+    if direct[0]:          # how concentrated the direct reflections are on a few contacts
+        top = np.cumsum(np.sort(per_contact)[::-1]) / direct[0]
+        print(f"  {np.count_nonzero(per_contact)} of {cone.z} contacts reflected directly; the most "
+              "hit " + ", ".join(f"{f:.0%}: {top[int(f * cone.z) - 1]:.2f}"
+                                  for f in (0.1, 0.18, 0.3, 0.41, 0.6)) + " of those reflections")
     return seconds, chain.reflections, chain.rejected, chain._used, np.array(points), direct[0]
 
 
