@@ -2,7 +2,7 @@
 
     python -m studies.cluster_fne --out results/cluster [--packing DIR ...] [--shells 5 | --interior]
                                   [--boundary free stress] [--samples N] [--seed 1]
-                                  [--method auto|local|rhmc|billiard] [--burn N]
+                                  [--method auto|local|rhmc|billiard] [--burn N] [--cache-gb G]
 
 Per packing: a cluster of the grain nearest the packing's centre plus ``shells`` contact shells,
 or (``--interior``) every interior non-rattler grain (sparse basis, ``basis='auto'``),
@@ -17,7 +17,9 @@ scale is set by the boundary, and alpha changes the shape: only the DEM alpha is
 Also: the correlation, grain by grain, of the DEM pressure with the sampled mean pressure.
 On clusters of 1000+ grains the samplers that mix are the billiard walk (free boundaries,
 ensembles.forces.billiard) and Riemannian HMC (ensembles.forces.rhmc); ``--method auto`` picks
-them there. Their runs show progress and checkpoint each cluster in --out (checkpoint_P*.npz:
+the billiard with free boundaries at every size, rhmc with fixed stress on large clusters.
+``--cache-gb``: the billiard's column cache (a whole interior of 8780 grains needs 34 GB for all
+its contacts; the default, a quarter of the memory, holds 18% of them). Their runs show progress and checkpoint each cluster in --out (checkpoint_P*.npz:
 rerun the same command to resume a killed run).
 Writes cluster_fne.json, cluster_fne.md and fig2_sampler_P*.png/pdf.
 """
