@@ -7,6 +7,7 @@ import dem_reference
 from ensembles.errors import InvalidInputError, SamplerError
 from ensembles.forces import Cluster
 from ensembles.forces import cluster as cluster_module
+from ensembles.forces import null_projector
 from ensembles.forces.null_projector import DEPENDENT_PIVOT, NullProjector
 from stat_checks import assert_cluster_law, assert_mean
 from test_cluster import _with_dem_forces, fcc_ball, two_grains
@@ -64,6 +65,26 @@ def test_projector_directions_stay_in_the_null_space_and_restore(p55):
     with pytest.raises(SamplerError, match="metric must be a finite"):
         NullProjector(a, sparse.identity(cl.cone.m + 1))
 
+
+
+def test_dependent_row_above_the_pivot_threshold_is_found(p55, monkeypatch):
+    """A dependent row whose pivot passes DEPENDENT_PIVOT (as on a whole interior with fixed stress,
+    pivot 1.5e-8) makes the independent rows' factor singular: the projector takes the smallest
+    kept pivots as dependent until its projection satisfies every row, and gets the same rank."""
+    kw = dict(seed_grain=_centre_grain(p55), shells=3, boundary="stress", basis="sparse")
+    a = Cluster.from_packing(p55, **kw).cone.A
+    ref = NullProjector(a, np.ones(a.shape[1]))
+    piv = ref.pivots
+    top = np.sort(piv[piv < DEPENDENT_PIVOT])[-2:]       # the two largest dependent pivots
+    monkeypatch.setattr(null_projector, "DEPENDENT_PIVOT", np.sqrt(top[0] * top[1]))
+    pr = NullProjector(a, np.ones(ref.m))
+    assert np.sum(piv >= null_projector.DEPENDENT_PIVOT) == ref.rank + 1     # one passes
+    assert pr.rank == ref.rank and np.array_equal(pr.independent, ref.independent)
+    u = pr.direction(np.random.default_rng(1).standard_normal(ref.m))
+    assert np.linalg.norm(a @ u) <= 1e-12 * np.linalg.norm(abs(a) @ np.abs(u))
+    monkeypatch.setattr(null_projector, "MAX_DEMOTED", 0)       # no second try: refused
+    with pytest.raises(SamplerError, match="left out as dependent"):
+        NullProjector(a, np.ones(ref.m))
 
 
 def test_projector_solves_blocks_of_columns_as_single_ones_and_refuses_indefinite(p55):

@@ -33,6 +33,8 @@ REGULARISATION = 1e-14
 #: delta (1 + |a|^2), a its coefficients on earlier rows: ~1e-14 to 2e-11 on packings' clusters,
 #: whose independent rows gave pivots >= 3e-5 (tests/test_cluster_sparse.py checks the gap).
 DEPENDENT_PIVOT = 1e-8
+#: Rows above DEPENDENT_PIVOT that may be taken as dependent when the factor is singular.
+MAX_DEMOTED = 4
 
 
 class SparseCholesky:
@@ -96,26 +98,37 @@ class NullProjector:
         except RuntimeError as err:
             raise SamplerError(f"sparse factorisation of the balance rows failed ({err})") from None
         pivots = np.abs(lu.U.diagonal())
-        self.rank = int(a.shape[0] - np.sum(pivots < DEPENDENT_PIVOT))
-        # the rows at the large pivots (factorisation order, perm_r[i] = position of row i) are
-        # independent and span the others
-        at_position = np.argsort(lu.perm_r)
-        self.independent = np.sort(np.flatnonzero(self._rows)[at_position[pivots >= DEPENDENT_PIVOT]])
         self.pivots = pivots
         self.fill = int(lu.L.nnz + lu.U.nnz)
-        # solves: a Cholesky factor (CHOLMOD) of the independent rows' normal matrix, positive
-        # definite, faster per solve than the LU factor (benchmarks/RESULTS.md); the LU above
-        # gives the rank and which rows are independent
-        self._ind = np.sort(at_position[pivots >= DEPENDENT_PIVOT])    # rows of a
-        self._bi = self._b[self._ind]
-        self._bit = self._bi.T.tocsr()
-        self._chol = SparseCholesky((self._bi @ self._bit).tocsc())
+        # the rows at the large pivots (factorisation order, perm_r[i] = position of row i) are
+        # independent and span the others. Solves: a Cholesky factor (CHOLMOD) of the independent
+        # rows' normal matrix, positive definite, faster per solve than the LU factor
+        # (benchmarks/RESULTS.md). A dependent row's pivot is delta (1 + |a|^2): a row that needs
+        # large coefficients a on the others (the whole interior at 222.2 Pa with fixed stress:
+        # 1.5e-8, between pivots 5e-10 and 1.7e-6, no gap) passes the threshold; the factor is
+        # singular, and the kept row with the smallest pivot is taken as dependent, up to
+        # MAX_DEMOTED times. Accepted only when the projection satisfies every row.
+        at_position = np.argsort(lu.perm_r)
+        keep = pivots >= DEPENDENT_PIVOT
         g = np.random.default_rng(0).standard_normal(self.m)    # the rows left out must follow
-        w = self._project(g)
-        if np.linalg.norm(self._b @ w) > 1e-9 * np.linalg.norm(g):
+        for _ in range(MAX_DEMOTED + 1):
+            self._ind = np.sort(at_position[keep])    # rows of a
+            self._bi = self._b[self._ind]
+            self._bit = self._bi.T.tocsr()
+            try:
+                self._chol = SparseCholesky((self._bi @ self._bit).tocsc())
+                residual = np.linalg.norm(self._b @ self._project(g)) / np.linalg.norm(g)
+            except SamplerError:
+                residual = np.inf
+            if residual <= 1e-9:
+                break
+            keep[np.flatnonzero(keep)[np.argmin(pivots[keep])]] = False
+        else:
             raise SamplerError("the balance rows left out as dependent are not (projection residual "
-                               f"{np.linalg.norm(self._b @ w) / np.linalg.norm(g):.1e}); report this "
-                               "cluster")
+                               f"{residual:.1e}, or a singular factor, after {MAX_DEMOTED} rows "
+                               "taken as dependent); report this cluster")
+        self.rank = int(keep.sum())
+        self.independent = np.sort(np.flatnonzero(self._rows)[at_position[keep]])
         self._v = None
         if slice_row is not None:
             v = self._project(smat.T @ np.asarray(slice_row, dtype=float), refine=True)
