@@ -234,10 +234,11 @@ class ForceEnsemble:
         ``global_moves``: the local sampler of sparse clusters (``basis='sparse'``,
         ``method='local'``): projected Gaussian moves per sweep (default
         ``sparse_sampler.GLOBAL_MOVES``). ``method='billiard'``: the billiard walk on the slice
-        (``billiard``; free-boundary clusters). ``method='auto'`` is billiard on free-boundary clusters
-        (dof >= 2, no cap) and rhmc with prescribed boundaries on sparse clusters and on clusters
-        with ``RHMC_MIN_DOF`` or more degrees of freedom (``method_for`` says which). ``checkpoint``: rhmc and billiard only, a file the run saves
-        itself to every few minutes and resumes from (``chains.run_chains``).
+        (``billiard``; free-boundary clusters). ``method='auto'`` is billiard on free-boundary
+        clusters (dof >= 2, no cap) and rhmc with prescribed boundaries on sparse clusters and on
+        clusters with ``RHMC_MIN_DOF`` or more degrees of freedom (``method_for`` says which).
+        ``checkpoint``: rhmc and billiard only, a file the run saves itself to every few minutes
+        and resumes from (``chains.run_chains``).
         Same seed, same arguments: bitwise the same samples.
         """
         alpha = _check_positive("alpha", alpha)

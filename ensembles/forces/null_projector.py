@@ -40,8 +40,8 @@ MAX_DEMOTED = 4
 class SparseCholesky:
     """Sparse Cholesky factor (CHOLMOD, through cholespy) of a positive definite matrix;
     ``solve`` takes (r,) or (r, G) arrays. A block of G columns is solved in one call: per
-    column 2.4x faster than cvxopt's CHOLMOD at G >= 30 and 1.5x at G = 3 on a whole interior's
-    20219 rows (benchmarks/projector_solve.py), which is what the billiard's column fills use."""
+    column 2.15x faster than cvxopt's CHOLMOD at G = 30 and 1.25x at G = 3 (a billiard fill) on
+    a whole interior's 20219 rows, 0.92x for one column (benchmarks/projector_solve.py)."""
 
     def __init__(self, mat):
         low = sparse.tril(sparse.csr_matrix(mat)).tocoo()
