@@ -6,6 +6,7 @@ import pytest
 
 from ensembles.errors import InvalidInputError
 from ensembles.forces import Cluster, SingleGrain, billiard, chains, random_grain
+from ensembles.forces.barrier_metric import constraint_rows
 from ensembles.forces.kernels import first_hit
 from stat_checks import assert_cluster_law, assert_mean
 from test_cluster import fcc_ball, two_grains
@@ -171,3 +172,22 @@ def test_billiard_cache_size_changes_only_round_off(monkeypatch, mu):
     for other in runs[1:]:
         np.testing.assert_allclose(other.normal, runs[0].normal, rtol=1e-6)
         assert other.ess["billiard_chains"] == runs[0].ess["billiard_chains"]
+
+
+def test_partial_cache_gives_slots_to_contacts_hit_twice(monkeypatch):
+    """A cache smaller than the cluster fills a contact's slot at its second reflection (first-come
+    slots went to whatever the first path hit); a complete cache fills at the first."""
+    cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
+    start = constraint_rows(cl)[3][0]
+    blocks = billiard.dikin_blocks(cl.cone, start)
+    for slots, admit in ((8, billiard.ADMIT_AFTER), (cl.cone.z, 1)):
+        monkeypatch.setattr(billiard, "CACHE_BYTES", 8 * cl.cone.m * 3 * slots)
+        chain = billiard.BilliardChain(cl.cone, start, blocks, billiard.LENGTH * np.sqrt(cl.dof), 0)
+        rng = np.random.default_rng(2)
+        for _ in range(6):
+            chain.step(rng)
+        assigned = chain._assigned >= 0
+        assert 0 < assigned.sum() <= slots
+        assert np.all(chain._misses[assigned] >= admit)
+        if admit > 1:     # contacts reflected once, no slot
+            assert np.any((chain._misses == 1) & ~assigned)
