@@ -180,7 +180,7 @@ def test_partial_cache_gives_slots_to_contacts_hit_twice(monkeypatch):
     cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
     start = constraint_rows(cl)[3][0]
     blocks = billiard.dikin_blocks(cl.cone, start)
-    for slots, admit in ((8, billiard.ADMIT_AFTER), (cl.cone.z, 1)):
+    for slots, admit in ((8, 2), (cl.cone.z, 1)):
         monkeypatch.setattr(billiard, "CACHE_BYTES", 8 * cl.cone.m * 3 * slots)
         chain = billiard.BilliardChain(cl.cone, start, blocks, billiard.LENGTH * np.sqrt(cl.dof), 0)
         rng = np.random.default_rng(2)
