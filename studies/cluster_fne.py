@@ -18,9 +18,10 @@ Also: the correlation, grain by grain, of the DEM pressure with the sampled mean
 On clusters of 1000+ grains the samplers that mix are the billiard walk (free boundaries,
 ensembles.forces.billiard) and Riemannian HMC (ensembles.forces.rhmc); ``--method auto`` picks
 the billiard with free boundaries at every size, rhmc with fixed stress on large clusters.
-``--cache-gb``: the billiard's column cache (a whole interior of 8780 grains needs 34 GB for all
-its contacts; the default, a quarter of the memory, holds 18% of them). Their runs show progress and checkpoint each cluster in --out (checkpoint_P*.npz:
-rerun the same command to resume a killed run).
+Their runs show progress and checkpoint each cluster in --out (checkpoint_P*.npz: rerun the same
+command to resume a killed run). ``--cache-gb``: the billiard's column cache per chain (a whole
+interior of 8780 grains needs 34 GB for all its contacts; the default, a quarter of the memory,
+holds 18% of them).
 Writes cluster_fne.json, cluster_fne.md and fig2_sampler_P*.png/pdf.
 """
 from __future__ import annotations

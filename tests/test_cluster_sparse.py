@@ -66,7 +66,6 @@ def test_projector_directions_stay_in_the_null_space_and_restore(p55):
         NullProjector(a, sparse.identity(cl.cone.m + 1))
 
 
-
 def test_dependent_row_above_the_pivot_threshold_is_found(p55, monkeypatch):
     """A dependent row whose pivot passes DEPENDENT_PIVOT (as on a whole interior with fixed stress,
     pivot 1.5e-8) makes the independent rows' factor singular: the projector takes the smallest
@@ -100,6 +99,7 @@ def test_projector_solves_blocks_of_columns_as_single_ones_and_refuses_indefinit
     assert np.abs(cl.cone.A @ u).max() <= 1e-12 * np.abs(cl.cone.A).max() * np.abs(u).max()
     with pytest.raises(SamplerError, match="not positive definite"):
         SparseCholesky(sparse.csc_matrix(np.array([[1.0, 2.0], [2.0, 1.0]])))
+
 
 @pytest.mark.parametrize("mu", [0.0, 0.5])
 def test_sparse_local_same_law_as_dense_factorised(mu):

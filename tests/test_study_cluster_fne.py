@@ -2,6 +2,7 @@
 import json
 
 import numpy as np
+import pytest
 
 import dem_reference
 
@@ -40,3 +41,9 @@ def test_cluster_without_interior_or_dof_is_reported_not_sampled(tmp_path):
     (miss,) = out["not_sampled"]
     assert miss["boundary"] == "fixed" and ("no force degrees" in miss["error"] or "no interior" in miss["error"])
     assert "not sampled" in (tmp_path / "cluster_fne.md").read_text()
+
+
+def test_cache_size_must_be_positive(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        cluster_fne.main(["--out", str(tmp_path), "--cache-gb", "0"])
+    assert "--cache-gb must be > 0" in capsys.readouterr().err
