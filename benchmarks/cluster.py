@@ -29,7 +29,7 @@ import numpy as np
 
 import dem_reference
 from ensembles.forces import Cluster
-from ensembles.forces.cluster import select_shells
+from ensembles.forces.contact_network import select_shells
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import ess, split_rhat
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from ensembles.errors import InfeasibleContactsError, InvalidInputError
 from ensembles.forces import Cluster, billiard
-from ensembles.forces.cluster import select_shells
+from ensembles.forces.contact_network import select_shells
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import KGamma, ess as _ess, fit_by_class, fit_moments, split_rhat
 

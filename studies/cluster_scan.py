@@ -16,7 +16,7 @@ import zlib
 import numpy as np
 
 from ensembles.forces import Cluster
-from ensembles.forces.cluster import select_shells
+from ensembles.forces.contact_network import select_shells
 from ensembles.stats import ess, fit_moments
 
 from . import data

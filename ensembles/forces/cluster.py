@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
@@ -31,6 +30,8 @@ from scipy.linalg import null_space
 
 from ..errors import InfeasibleContactsError, InvalidInputError, SamplerError
 from .cone import ForceCone
+from .contact_network import (balance_matrix, cluster_contacts, dem_variables, incidence,
+                              moment_rows, select_shells)
 from .ensemble import ForceEnsemble
 from .feasibility import slice_interior_point
 from .geometry import tangent_basis
@@ -41,138 +42,6 @@ from .sparse_centre import analytic_centre, block_matrix, inverse_sqrt
 BOUNDARIES = ("free", "stress", "fixed")
 #: Largest number of force variables for the dense null-space basis.
 MAX_DENSE_VARIABLES = 12000
-_WALL_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], float)
-
-
-@dataclass
-class ClusterContacts:
-    """Contacts of a cluster: endpoints (rows into the cluster's grains; -1 = outside or wall)."""
-
-    a: np.ndarray            # (M,) cluster grain index of the first grain
-    b: np.ndarray            # (M,) cluster grain index of the second grain, -1 if not in cluster
-    normal: np.ndarray       # (M, 3) unit normal from a towards b
-    ra: np.ndarray           # (M, 3) contact point - centre of a
-    rb: np.ndarray           # (M, 3) contact point - centre of b (zeros when b is outside)
-    point: np.ndarray        # (M, 3) contact point
-    dem_force: np.ndarray    # (M, 3) DEM force on a
-    boundary: np.ndarray     # (M,) bool: b outside the cluster (grain or wall)
-
-
-def select_shells(packing, seed_grain: int, shells: int) -> np.ndarray:
-    """Atom ids of ``seed_grain`` and the grains within ``shells`` contact steps of it."""
-    ids = set([int(seed_grain)])
-    if int(seed_grain) not in set(packing.ids.tolist()):
-        raise InvalidInputError(f"seed_grain {seed_grain} is not a grain id of this packing")
-    pairs = packing.pairs
-    frontier = set(ids)
-    for _ in range(int(shells)):
-        touch = np.isin(pairs[:, 0], list(frontier)) | np.isin(pairs[:, 1], list(frontier))
-        new = set(pairs[touch].ravel().tolist()) - ids
-        ids |= new
-        frontier = new
-    return np.array(sorted(ids))
-
-
-def cluster_contacts(packing, grain_ids) -> tuple[np.ndarray, ClusterContacts]:
-    """Cluster grain rows and the contacts touching them (grain-grain and wall)."""
-    grain_ids = np.unique(np.asarray(grain_ids, dtype=np.int64))
-    if grain_ids.size == 0:
-        raise InvalidInputError("the cluster has no grains")
-    rows = packing.rows(grain_ids)
-    if not np.array_equal(packing.ids[rows], grain_ids):
-        raise InvalidInputError("some cluster ids are not grain ids of this packing")
-    index = {int(g): k for k, g in enumerate(grain_ids)}
-    pos, rad = packing.positions, packing.radii
-    a, b, normal, ra, rb, point, force = [], [], [], [], [], [], []
-    prow = packing.rows(packing.pairs.ravel()).reshape(-1, 2) if packing.n_contacts else np.zeros((0, 2), int)
-    for c, (i, j) in enumerate(packing.pairs):
-        ka, kb = index.get(int(i), -1), index.get(int(j), -1)
-        if ka < 0 and kb < 0:
-            continue
-        ri, rj = prow[c]
-        f_on_i = packing.force[c]
-        if ka < 0:                          # orient from the cluster grain
-            ka, kb, ri, rj, f_on_i = kb, -1, rj, ri, -f_on_i
-        n = pos[rj] - pos[ri]
-        n /= np.linalg.norm(n)
-        cp = packing.contact_point[c]
-        a.append(ka)
-        b.append(kb)
-        normal.append(n)
-        ra.append(cp - pos[ri])
-        rb.append(cp - pos[rj] if kb >= 0 else np.zeros(3))
-        point.append(cp)
-        force.append(f_on_i)
-    for w, g, f in zip(packing.wall_index, packing.wall_grain, packing.wall_force):
-        k = index.get(int(g), -1)
-        if k < 0:
-            continue
-        r = rows[k]
-        n = _WALL_NORMALS[int(w)]
-        a.append(k)
-        b.append(-1)
-        normal.append(n)
-        ra.append(rad[r] * n)
-        rb.append(np.zeros(3))
-        point.append(pos[r] + rad[r] * n)
-        force.append(f)
-    if not a:
-        raise InvalidInputError("the cluster's grains have no contacts")
-    a, b = np.array(a), np.array(b)
-    return rows, ClusterContacts(a, b, np.array(normal), np.array(ra), np.array(rb), np.array(point),
-                                 np.array(force), b < 0)
-
-
-def _balance_matrix(cc: ClusterContacts, n_grains: int, mu: float, tang):
-    """Sparse rows of force (3 per grain) and, with friction, torque (3 per grain) balance."""
-    M = len(cc.a)
-    frictional = mu > 0
-    m = M * (3 if frictional else 1)
-    rows, cols, vals = [], [], []
-
-    def add(grain, sign, vec_f, mats_t, rvec):
-        ok = grain >= 0
-        g, cidx = grain[ok], np.flatnonzero(ok)
-        for ax in range(3):                 # force rows: sign * (-f n + T tau)
-            rows.append(6 * g + ax)
-            cols.append(cidx)
-            vals.append(-sign[ok] * vec_f[ok, ax])
-            if frictional:
-                for k in range(2):
-                    rows.append(6 * g + ax)
-                    cols.append(M + 2 * cidx + k)
-                    vals.append(sign[ok] * mats_t[ok, ax, k])
-        # torque rows: r x F; r x (-f n) and r x (T tau)
-        rxn = np.cross(rvec[ok], vec_f[ok])
-        for ax in range(3):
-            rows.append(6 * g + 3 + ax)
-            cols.append(cidx)
-            vals.append(-sign[ok] * rxn[:, ax])
-        if frictional:
-            for k in range(2):
-                rxt = np.cross(rvec[ok], mats_t[ok, :, k])
-                for ax in range(3):
-                    rows.append(6 * g + 3 + ax)
-                    cols.append(M + 2 * cidx + k)
-                    vals.append(sign[ok] * rxt[:, ax])
-
-    ones = np.ones(M)
-    add(cc.a, ones, cc.normal, tang, cc.ra)
-    add(cc.b, -ones, cc.normal, tang, cc.rb)
-    a = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                          shape=(6 * n_grains, m)).tocsr()
-    if not frictional:   # central forces on spheres: torque rows vanish identically
-        a = a[np.sort(np.concatenate([6 * np.arange(n_grains) + k for k in range(3)]))]
-    return a
-
-
-def _dem_variables(cc: ClusterContacts, tang, mu):
-    """DEM forces in the variables (f, tau): f = -F . n, tau = T^T F."""
-    f = -np.sum(cc.dem_force * cc.normal, axis=1)
-    if mu == 0:
-        return f
-    tau = np.einsum("cak,ca->ck", tang, cc.dem_force)
-    return np.concatenate([f, tau.ravel()])
 
 
 class Cluster(ForceEnsemble):
@@ -236,8 +105,8 @@ class Cluster(ForceEnsemble):
         self.grain_ids = packing.ids[rows]
         self.contacts = cc
         tang = tangent_basis(cc.normal)
-        a_full = _balance_matrix(cc, len(rows), self.mu, tang)
-        x_dem = _dem_variables(cc, tang, self.mu)
+        a_full = balance_matrix(cc, len(rows), self.mu, tang)
+        x_dem = dem_variables(cc, tang, self.mu)
         M = len(cc.a)
         keep_c = ~cc.boundary if boundary == "fixed" else np.ones(M, bool)
         var_keep = np.concatenate([keep_c] + ([np.repeat(keep_c, 2)] if self.mu > 0 else []))
@@ -251,7 +120,7 @@ class Cluster(ForceEnsemble):
             rhs = np.zeros(a.shape[0])
             self.fixed_pressure = np.zeros(len(rows))
         if boundary == "stress":
-            mom = _moment_rows(cc, tang, self.mu)
+            mom = moment_rows(cc, tang, self.mu)
             a = sparse.vstack([a, mom]).tocsr()
             rhs = np.concatenate([rhs, mom @ x_dem])
         x_var_dem = x_dem[var_keep]
@@ -263,7 +132,7 @@ class Cluster(ForceEnsemble):
         t_max = float(np.mean(np.abs(x_var_dem[:n_c]))) if boundary != "free" and n_c else None
         c = np.zeros(a.shape[1])
         c[:n_c] = np.where(cc.b[keep_c] >= 0, 2.0, 1.0)   # grains of the cluster at the contact
-        self._incidence = _incidence(cc, keep_c, len(rows))
+        self._incidence = incidence(cc, keep_c, len(rows))
         self._ends = (cc.a[keep_c], cc.b[keep_c])
         self.local_radius = 2
         self._local = None
@@ -421,35 +290,3 @@ def _drop_unbalanceable(packing, grains, mu):
     if grains.size == 0:
         raise InfeasibleContactsError("no grain of the cluster can be held by its contacts", t_star=0.0)
     return grains, np.array(sorted(dropped), dtype=np.int64)
-
-
-def _moment_rows(cc, tang, mu):
-    """Rows of the boundary force moment sum_c F_c (x) x_c (9 rows) in the variables."""
-    M = len(cc.a)
-    m = M * (3 if mu > 0 else 1)
-    rows, cols, vals = [], [], []
-    bnd = np.flatnonzero(cc.boundary)
-    for ai in range(3):
-        for bi in range(3):
-            r = 3 * ai + bi
-            rows.append(np.full(bnd.size, r))
-            cols.append(bnd)
-            vals.append(-cc.normal[bnd, ai] * cc.point[bnd, bi])
-            if mu > 0:
-                for k in range(2):
-                    rows.append(np.full(bnd.size, r))
-                    cols.append(M + 2 * bnd + k)
-                    vals.append(tang[bnd, ai, k] * cc.point[bnd, bi])
-    return sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                             shape=(9, m)).tocsr()
-
-
-def _incidence(cc, keep_c, n_grains):
-    """Sparse (grains x kept contacts) matrix: p_i = incidence @ f."""
-    idx = np.flatnonzero(keep_c)
-    a, b = cc.a[keep_c], cc.b[keep_c]
-    k = np.arange(len(idx))
-    inner = b >= 0
-    rows = np.concatenate([a, b[inner]])
-    cols = np.concatenate([k, k[inner]])
-    return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_grains, len(idx)))
