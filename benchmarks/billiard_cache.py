@@ -3,6 +3,8 @@
     python benchmarks/billiard_cache.py --packing dem_reference/packings/P55.5 --size 1000 --paths 30
     python benchmarks/billiard_cache.py --packing dem_reference/packings/P55.5_N20000 --size interior \
         --modes cache --repeat 1 --paths 20 --seconds 2400     # cost per path where the cache is short
+    python benchmarks/billiard_cache.py --packing dem_reference/packings/P55.5 --size interior \
+        --modes --fractions 0.25 0.35 0.5 0.75 1 --repeat 1 --paths 60   # cost against cache size
 
 One cluster (contact shells around the grain nearest the packing's centre, as in
 benchmarks/cluster.py), one start and metric (the Dikin metric at the analytic centre), the same
@@ -47,12 +49,13 @@ def run(cone, start, blocks, length, paths, cache_bytes, seed=5, budget=np.inf):
         return reflect(x, u, j)
     chain._reflect_here = counted
     rng = np.random.default_rng(seed)
-    points = []
+    points, times = [], []
     t0 = time.perf_counter()
     for p in range(paths):
         before, t_path, k_path = direct[0], time.perf_counter(), chain.reflections
         chain.step(rng)
         points.append(chain.x.copy())
+        times.append(time.perf_counter() - t_path)
         print(f"  path {p + 1}: {time.perf_counter() - t_path:.1f} s, {chain.reflections - k_path} "
               f"reflections, {direct[0] - before} direct, {chain._used} contacts cached", flush=True)
         if time.perf_counter() - t0 > budget:
@@ -63,7 +66,7 @@ def run(cone, start, blocks, length, paths, cache_bytes, seed=5, budget=np.inf):
         print(f"  {np.count_nonzero(per_contact)} of {cone.z} contacts reflected directly; the most "
               "hit " + ", ".join(f"{f:.0%}: {top[int(f * cone.z) - 1]:.2f}"
                                   for f in (0.1, 0.18, 0.3, 0.41, 0.6)) + " of those reflections")
-    return seconds, chain.reflections, chain.rejected, chain._used, np.array(points), direct[0]
+    return seconds, chain.reflections, chain.rejected, chain._used, np.array(points), direct[0], times
 
 
 def main(argv=None):
@@ -72,7 +75,9 @@ def main(argv=None):
     ap.add_argument("--size", default="1000")
     ap.add_argument("--paths", type=int, default=30)
     ap.add_argument("--mu", type=float, default=0.5)
-    ap.add_argument("--modes", nargs="+", default=["no cache", "cache"], choices=["no cache", "cache"])
+    ap.add_argument("--modes", nargs="*", default=["no cache", "cache"], choices=["no cache", "cache"])
+    ap.add_argument("--fractions", nargs="*", type=float, default=[],
+                    help="also runs with a cache of these fractions of all contacts' columns")
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--seconds", type=float, default=np.inf, help="time budget per run")
     args = ap.parse_args(argv)
@@ -93,16 +98,22 @@ def main(argv=None):
     out = {}
     try:
         modes = {"no cache": 0, "cache": None}
-        for label in args.modes * args.repeat:
-            s, k, rej, used, pts, direct = run(cone, start, blocks, length, args.paths,
+        full = 8 * cone.m * width * cone.z
+        for f in args.fractions:
+            if not 0 < f <= 1:
+                ap.error("--fractions must lie in (0, 1]")
+            modes[f"{f:.0%} cache"] = int(f * full) + 1
+        for label in (args.modes + [f"{f:.0%} cache" for f in args.fractions]) * args.repeat:
+            s, k, rej, used, pts, direct, times = run(cone, start, blocks, length, args.paths,
                                                modes[label], budget=args.seconds)
             out.setdefault(label, []).append((s, k, pts))
-            print(f"{label:9s}: {s:7.2f} s, {len(pts)} paths, {k} reflections ({rej} paths "
+            half = np.mean(times[len(times) // 2:])
+            print(f"{label:9s}: {s:7.2f} s, {len(pts)} paths (second half {half:.2f} s each), {k} reflections ({rej} paths "
                   f"refused, {direct} direct), {1e6 * s / max(k, 1):7.1f} us per reflection, "
                   f"{used} contacts cached; max RSS {max_rss_mb():.0f} MB", flush=True)
     finally:
         billiard.CACHE_BYTES = saved
-    if len(out) < 2:
+    if "no cache" not in out or "cache" not in out:
         return
     a, b = out["no cache"][0][2], out["cache"][0][2]
     drift = np.abs(a - b).max(axis=1) / np.abs(a).max(axis=1)
