@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
 import numpy as np
 
@@ -110,9 +109,8 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
             kw["checkpoint"] = os.path.join(checkpoint_dir, f"checkpoint_P{pk.meta.get('pressure')}_"
                                             f"{boundary}_{'interior' if shells is None else shells}_{chosen}"
                                             f"_n{samples}_seed{seed}.npz")
-    t0 = time.perf_counter()
     s = cl.sample(alpha, samples, seed=seed, chains=chains, method=method, burn=burn, **kw)
-    seconds = time.perf_counter() - t0
+    seconds = s.seconds       # a resumed run's include those of the runs before (checkpoint)
     cc = cl.contacts
     inner = np.ones(cl.n_grains, bool)
     inner[cc.a[cc.boundary]] = False

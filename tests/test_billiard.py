@@ -1,6 +1,8 @@
 """The billiard sampler (ensembles.forces.billiard): chord kernel, law, constraints, resume."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -108,7 +110,8 @@ def test_billiard_refuses_what_it_cannot_sample():
 def test_billiard_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, short_burn, cached):
     """Killed during burn-in (metric half adapted) and again while sampling, the run resumes from
     its checkpoint and ends with the samples of an uninterrupted run; with the projector's
-    columns cached for every contact, or for only 3 (the resumed chain caches the same 3)."""
+    columns cached for every contact, or for only 3 (the resumed chain caches the same 3). Its
+    sampling seconds include the killed runs' (each of their saved steps took >= 20 ms)."""
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
     if cached is not None:
         monkeypatch.setattr(billiard, "CACHE_BYTES", 8 * cl.cone.m * 3 * cached)
@@ -126,14 +129,19 @@ def test_billiard_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, 
             calls["n"] += 1
             if calls["n"] == die_at:
                 raise KeyboardInterrupt
+            time.sleep(0.02)
             return step(self, rng, adapt)
         monkeypatch.setattr(billiard.BilliardChain, "step", dying_step)
         with pytest.raises(KeyboardInterrupt):
             cl.sample(1.0, 40, checkpoint=path, **kw)
     monkeypatch.setattr(billiard.BilliardChain, "step", step)
+    t0 = time.perf_counter()
     resumed = cl.sample(1.0, 40, checkpoint=path, **kw)
+    last = time.perf_counter() - t0
     assert np.array_equal(resumed.normal, full.normal)
     assert resumed.ess["billiard_chains"] == full.ess["billiard_chains"]
+    killed_steps = 19 + 85                  # saved before each KeyboardInterrupt
+    assert resumed.seconds >= 0.02 * killed_steps > last, (resumed.seconds, last)
     with pytest.raises(InvalidInputError, match="belongs to another run"):
         cl.sample(1.0, 40, checkpoint=path, **{**kw, "seed": 4})
 

@@ -53,11 +53,11 @@ def signature(ens, alpha, n, chains, chain_seeds, thin, burn, **options):
     }, sort_keys=True)
 
 
-def _save(path, sig, stored, chain_states, points, summaries):
+def _save(path, sig, stored, chain_states, points, summaries, seconds):
     tmp = f"{path}.tmp"
     with open(tmp, "wb") as fh:
         np.savez(fh, stored=stored, state=np.array(json.dumps(
-            {"signature": sig, "chains": chain_states, "summaries": summaries,
+            {"signature": sig, "chains": chain_states, "summaries": summaries, "seconds": seconds,
              "versions": versions()})), **{f"x{c}": x for c, x in enumerate(points)})
     os.replace(tmp, path)
 
@@ -72,12 +72,14 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
                checkpoint=None):
     """Run ``chains`` chains (``make_chain(c)`` builds chain c) for ``burn`` x ``thin`` burn-in
     steps and ``n / chains`` stored points ``thin`` steps apart each. Returns (stored (n, m),
-    seconds, chain summaries)."""
+    seconds, chain summaries); a resumed run's seconds include those its checkpoint recorded
+    (the sampling time of every run that added to it, up to its last save)."""
     per_chain = n // chains
     stored = np.empty((n, m))
     states = [None] * chains                  # per chain: state, done (burn, samples), rng
     points = [np.zeros(0)] * chains
     summaries = []
+    before = 0.0                              # sampling seconds of the runs before a resume
     check_checkpoint_path(checkpoint)
     if checkpoint is not None and os.path.exists(checkpoint):
         with np.load(checkpoint) as saved:
@@ -90,6 +92,7 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
             states = meta["chains"]
             points = [saved[f"x{c}"] for c in range(chains)]
             summaries = meta["summaries"]
+            before = float(meta.get("seconds", 0.0))
     t0 = time.perf_counter()
     last_save = t0
     # progress in transitions, burn-in included (a long burn-in shows as progress too)
@@ -127,9 +130,9 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
                                  "done": [burned, kept]}
                     points[c] = chain.x
                     _save(checkpoint, sig, stored, states, points,
-                          summaries + ([chain.summary()] if finished else []))
+                          summaries + ([chain.summary()] if finished else []), before + now - t0)
                     last_save = now
         if len(summaries) <= c:
             summaries.append(chain.summary())
     bar.close()
-    return stored, time.perf_counter() - t0, summaries
+    return stored, before + time.perf_counter() - t0, summaries
