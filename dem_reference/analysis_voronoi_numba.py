@@ -13,7 +13,8 @@ half-space with a tolerance of 1e-11 (coordinates in units of the grain spacing,
 vertices on the plane are reused (no new vertex, no zero-area face), new vertices on the cut
 edges are shared between the two faces of an edge, and the new face is chained from the cut
 edges. A cell whose chain does not close, or that overflows the fixed buffers, is reported and
-recomputed by the caller with pyvoro2.
+recomputed by the caller with pyvoro2. The driver (``voronoi.clip_cells``: block grid, point
+order, buffers, fallback) is plain Python in voronoi.py; this module holds only the kernels.
 """
 from __future__ import annotations
 
@@ -394,83 +395,3 @@ def _cells(x, ext, nbk, r_begin, pos, out_vol, out_nf, out_nb, out_area, status)
         out_nf[i] = nf
         pos += nf
     return n, pos
-
-
-def _ptr(nf):
-    return np.concatenate(([0], np.cumsum(nf))).astype(np.int64)
-
-
-def _gather(ptr, rows):
-    """Face indices of the cells ``rows`` (in that order) and their counts."""
-    counts = np.diff(ptr)[rows]
-    starts = ptr[:-1][rows]
-    new_ptr = _ptr(counts)
-    idx = np.repeat(starts, counts) + (np.arange(new_ptr[-1]) - np.repeat(new_ptr[:-1], counts))
-    return idx, new_ptr
-
-
-def clip_cells(x, ext, block=1.0):
-    """Cells of the points x (n, 3) in the box [0, ext): (volume, face_ptr, face_neighbor, face_area).
-
-    ``block``: block edge of the neighbour search, in the units of x (about one point per block
-    when x is in units of the mean spacing, as voronoi.tessellate passes it). Cells the clipping
-    code cannot finish are computed with pyvoro2; their rows are kept in
-    ``clip_cells.fallback`` after each call.
-    """
-    x = np.ascontiguousarray(x, dtype=float)
-    ext = np.asarray(ext, dtype=float)
-    n = x.shape[0]
-    nbk = np.maximum(1, np.minimum((ext / block).astype(np.int64), 1 << 20)).astype(np.int64)
-    while int(np.prod(nbk)) > 8 * n + 64:  # sparse points in a large box: coarser blocks
-        nbk = np.maximum(1, nbk // 2)
-    # block order for memory locality (results mapped back to the input rows below)
-    bid = np.ravel_multi_index(tuple(np.minimum((x / ext * nbk).astype(np.int64), nbk - 1).T),
-                               tuple(nbk))
-    order = np.argsort(bid, kind="stable")
-    xs = np.ascontiguousarray(x[order])
-    vol = np.zeros(n)
-    nf = np.zeros(n, np.int64)
-    status = np.zeros(n, np.int64)
-    cap = max(64, 18 * n)
-    nb = np.empty(cap, np.int64)
-    area = np.empty(cap)
-    r, pos = 0, 0
-    while True:
-        r, pos = _cells(xs, ext, nbk, r, pos, vol, nf, nb, area, status)
-        if r >= n:
-            break
-        cap *= 2
-        nb = np.concatenate((nb[:pos], np.empty(cap - pos, np.int64)))
-        area = np.concatenate((area[:pos], np.empty(cap - pos)))
-    nb, area = nb[:pos], area[:pos]
-    nb = np.where(nb >= 0, order[np.maximum(nb, 0)], nb)  # sorted rows -> input rows
-    inv = np.empty(n, np.int64)
-    inv[order] = np.arange(n)
-    idx, ptr = _gather(_ptr(nf), inv)
-    vol, nb, area, status = vol[inv], nb[idx], area[idx], status[inv]
-    bad = np.flatnonzero(status != 0)
-    clip_cells.fallback = bad
-    if bad.size:
-        from .voronoi import _pyvoro2_cells
-        pv, pptr, pnb, parea = _pyvoro2_cells(x, ext)
-        vol, ptr, nb, area = _replace(vol, ptr, nb, area, pv, pptr, pnb, parea, bad)
-    return vol, ptr, nb, area
-
-
-def _replace(vol, ptr, nb, area, pv, pptr, pnb, parea, rows):
-    """Cells ``rows`` taken from the second set (pv, pptr, pnb, parea), the others from the first."""
-    use = np.zeros(vol.shape[0], bool)
-    use[rows] = True
-    counts = np.where(use, np.diff(pptr), np.diff(ptr))
-    starts = np.where(use, pptr[:-1], ptr[:-1])
-    new_ptr = _ptr(counts)
-    idx = np.repeat(starts, counts) + (np.arange(new_ptr[-1]) - np.repeat(new_ptr[:-1], counts))
-    fp = np.repeat(use, counts)
-    nb2 = np.empty(new_ptr[-1], np.int64)
-    area2 = np.empty(new_ptr[-1])
-    nb2[fp], area2[fp] = pnb[idx[fp]], parea[idx[fp]]
-    nb2[~fp], area2[~fp] = nb[idx[~fp]], area[idx[~fp]]
-    return np.where(use, pv, vol), new_ptr, nb2, area2
-
-
-clip_cells.fallback = np.zeros(0, np.int64)

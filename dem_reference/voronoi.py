@@ -218,6 +218,86 @@ def _pyvoro2_cells(x, ext):
     return volume, ptr, nb, area
 
 
+def _ptr(nf):
+    return np.concatenate(([0], np.cumsum(nf))).astype(np.int64)
+
+
+def _gather(ptr, rows):
+    """Face indices of the cells ``rows`` (in that order) and their counts."""
+    counts = np.diff(ptr)[rows]
+    starts = ptr[:-1][rows]
+    new_ptr = _ptr(counts)
+    idx = np.repeat(starts, counts) + (np.arange(new_ptr[-1]) - np.repeat(new_ptr[:-1], counts))
+    return idx, new_ptr
+
+
+def clip_cells(x, ext, block=1.0):
+    """Cells of the points x (n, 3) in the box [0, ext): (volume, face_ptr, face_neighbor, face_area).
+
+    ``block``: block edge of the neighbour search, in the units of x (about one point per block
+    when x is in units of the mean spacing, as voronoi.tessellate passes it). Cells the clipping
+    code cannot finish are computed with pyvoro2; their rows are kept in
+    ``clip_cells.fallback`` after each call.
+    """
+    x = np.ascontiguousarray(x, dtype=float)
+    ext = np.asarray(ext, dtype=float)
+    n = x.shape[0]
+    nbk = np.maximum(1, np.minimum((ext / block).astype(np.int64), 1 << 20)).astype(np.int64)
+    while int(np.prod(nbk)) > 8 * n + 64:  # sparse points in a large box: coarser blocks
+        nbk = np.maximum(1, nbk // 2)
+    # block order for memory locality (results mapped back to the input rows below)
+    bid = np.ravel_multi_index(tuple(np.minimum((x / ext * nbk).astype(np.int64), nbk - 1).T),
+                               tuple(nbk))
+    order = np.argsort(bid, kind="stable")
+    xs = np.ascontiguousarray(x[order])
+    vol = np.zeros(n)
+    nf = np.zeros(n, np.int64)
+    status = np.zeros(n, np.int64)
+    cap = max(64, 18 * n)
+    nb = np.empty(cap, np.int64)
+    area = np.empty(cap)
+    r, pos = 0, 0
+    from .analysis_voronoi_numba import _cells    # numba compiles at first use
+    while True:
+        r, pos = _cells(xs, ext, nbk, r, pos, vol, nf, nb, area, status)
+        if r >= n:
+            break
+        cap *= 2
+        nb = np.concatenate((nb[:pos], np.empty(cap - pos, np.int64)))
+        area = np.concatenate((area[:pos], np.empty(cap - pos)))
+    nb, area = nb[:pos], area[:pos]
+    nb = np.where(nb >= 0, order[np.maximum(nb, 0)], nb)  # sorted rows -> input rows
+    inv = np.empty(n, np.int64)
+    inv[order] = np.arange(n)
+    idx, ptr = _gather(_ptr(nf), inv)
+    vol, nb, area, status = vol[inv], nb[idx], area[idx], status[inv]
+    bad = np.flatnonzero(status != 0)
+    clip_cells.fallback = bad
+    if bad.size:
+        pv, pptr, pnb, parea = _pyvoro2_cells(x, ext)
+        vol, ptr, nb, area = _replace(vol, ptr, nb, area, pv, pptr, pnb, parea, bad)
+    return vol, ptr, nb, area
+
+
+def _replace(vol, ptr, nb, area, pv, pptr, pnb, parea, rows):
+    """Cells ``rows`` taken from the second set (pv, pptr, pnb, parea), the others from the first."""
+    use = np.zeros(vol.shape[0], bool)
+    use[rows] = True
+    counts = np.where(use, np.diff(pptr), np.diff(ptr))
+    starts = np.where(use, pptr[:-1], ptr[:-1])
+    new_ptr = _ptr(counts)
+    idx = np.repeat(starts, counts) + (np.arange(new_ptr[-1]) - np.repeat(new_ptr[:-1], counts))
+    fp = np.repeat(use, counts)
+    nb2 = np.empty(new_ptr[-1], np.int64)
+    area2 = np.empty(new_ptr[-1])
+    nb2[fp], area2[fp] = pnb[idx[fp]], parea[idx[fp]]
+    nb2[~fp], area2[~fp] = nb[idx[~fp]], area[idx[~fp]]
+    return np.where(use, pv, vol), new_ptr, nb2, area2
+
+
+clip_cells.fallback = np.zeros(0, np.int64)
+
+
 def tessellate(points, box, *, backend: str = "pyvoro2", length_unit: float | None = None) -> Cells:
     """Voronoi cells of ``points`` (n, 3) inside the walls ``box`` (3, 2) of (lo, hi).
 
@@ -233,7 +313,6 @@ def tessellate(points, box, *, backend: str = "pyvoro2", length_unit: float | No
     if backend == "pyvoro2":
         volume, ptr, nb, area = _pyvoro2_cells(x, ext)
     else:
-        from .analysis_voronoi_numba import clip_cells
         volume, ptr, nb, area = clip_cells(x, ext)
     return Cells(volume=volume * unit**3, face_ptr=ptr, face_neighbor=nb, face_area=area * unit**2,
                  box=box.copy(), length_unit=unit, backend=backend)

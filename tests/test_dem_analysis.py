@@ -150,7 +150,8 @@ def test_numba_fallback_to_pyvoro2(small, monkeypatch):
     monkeypatch.setattr(nv, "_cells", failing)
     c = tessellate(small.positions, small.box, backend="numba")
     ref = tessellate(small.positions, small.box, backend="pyvoro2")
-    assert nv.clip_cells.fallback.size == len(range(0, small.n_grains, 7))
+    from dem_reference.voronoi import clip_cells
+    assert clip_cells.fallback.size == len(range(0, small.n_grains, 7))
     np.testing.assert_allclose(c.volume, ref.volume, rtol=1e-12)
     assert np.array_equal(c.n_faces(), ref.n_faces())
     for i in range(small.n_grains):
