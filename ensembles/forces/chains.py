@@ -11,9 +11,10 @@ One driver serves every sampler that keeps its state in a chain object (``rhmc.R
 
 Checkpoints (``run_chains(checkpoint=...)``): an npz written atomically every
 ``CHECKPOINT_SECONDS`` and at the end of each chain, with the stored samples, each chain's point,
-its state and generator state, and a signature of the target and the run's arguments; a run
-given the same file and arguments resumes where it stopped and ends with bitwise the samples of
-an uninterrupted run on the same machine and libraries; another run's file is refused.
+its state and generator state, the sampling seconds so far, and a signature of the target and
+the run's arguments; a run given the same file and arguments resumes where it stopped and ends
+with bitwise the samples of an uninterrupted run on the same machine and libraries; another
+run's file is refused.
 """
 from __future__ import annotations
 
