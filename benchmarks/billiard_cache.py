@@ -3,8 +3,8 @@
     python benchmarks/billiard_cache.py --packing dem_reference/packings/P55.5 --size 1000 --paths 30
     python benchmarks/billiard_cache.py --packing dem_reference/packings/P55.5_N20000 --size interior \
         --modes cache --repeat 1 --paths 20 --seconds 2400     # cost per path where the cache is short
-    python benchmarks/billiard_cache.py --packing dem_reference/packings/P55.5 --size interior \
-        --modes --fractions 0.25 0.35 0.5 0.75 1 --repeat 1 --paths 60   # cost against cache size
+    python benchmarks/billiard_cache.py --packing dem_reference/packings/P55.5 --size 1000 \
+        --modes --fractions 0.25 0.35 0.5 1 --repeat 1 --paths 60   # cost against cache size
 
 One cluster (contact shells around the grain nearest the packing's centre, as in
 benchmarks/cluster.py), one start and metric (the Dikin metric at the analytic centre), the same
@@ -81,6 +81,8 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--seconds", type=float, default=np.inf, help="time budget per run")
     args = ap.parse_args(argv)
+    if not all(0 < f <= 1 for f in args.fractions):      # before the (minutes-long) set-up
+        ap.error("--fractions must lie in (0, 1]")
     pk = dem_reference.load(args.packing)
     _, _, ids = grains_near(pk, args.size)
     t0 = time.perf_counter()
@@ -100,8 +102,6 @@ def main(argv=None):
         modes = {"no cache": 0, "cache": None}
         full = 8 * cone.m * width * cone.z
         for f in args.fractions:
-            if not 0 < f <= 1:
-                ap.error("--fractions must lie in (0, 1]")
             modes[f"{f:.0%} cache"] = int(f * full) + 1
         for label in (args.modes + [f"{f:.0%} cache" for f in args.fractions]) * args.repeat:
             s, k, rej, used, pts, direct, times = run(cone, start, blocks, length, args.paths,
