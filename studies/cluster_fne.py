@@ -180,9 +180,11 @@ def _histograms(ax, p, z, classes, fits, what):
 
 def figure(results, path_base):
     """Fig. 2 from the sampler's side: per-z pressure histograms of the sampled networks and of
-    the DEM (the same inner grains), each with its k-gamma fits (dashed); k and <p> alpha against
-    z for every boundary condition, the DEM's whole interior and the paper's k_f line."""
-    fig, (ax, dx, bx, mx) = plots.figure(4, (18, 4.2))
+    the DEM (the same inner grains), each with its k-gamma fits (dashed); k against z with the
+    fitted k_f(z) lines (sampler, DEM's whole interior) and the paper's; <p> alpha and the per-z
+    alpha^-1 against z (sampled at the DEM's alpha, and rescaled to the alpha matching the DEM's
+    mean p where the boundary is free), beside the DEM's."""
+    fig, (ax, dx, bx, mx, tx) = plots.figure(5, (22, 4.2))
     res0 = results[0]
     classes = sorted(c for c in res0["sampled"] if res0["sampled"][c]["grains"] >= 5)
     _histograms(ax, res0["_p"], res0["_z"], classes, res0["sampled"],
@@ -190,27 +192,49 @@ def figure(results, path_base):
     _histograms(dx, res0["_dem_p"], res0["_z"], classes, res0["dem_same_grains"],
                 "DEM, the same inner grains, dashed: k-gamma fits")
     alpha = res0["alpha"]
-    for res, fmt in zip(results, ("o", "s", "^")):
+    x = np.array(sorted(res0["dem_interior"]), float)
+    for i, (res, fmt) in enumerate(zip(results, ("o", "s", "^"))):
         cs = sorted(res["sampled"])
-        bx.errorbar(cs, [res["sampled"][c]["k"] for c in cs], [res["sampled"][c]["k_err"] for c in cs],
-                    fmt=fmt, label=f"sampler, {res['boundary']} boundary")
-        mx.plot(cs, [res["sampled"][c]["mean_p"] * alpha for c in cs], fmt,
-                label=f"sampler, {res['boundary']} boundary")
+        label, col = f"sampler, {res['boundary']} boundary", f"C{i}"
+        sam = [res["sampled"][c] for c in cs]
+        bx.errorbar(cs, [v["k"] for v in sam], [v["k_err"] for v in sam], fmt=fmt, color=col,
+                    label=label)
+        line = res.get("k_f_of_z_sampled")
+        if line:
+            bx.plot(x, line["slope"] * x + line["intercept"], "-", lw=0.8, color=col,
+                    label=f"{label}: {line['slope']:.2f} z {line['intercept']:+.2f}")
+        mx.plot(cs, [v["mean_p"] * alpha for v in sam], fmt, color=col, label=label)
+        tx.errorbar(cs, [v["alpha_inv"] for v in sam], [v["alpha_inv_err"] for v in sam], fmt=fmt,
+                    color=col, label=f"{label}, DEM alpha")
+        if "alpha_matching_mean_p" in res:
+            r = res["mean_p_ratio_dem_over_sampled"]     # free: forces scale as 1 / alpha
+            tx.errorbar(cs, [v["alpha_inv"] * r for v in sam], [v["alpha_inv_err"] * r for v in sam],
+                        fmt=fmt, color=col, mfc="none", label=f"{label}, alpha matching <p>")
     for key, fmt, label in (("dem_interior", "kD", "DEM, whole interior"),
                             ("dem_same_grains", "kx", "DEM, the same inner grains")):
         dem = res0[key]
         cs = sorted(dem)
         bx.errorbar(cs, [dem[c]["k"] for c in cs], [dem[c]["k_err"] for c in cs], fmt=fmt, label=label)
         mx.plot(cs, [dem[c]["k"] * dem[c]["alpha_inv"] * alpha for c in cs], fmt, label=label)
-    x = np.array(sorted(res0["dem_interior"]), float)
+        tx.errorbar(cs, [dem[c]["alpha_inv"] for c in cs], [dem[c]["alpha_inv_err"] for c in cs],
+                    fmt=fmt, label=label)
+    line = res0["k_f_of_z_dem"]
+    bx.plot(x, line["slope"] * x + line["intercept"], "k-", lw=0.8,
+            label=f"DEM interior: {line['slope']:.2f} z {line['intercept']:+.2f}")
     bx.plot(x, PAPER["k_f_slope"] * x + PAPER["k_f_intercept"], "k--", label="paper: 0.63 z - 0.5")
+    if res0["P_wall"] == 55.5:
+        tx.axhline(PAPER["per_z_alpha_inv_N"], color="k", ls="--", lw=0.8, label="paper (55.5 Pa)")
     bx.set_xlabel("contacts z")
     bx.set_ylabel("k")
     bx.set_yscale("log")
-    bx.legend(fontsize=7)
+    bx.legend(fontsize=6)
     mx.set_xlabel("contacts z")
     mx.set_ylabel("<p> alpha (alpha: the DEM's)")
     mx.legend(fontsize=7)
+    tx.set_xlabel("contacts z")
+    tx.set_ylabel("alpha^-1 per z (N)")
+    tx.set_yscale("log")
+    tx.legend(fontsize=6)
     fig.suptitle(f"P_wall = {res0['P_wall']} Pa: cluster of {res0['grains']} grains "
                  f"({res0['inner_grains']} inner) at the DEM's alpha")
     plots.save(fig, path_base)
@@ -226,7 +250,7 @@ def table_lines(results):
             d1, d2 = r["dem_same_grains"].get(c), r["dem_interior"].get(c)
             f1 = f"{d1['k']:.2f}({d1['k_err']:.2f})" if d1 else "-"
             f2 = f"{d2['k']:.2f}({d2['k_err']:.2f})" if d2 else "-"
-            a2 = f"{d2['alpha_inv']:.2e}" if d2 else "-"
+            a2 = f"{d2['alpha_inv']:.2e}({d2['alpha_inv_err']:.0e})" if d2 else "-"
             lines.append(f"| {r['P_wall']} | {r['boundary']} | {r['grains']} ({r['inner_grains']}) | "
                          f"{r['dof']} | {c} | {s['grains']} | {s['k']:.2f}({s['k_err']:.2f}) | {f1} | "
                          f"{f2} | {s['alpha_inv']:.2e}({s['alpha_inv_err']:.0e}) | {a2} | "

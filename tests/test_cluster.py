@@ -165,7 +165,7 @@ def test_no_dof_and_bad_arguments():
         Cluster.from_packing(star(n), grains=[1], boundary="open")
     with pytest.raises(InvalidInputError, match="not a grain id"):
         Cluster.from_packing(star(n), seed_grain=99)
-    with pytest.raises(InvalidInputError, match="give grains"):
+    with pytest.raises(InvalidInputError, match="give one of grains"):
         Cluster.from_packing(star(n))
 
 

@@ -34,8 +34,8 @@ def test_sparse_dof_equals_dense(make, mu):
 
 @pytest.mark.parametrize("boundary", ["free", "stress"])
 def test_sparse_rank_on_a_packing_cluster(p55, boundary):
-    """37 grains of the 55.5 Pa packing: a few balance rows (and, with fixed stress, three of the
-    nine moment rows) are combinations of the others; their pivots sit orders of magnitude below
+    """37 grains of the 55.5 Pa packing: three balance rows are combinations of the others (with
+    fixed stress too: its six symmetric moment rows are independent); their pivots sit orders of magnitude below
     the independent rows', and the dimension equals the dense SVD's."""
     kw = dict(seed_grain=_centre_grain(p55), shells=3, boundary=boundary)
     dense = Cluster.from_packing(p55, basis="dense", **kw)

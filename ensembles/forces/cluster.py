@@ -14,9 +14,10 @@ F = -f_c n_c + T_c tau_c, on b it is -F.
 Boundary contacts (to grains outside the cluster, and walls):
 - ``free``: free variables; the feasible set is a cone, total pressure ~ Gamma(dof, 1/alpha).
 - ``stress``: free, but their total force moment sum_c F_c (x) x_c (x_c the contact point) fixed
-  to the DEM's: the cluster feels the packing's stress (an affine set).
-- ``fixed``: fixed to their DEM values (an affine set; the boundary forces then enter the grains'
-  pressures as constants).
+  to the DEM's (its symmetric part: the antisymmetric part is the net torque, zero once the
+  grains balance): the cluster feels the packing's stress (an affine set).
+- ``fixed``: fixed to their DEM values (those of the balanced network nearest the DEM's; an
+  affine set; the boundary forces then enter the grains' pressures as constants).
 Canonical weight exp(-alpha sum_i p_i) over the cluster's grains, p_i = sum of normal forces on i.
 """
 from __future__ import annotations
@@ -30,8 +31,8 @@ from scipy.linalg import null_space
 
 from ..errors import InfeasibleContactsError, InvalidInputError, SamplerError
 from .cone import ForceCone
-from .contact_network import (balance_matrix, cluster_contacts, dem_variables, incidence,
-                              moment_rows, select_shells)
+from .contact_network import (balance_matrix, cluster_contacts, dem_cone_excess, dem_moment,
+                              dem_variables, incidence, moment_rows, select_box, select_shells)
 from .ensemble import ForceEnsemble
 from .feasibility import slice_interior_point
 from .geometry import tangent_basis
@@ -40,6 +41,9 @@ from .null_projector import NullProjector
 from .sparse_centre import analytic_centre, block_matrix, inverse_sqrt
 
 BOUNDARIES = ("free", "stress", "fixed")
+#: DEM forces further outside their cone than this (relative to the mean force) count in
+#: ``dem_outside``: above the ~1e-4 of contacts sliding at the Coulomb limit in the reference packings.
+DEM_CONE_TOLERANCE = 1e-3
 #: Largest number of force variables for the dense null-space basis.
 MAX_DENSE_VARIABLES = 12000
 
@@ -48,9 +52,13 @@ class Cluster(ForceEnsemble):
     """A force network ensemble on grains of a packing; build it with :meth:`from_packing`."""
 
     @classmethod
-    def from_packing(cls, packing, *, seed_grain=None, shells=1, grains=None, mu=0.5,
+    def from_packing(cls, packing, *, seed_grain=None, shells=1, grains=None, box=None, mu=0.5,
                      boundary="free", drop_unbalanceable=True, basis="auto"):
-        """Cluster of ``grains`` (atom ids), or of ``seed_grain`` plus ``shells`` contact shells.
+        """Cluster of ``grains`` (atom ids), of ``seed_grain`` plus ``shells`` contact shells, or of
+        the grains whose centres lie in ``box`` = ((x0, y0, z0), (x1, y1, z1)) (one of the three).
+        All interior non-rattler grains: ``grains=analyse(packing).select(interior=True,
+        rattler=False).id`` (``dem_reference.analysis``; what ``studies.cluster_fne --interior``
+        samples).
 
         ``boundary``: 'free', 'stress' or 'fixed' (see the module docstring).
         ``basis``: 'dense' (an orthonormal null-space basis: every sampler), 'sparse' (a sparse
@@ -67,6 +75,17 @@ class Cluster(ForceEnsemble):
         cut is redone. Their ids are in ``dropped``. Raises InvalidInputError for bad
         arguments and InfeasibleContactsError for a cluster whose feasible set has no interior
         (or no degrees of freedom).
+
+        The DEM's forces are checked, not imposed: ``dem_residual`` is their relative residual in
+        the grains' force and torque balance, ``dem_cone_excess`` the largest
+        distance of a DEM force outside its cone relative to the mean DEM force
+        (``contact_network.dem_cone_excess``; DEM contacts sliding at the Coulomb limit sit ~1e-4
+        outside, so compare it with a tolerance, not zero) and ``dem_outside`` the number of
+        contacts more than ``DEM_CONE_TOLERANCE`` outside. At mu = 0 on a frictional packing both
+        measure how far the DEM's network is from a frictionless one. The prescribed values are
+        consistent with exact balance: 'stress' fixes the symmetric part of the DEM's boundary
+        force moment (``contact_network.moment_rows``), 'fixed' the boundary forces of the
+        balanced network nearest the DEM's (in the variables; relative distance ``dem_shift``).
         """
         t0 = time.perf_counter()
         if boundary not in BOUNDARIES:
@@ -75,9 +94,14 @@ class Cluster(ForceEnsemble):
             raise InvalidInputError(f"basis must be 'auto', 'dense' or 'sparse', got {basis!r}")
         if not np.isfinite(mu) or mu < 0:
             raise InvalidInputError(f"mu must be finite and >= 0, got {mu!r}")
-        if grains is None:
-            if seed_grain is None:
-                raise InvalidInputError("give grains=ids or seed_grain=id (with shells)")
+        given = [name for name, v in (("grains", grains), ("seed_grain", seed_grain), ("box", box))
+                 if v is not None]
+        if len(given) != 1:
+            raise InvalidInputError(f"give one of grains=ids, seed_grain=id (with shells) or "
+                                    f"box=(lo, hi); got {given or 'none'}")
+        if box is not None:
+            grains = select_box(packing, box)
+        elif grains is None:
             grains = select_shells(packing, seed_grain, shells)
         pinned_out = np.zeros(0, dtype=np.int64)
         for _ in range(_PINNED_ROUNDS):
@@ -107,13 +131,28 @@ class Cluster(ForceEnsemble):
         tang = tangent_basis(cc.normal)
         a_full = balance_matrix(cc, len(rows), self.mu, tang)
         x_dem = dem_variables(cc, tang, self.mu)
+        excess = dem_cone_excess(cc, self.mu)
+        self.dem_cone_excess = float(excess.max())
+        self.dem_outside = int(np.count_nonzero(excess > DEM_CONE_TOLERANCE))
+        self.dem_residual = float(np.linalg.norm(a_full @ x_dem) /
+                                  max(np.linalg.norm(np.abs(a_full) @ np.abs(x_dem)), 1e-300))
+        self.dem_shift = 0.0
+        if boundary == "fixed":
+            # the boundary forces take their values from the balanced network nearest the DEM's
+            # (which balances only to dem_residual), so every grain of every sample is balanced
+            # exactly, not to the DEM's residual
+            x_bal = NullProjector(a_full, np.ones(a_full.shape[1])).restore(x_dem.copy())
+            self.dem_shift = float(np.linalg.norm(x_bal - x_dem) / max(np.linalg.norm(x_dem), 1e-300))
+            x_dem = x_bal
         M = len(cc.a)
         keep_c = ~cc.boundary if boundary == "fixed" else np.ones(M, bool)
         var_keep = np.concatenate([keep_c] + ([np.repeat(keep_c, 2)] if self.mu > 0 else []))
         a = a_full[:, var_keep]
         anchor = None
+        self.fixed_values = None
         if boundary == "fixed":
             rhs = -(a_full[:, ~var_keep] @ x_dem[~var_keep])
+            self.fixed_values = x_dem[~var_keep]   # boundary contacts' f, then their tau pairs
             self.fixed_pressure = np.bincount(cc.a[cc.boundary], weights=x_dem[:M][cc.boundary],
                                               minlength=len(rows))
         else:
@@ -122,10 +161,8 @@ class Cluster(ForceEnsemble):
         if boundary == "stress":
             mom = moment_rows(cc, tang, self.mu)
             a = sparse.vstack([a, mom]).tocsr()
-            rhs = np.concatenate([rhs, mom @ x_dem])
+            rhs = np.concatenate([rhs, dem_moment(cc)])
         x_var_dem = x_dem[var_keep]
-        self.dem_residual = float(np.linalg.norm(a @ x_var_dem - rhs) /
-                                  max(np.linalg.norm(np.abs(a) @ np.abs(x_var_dem)), 1e-300))
         n_c = int(keep_c.sum())
         # prescribed boundaries bound the margin by the DEM's mean force (none without contacts:
         # then there is no freedom, reported below)
@@ -182,8 +219,7 @@ class Cluster(ForceEnsemble):
                 f"the cluster's feasible set ({len(self.grain_ids)} grains, {self.cone.z} contacts, "
                 f"boundary={self.boundary}) has no interior: no force network with every contact "
                 f"strictly compressive and strictly inside its friction cone (margin t* = "
-                f"{err.t_star:.3g}); with prescribed boundaries, contacts at the Coulomb limit "
-                "pin the DEM solution: try boundary='free' or a smaller cluster",
+                f"{err.t_star:.3g}){_no_interior_hint(self.boundary, self.mu)}",
                 t_star=err.t_star) from None
 
     def _build_sparse(self, a, c, tang, normals, rhs, x_dem, t_max, drop_pinned):
@@ -238,6 +274,16 @@ class Cluster(ForceEnsemble):
                                    attempts)
         samples.grain_pressure = (self._incidence @ samples.normal.T).T + self.fixed_pressure
         return samples
+
+
+def _no_interior_hint(boundary, mu):
+    if boundary == "free":
+        return ""
+    if mu == 0:
+        return ("; frictionless contacts alone cannot carry the DEM's prescribed boundary with every "
+                "contact compressive: try boundary='free', or mu > 0")
+    return ("; with prescribed boundaries, contacts at the Coulomb limit pin the DEM solution: try "
+            "boundary='free' or a smaller cluster")
 
 
 _PINNED_ROUNDS = 20

@@ -2,7 +2,7 @@
 
 ``cluster_contacts`` lists the contacts touching the cluster's grains (grain-grain and wall),
 oriented from the cluster grain; ``balance_matrix`` assembles force and torque balance per grain
-(sparse), ``moment_rows`` the boundary force moment (fixed-stress boundaries), ``incidence`` the
+(sparse), ``moment_rows`` the boundary force moment (fixed-stress boundaries; ``dem_moment`` the DEM's), ``incidence`` the
 grains' pressures as sums of normal forces, ``dem_variables`` the DEM's forces in the sampler's
 variables (f, tau). Orientation and variables as in ``cluster`` (module docstring).
 """
@@ -45,6 +45,23 @@ def select_shells(packing, seed_grain: int, shells: int) -> np.ndarray:
         ids |= new
         frontier = new
     return np.array(sorted(ids))
+
+
+def select_box(packing, box) -> np.ndarray:
+    """Atom ids of the grains whose centres lie in ``box`` = ((x0, y0, z0), (x1, y1, z1)).
+
+    The packing's interior (centres at least 3 mean diameters from every wall, as in
+    ``dem_reference.analysis``) is ``packing.box.T + [[3 d], [-3 d]]`` with d = 2 mean(radii)."""
+    box = np.asarray(box, float)
+    if box.shape != (2, 3) or not np.all(np.isfinite(box)) or np.any(box[1] <= box[0]):
+        raise InvalidInputError(f"box must be ((x0, y0, z0), (x1, y1, z1)) with x0 < x1, y0 < y1, "
+                                f"z0 < z1, got {box.tolist()}")
+    pos = np.asarray(packing.positions, float)
+    inside = np.all((pos >= box[0]) & (pos <= box[1]), axis=1)
+    if not inside.any():
+        raise InvalidInputError(f"no grain centre lies in the box {box.tolist()} (the packing's "
+                                f"walls: {np.asarray(packing.box, float).tolist()})")
+    return np.asarray(packing.ids)[inside]
 
 
 def cluster_contacts(packing, grain_ids) -> tuple[np.ndarray, ClusterContacts]:
@@ -149,25 +166,49 @@ def dem_variables(cc: ClusterContacts, tang, mu):
     return np.concatenate([f, tau.ravel()])
 
 
+def dem_cone_excess(cc: ClusterContacts, mu: float) -> np.ndarray:
+    """Per contact, how far the DEM's force lies outside the model's cone, relative to the mean
+    DEM force: max(0, -f, |t| - mu f) / mean |F| (f the normal, t the tangential part). Zero
+    inside the cone; at mu = 0 every DEM tangential force counts as outside."""
+    f = -np.sum(cc.dem_force * cc.normal, axis=1)
+    t = np.linalg.norm(cc.dem_force + f[:, None] * cc.normal, axis=1)
+    scale = max(float(np.mean(np.linalg.norm(cc.dem_force, axis=1))), 1e-300)
+    return np.maximum(0.0, np.maximum(-f, t - mu * f)) / scale
+
+
+#: The symmetric pairs (a, b), a <= b, of the boundary moment's components.
+_SYM = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+
+
 def moment_rows(cc, tang, mu):
-    """Rows of the boundary force moment sum_c F_c (x) x_c (9 rows) in the variables."""
+    """Rows of the boundary force moment's symmetric part, (M_ab + M_ba) / 2 for (a, b) in
+    ``_SYM`` with M = sum_c F_c (x) x_c (F_c on the cluster grain, x_c the contact point), in the
+    variables (6 rows). Its antisymmetric part is the boundary forces' net torque, zero for every
+    balanced network (frictional; frictionless up to the contact point's offset from the line of
+    centres), so fixing it would add dependent or inconsistent rows."""
     M = len(cc.a)
     m = M * (3 if mu > 0 else 1)
     rows, cols, vals = [], [], []
     bnd = np.flatnonzero(cc.boundary)
-    for ai in range(3):
-        for bi in range(3):
-            r = 3 * ai + bi
-            rows.append(np.full(bnd.size, r))
-            cols.append(bnd)
-            vals.append(-cc.normal[bnd, ai] * cc.point[bnd, bi])
-            if mu > 0:
-                for k in range(2):
-                    rows.append(np.full(bnd.size, r))
-                    cols.append(M + 2 * bnd + k)
-                    vals.append(tang[bnd, ai, k] * cc.point[bnd, bi])
+    x = cc.point[bnd]
+    for r, (ai, bi) in enumerate(_SYM):
+        rows.append(np.full(bnd.size, r))
+        cols.append(bnd)
+        vals.append(-0.5 * (cc.normal[bnd, ai] * x[:, bi] + cc.normal[bnd, bi] * x[:, ai]))
+        if mu > 0:
+            for k in range(2):
+                rows.append(np.full(bnd.size, r))
+                cols.append(M + 2 * bnd + k)
+                vals.append(0.5 * (tang[bnd, ai, k] * x[:, bi] + tang[bnd, bi, k] * x[:, ai]))
     return sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                             shape=(9, m)).tocsr()
+                             shape=(len(_SYM), m)).tocsr()
+
+
+def dem_moment(cc) -> np.ndarray:
+    """The DEM's boundary force moment's symmetric part in ``moment_rows``' order, from the
+    DEM's whole forces (their tangential parts too, also when the model is frictionless)."""
+    F, x = cc.dem_force[cc.boundary], cc.point[cc.boundary]
+    return np.array([0.5 * np.sum(F[:, a] * x[:, b] + F[:, b] * x[:, a]) for a, b in _SYM])
 
 
 def incidence(cc, keep_c, n_grains):
