@@ -29,16 +29,17 @@ def star(normals):
     return make_packing(centres, [(1, k + 2) for k in range(len(n))])
 
 
-def two_grains(seed=4):
-    """Grains 1 at the origin and 2 at +x, touching; each with 4 more outside neighbours."""
+def two_grains(seed=4, outside=4):
+    """Grains 1 at the origin and 2 at +x, touching; each with ``outside`` more outside neighbours."""
     rng = np.random.default_rng(seed)
-    n1 = random_grain(5, 3, rng=rng)
+    n1 = random_grain(outside + 1, 3, rng=rng)
     n1 = n1 @ _rot_to_x(n1[0]).T          # first contact of grain 1 points along +x
-    n2 = random_grain(5, 3, rng=rng)
+    n2 = random_grain(outside + 1, 3, rng=rng)
     n2 = n2 @ _rot_to_x(n2[0]).T * np.array([-1, 1, 1])   # first contact of grain 2 along -x
     c2 = np.array([2 * R, 0, 0])
     centres = [[0, 0, 0], c2] + [2 * R * v for v in n1[1:]] + [c2 + 2 * R * v for v in n2[1:]]
-    pairs = [(1, 2)] + [(1, 3 + k) for k in range(4)] + [(2, 7 + k) for k in range(4)]
+    pairs = [(1, 2)] + [(1, 3 + k) for k in range(outside)] + \
+        [(2, 3 + outside + k) for k in range(outside)]
     return make_packing(centres, pairs)
 
 
@@ -66,13 +67,16 @@ def _rot_to_x(v):
     return np.eye(3) + s * k + (1 - c) * k @ k
 
 
+@pytest.mark.parametrize("method", ["rounded", "auto"])
 @pytest.mark.parametrize("mu", [0.0, 0.5])
-def test_one_grain_cluster_equals_single_grain(mu):
+def test_one_grain_cluster_equals_single_grain(mu, method):
+    """Against SingleGrain's sampler: the rounded chain (p not factorised) and the cluster's
+    default sampler."""
     n = random_grain(6, 3, mu=mu, rng=np.random.default_rng(3))
     cl = Cluster.from_packing(star(n), grains=[1], mu=mu)
     g = SingleGrain(n, mu=mu)
     assert cl.dof == g.dof
-    a = cl.sample(1.0, 20000, seed=1, chains=2, method="rounded")
+    a = cl.sample(1.0, 20000, seed=1, chains=2, method=method)
     b = g.sample(1.0, 20000, seed=2, chains=2)
     assert_mean(a.pressure, g.dof, chains=2)
     for j in range(6):
@@ -116,12 +120,37 @@ def test_two_grain_cluster_against_lp_rejection():
 
 
 def test_total_pressure_gamma_frictional_two_grains():
+    """The rounded chain moves p with the forces (it does not draw p from Gamma, as the
+    factorised samplers do): alpha p against iid Gamma(dof) in mean and quantiles."""
     cl = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5)
     assert cl.dof == 3 * 9 - 12
     s = cl.sample(2.0, 20000, seed=4, chains=2, method="rounded")
     ap = 2.0 * s.pressure
-    assert_mean(ap, cl.dof, chains=2)
+    ref = np.random.default_rng(5).gamma(cl.dof, size=40000)
+    assert_same_law(ap, ref, chains=2, what="alpha p")
     assert_mean(ap ** 2, cl.dof * (cl.dof + 1), chains=2)
+
+
+def test_isostatic_two_grain_cluster():
+    """Frictionless, each grain with the shared contact and 3 outside ones: 7 forces, 6 balance
+    rows, dof 1; the unique balanced network (null vector of independently written rows) fixes
+    every ratio f_c / p, and alpha p ~ Gamma(1)."""
+    pk = two_grains(9, outside=3)
+    cl = Cluster.from_packing(pk, grains=[1, 2], mu=0.0)
+    assert cl.dof == 1 and len(cl.dropped) == 0
+    pos = pk.positions
+    A = np.zeros((6, len(pk.pairs)))
+    for c, (i, j) in enumerate(pk.pairs):
+        n = (pos[j - 1] - pos[i - 1]) / np.linalg.norm(pos[j - 1] - pos[i - 1])
+        A[3 * (i - 1):3 * i, c] -= n
+        if j == 2:
+            A[3:6, c] += n
+    ref = null_space(A)[:, 0]
+    ref = ref / (ref.sum() + ref[0])           # p = sum of grain pressures: shared contact twice
+    s = cl.sample(2.0, 4000, seed=1, chains=2)
+    np.testing.assert_allclose(s.normal / s.pressure[:, None], np.broadcast_to(ref, s.normal.shape),
+                               atol=1e-9)
+    assert_mean(2.0 * s.pressure, 1.0, chains=2)
 
 
 def _with_dem_forces(pk, cl, sample_row):
