@@ -42,8 +42,9 @@ from .sparse_centre import analytic_centre, block_matrix, inverse_sqrt
 
 BOUNDARIES = ("free", "stress", "fixed")
 #: DEM forces further outside their cone than this (relative to the mean force) count in
-#: ``dem_outside``: above the ~1e-4 of contacts sliding at the Coulomb limit in the reference packings.
-DEM_CONE_TOLERANCE = 1e-3
+#: ``dem_outside``: above the DEM's own Coulomb-limit contacts (the five reference interiors: at
+#: most 1.7e-3 to 4.4e-3, 10-31 of ~8000-8900 contacts beyond 1e-6).
+DEM_CONE_TOLERANCE = 1e-2
 #: Largest number of force variables for the dense null-space basis.
 MAX_DENSE_VARIABLES = 12000
 
@@ -79,8 +80,8 @@ class Cluster(ForceEnsemble):
         The DEM's forces are checked, not imposed: ``dem_residual`` is their relative residual in
         the grains' force and torque balance, ``dem_cone_excess`` the largest
         distance of a DEM force outside its cone relative to the mean DEM force
-        (``contact_network.dem_cone_excess``; DEM contacts sliding at the Coulomb limit sit ~1e-4
-        outside, so compare it with a tolerance, not zero) and ``dem_outside`` the number of
+        (``contact_network.dem_cone_excess``; DEM contacts sliding at the Coulomb limit sit up to
+        ~4e-3 outside, so compare it with a tolerance, not zero) and ``dem_outside`` the number of
         contacts more than ``DEM_CONE_TOLERANCE`` outside. At mu = 0 on a frictional packing both
         measure how far the DEM's network is from a frictionless one. The prescribed values are
         consistent with exact balance: 'stress' fixes the symmetric part of the DEM's boundary
