@@ -142,6 +142,13 @@ def test_billiard_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, 
     assert resumed.ess["billiard_chains"] == full.ess["billiard_chains"]
     killed_steps = 19 + 85                  # saved before each KeyboardInterrupt
     assert resumed.seconds >= 0.02 * killed_steps > last, (resumed.seconds, last)
+    # a finished checkpoint read again: its chains' restarts (slowed here) are no sampling time
+    restart = billiard.BilliardChain.restart
+    monkeypatch.setattr(billiard.BilliardChain, "restart",
+                        lambda self, *a: (time.sleep(0.2), restart(self, *a))[1])
+    again = cl.sample(1.0, 40, checkpoint=path, **kw)
+    assert np.array_equal(again.normal, full.normal)
+    assert again.seconds <= resumed.seconds + 0.05, (again.seconds, resumed.seconds)
     with pytest.raises(InvalidInputError, match="belongs to another run"):
         cl.sample(1.0, 40, checkpoint=path, **{**kw, "seed": 4})
 

@@ -94,16 +94,17 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
             points = [saved[f"x{c}"] for c in range(chains)]
             summaries = meta["summaries"]
             before = float(meta.get("seconds", 0.0))
-    t0 = time.perf_counter()
-    last_save = t0
+    spent = 0.0                               # this process's seconds on chains with steps left
+    last_save = time.perf_counter()
     # progress in transitions, burn-in included (a long burn-in shows as progress too)
     done_total = sum(0 if st is None else st["done"][0] + st["done"][1] * thin for st in states)
     bar = tqdm(total=chains * (burn + per_chain) * thin, initial=done_total, disable=not progress,
                desc=f"{name} (burn-in {burn} per chain)", unit="step")
     for c in range(chains):
+        t_c = time.perf_counter()
         chain = make_chain(c)
         rng = np.random.default_rng(chain_seeds[c])
-        burned, kept = 0, 0
+        burned, kept, stepped = 0, 0, False
         if states[c] is not None:
             chain.restart(points[c], states[c]["chain"])
             rng.bit_generator.state = states[c]["rng"]
@@ -111,6 +112,7 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
         elif burn * thin == 0:
             chain.end_adaptation()
         while burned < burn * thin or kept < per_chain:
+            stepped = True
             if burned < burn * thin:
                 chain.step(rng, adapt=True)
                 burned += 1
@@ -131,9 +133,12 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
                                  "done": [burned, kept]}
                     points[c] = chain.x
                     _save(checkpoint, sig, stored, states, points,
-                          summaries + ([chain.summary()] if finished else []), before + now - t0)
+                          summaries + ([chain.summary()] if finished else []),
+                          before + spent + now - t_c)
                     last_save = now
         if len(summaries) <= c:
             summaries.append(chain.summary())
+        if stepped:         # a chain its checkpoint had finished costs no sampling time
+            spent += time.perf_counter() - t_c
     bar.close()
-    return stored, before + time.perf_counter() - t0, summaries
+    return stored, before + spent, summaries
