@@ -65,6 +65,7 @@ def test_stress_boundary_on_the_packing_keeps_grains_balanced_and_stress_fixed(p
     scale = (np.abs(mom) @ np.abs(x.T)).T
     # the symmetric part of the DEM's boundary moment, from its forces directly
     F, xc = cc.dem_force[cc.boundary], cc.point[cc.boundary]
+    xc = xc - xc.mean(axis=0)                     # about the boundary contacts' mean point
     dem = np.einsum("ca,cb->ab", F, xc)
     target = 0.5 * (dem + dem.T)[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]
     assert np.max(np.abs((mom @ x.T).T - target) / scale) < 1e-9

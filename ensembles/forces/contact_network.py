@@ -182,15 +182,18 @@ _SYM = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
 
 def moment_rows(cc, tang, mu):
     """Rows of the boundary force moment's symmetric part, (M_ab + M_ba) / 2 for (a, b) in
-    ``_SYM`` with M = sum_c F_c (x) x_c (F_c on the cluster grain, x_c the contact point), in the
-    variables (6 rows). Its antisymmetric part is the boundary forces' net torque, zero for every
-    balanced network (frictional; frictionless up to the contact point's offset from the line of
-    centres), so fixing it would add dependent or inconsistent rows."""
+    ``_SYM`` with M = sum_c F_c (x) (x_c - x0) (F_c on the cluster grain, x_c the contact point,
+    x0 = ``moment_origin``), in the variables (6 rows). Its antisymmetric part is the boundary
+    forces' net torque, zero for every balanced network (frictional; frictionless up to the
+    contact point's offset from the line of centres), so fixing it would add dependent or
+    inconsistent rows. For a balanced network (sum_c F_c = 0) M does not depend on x0; the
+    DEM's (``dem_moment``) does, by its small net force, so x0 is the boundary contacts' mean:
+    then that error is of the cluster's size, not of the distance to the coordinates' origin."""
     M = len(cc.a)
     m = M * (3 if mu > 0 else 1)
     rows, cols, vals = [], [], []
     bnd = np.flatnonzero(cc.boundary)
-    x = cc.point[bnd]
+    x = cc.point[bnd] - moment_origin(cc)
     for r, (ai, bi) in enumerate(_SYM):
         rows.append(np.full(bnd.size, r))
         cols.append(bnd)
@@ -204,10 +207,15 @@ def moment_rows(cc, tang, mu):
                              shape=(len(_SYM), m)).tocsr()
 
 
+def moment_origin(cc) -> np.ndarray:
+    """The point moments are taken about: the mean of the boundary contact points."""
+    return cc.point[cc.boundary].mean(axis=0) if cc.boundary.any() else np.zeros(3)
+
+
 def dem_moment(cc) -> np.ndarray:
     """The DEM's boundary force moment's symmetric part in ``moment_rows``' order, from the
     DEM's whole forces (their tangential parts too, also when the model is frictionless)."""
-    F, x = cc.dem_force[cc.boundary], cc.point[cc.boundary]
+    F, x = cc.dem_force[cc.boundary], cc.point[cc.boundary] - moment_origin(cc)
     return np.array([0.5 * np.sum(F[:, a] * x[:, b] + F[:, b] * x[:, a]) for a, b in _SYM])
 
 
