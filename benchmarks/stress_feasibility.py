@@ -25,7 +25,7 @@ def main(argv=None):
         ids = dem_reference.analyse(pk).select(interior=True, rattler=False).id
         t0 = time.perf_counter()
         try:
-            cl = Cluster.from_packing(pk, grains=ids, mu=float(pk.meta.get("parameters", {}).get("mu", 0.5)),
+            cl = Cluster.from_packing(pk, grains=ids, mu=pk.mu,
                                       boundary="stress", basis="sparse")
             row = {"interior": True, "grains": cl.n_grains, "dof": cl.dof, "t_star": cl.interior.t_star,
                    "dem_residual": cl.dem_residual, "dem_cone_excess": cl.dem_cone_excess,

@@ -41,6 +41,12 @@ class Packing:
     def n_contacts(self) -> int:
         return int(self.pairs.shape[0])
 
+    @property
+    def mu(self) -> float:
+        """The DEM's friction coefficient, from the deck parameters in ``meta``; 0.5 (the decks'
+        value) where the run did not record one."""
+        return float(self.meta.get("parameters", {}).get("mu", 0.5))
+
     def rows(self, ids) -> np.ndarray:
         """Row indices of the given LIGGGHTS atom ids."""
         order = np.argsort(self.ids)

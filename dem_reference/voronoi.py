@@ -222,13 +222,15 @@ def _ptr(nf):
     return np.concatenate(([0], np.cumsum(nf))).astype(np.int64)
 
 
+def _runs(starts, counts):
+    """Indices of the runs [starts[i], starts[i] + counts[i]) one after another, and their ptr."""
+    new_ptr = _ptr(counts)
+    return np.repeat(starts, counts) + (np.arange(new_ptr[-1]) - np.repeat(new_ptr[:-1], counts)), new_ptr
+
+
 def _gather(ptr, rows):
     """Face indices of the cells ``rows`` (in that order) and their counts."""
-    counts = np.diff(ptr)[rows]
-    starts = ptr[:-1][rows]
-    new_ptr = _ptr(counts)
-    idx = np.repeat(starts, counts) + (np.arange(new_ptr[-1]) - np.repeat(new_ptr[:-1], counts))
-    return idx, new_ptr
+    return _runs(ptr[:-1][rows], np.diff(ptr)[rows])
 
 
 def clip_cells(x, ext, block=1.0):
@@ -284,9 +286,7 @@ def _replace(vol, ptr, nb, area, pv, pptr, pnb, parea, rows):
     use = np.zeros(vol.shape[0], bool)
     use[rows] = True
     counts = np.where(use, np.diff(pptr), np.diff(ptr))
-    starts = np.where(use, pptr[:-1], ptr[:-1])
-    new_ptr = _ptr(counts)
-    idx = np.repeat(starts, counts) + (np.arange(new_ptr[-1]) - np.repeat(new_ptr[:-1], counts))
+    idx, new_ptr = _runs(np.where(use, pptr[:-1], ptr[:-1]), counts)
     fp = np.repeat(use, counts)
     nb2 = np.empty(new_ptr[-1], np.int64)
     area2 = np.empty(new_ptr[-1])

@@ -95,7 +95,7 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     g = fit_moments(table.pressure[m], 0.0)
     alpha = 1.0 / g.theta
     ids = table.id[m] if shells is None else select_shells(pk, centre_grain(pk, table), shells)
-    cl = Cluster.from_packing(pk, grains=ids, mu=float(pk.meta.get("parameters", {}).get("mu", 0.5)),
+    cl = Cluster.from_packing(pk, grains=ids, mu=pk.mu,
                               boundary=boundary,
                               basis="sparse" if method in ("rhmc", "billiard") else "auto")
     chosen = cl.method_for(method)

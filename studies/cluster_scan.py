@@ -41,7 +41,7 @@ def run_task(task: dict) -> dict:
     alpha_dem_inv = fit_moments(table.pressure[m], 0.0).theta
     alpha = 1.0 / (task["factor"] * alpha_dem_inv)
     ids = select_shells(pk, centre_grain(pk, table), task["shells"])
-    cl = Cluster.from_packing(pk, grains=ids, mu=float(pk.meta.get("parameters", {}).get("mu", 0.5)),
+    cl = Cluster.from_packing(pk, grains=ids, mu=pk.mu,
                               boundary=task["boundary"])
     s = cl.sample(alpha, task["samples"], seed=task["seed"], chains=2)
     inner = np.ones(cl.n_grains, bool)

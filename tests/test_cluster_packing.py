@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from scipy.linalg import null_space
 
-import dem_reference
 from ensembles.errors import InfeasibleContactsError, InvalidInputError
 from ensembles.forces import Cluster
 from ensembles.forces.cluster import DEM_CONE_TOLERANCE
@@ -15,11 +14,6 @@ from ensembles.forces.geometry import tangent_basis
 from stat_checks import assert_same_law
 from test_cluster import R, _with_dem_forces, fcc_ball, make_packing
 from test_cluster_sparse import _centre_grain
-
-
-@pytest.fixture(scope="module")
-def p55():
-    return dem_reference.load(dem_reference.reference(55.5))
 
 
 def grain_imbalance(cl, normal, tangential):

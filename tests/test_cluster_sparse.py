@@ -3,7 +3,6 @@ the sparse local sampler against the dense samplers; pinned contacts removed aut
 import numpy as np
 import pytest
 
-import dem_reference
 from ensembles.errors import InvalidInputError, SamplerError
 from ensembles.forces import Cluster
 from ensembles.forces import cluster as cluster_module
@@ -11,11 +10,6 @@ from ensembles.forces import null_projector
 from ensembles.forces.null_projector import DEPENDENT_PIVOT, NullProjector
 from stat_checks import assert_cluster_law, assert_mean
 from test_cluster import _with_dem_forces, fcc_ball, two_grains
-
-
-@pytest.fixture(scope="module")
-def p55():
-    return dem_reference.load(dem_reference.reference(55.5))
 
 
 def _centre_grain(p):

@@ -187,7 +187,7 @@ class Cluster(ForceEnsemble):
         dense = a.toarray()
         null = null_space(dense, rcond=1e-10)
         if boundary != "free":
-            # the DEM's slightly unbalanced b: use the nearest consistent right-hand side
+            # a point of the affine set (its right-hand side is consistent): the nearest to the DEM's
             anchor = x_var_dem - null @ (null.T @ x_var_dem)
             anchor = anchor + np.linalg.lstsq(dense, rhs - dense @ anchor, rcond=None)[0]
             anchor -= null @ (null.T @ anchor)
@@ -228,7 +228,7 @@ class Cluster(ForceEnsemble):
         analytic centre (``sparse_centre``), and the projector in the Dikin metric there
         (``null_projector``)."""
         anchor = None
-        if self.boundary != "free":   # the nearest consistent right-hand side, as in the dense path
+        if self.boundary != "free":   # the affine set's point nearest the DEM's, as in the dense path
             anchor = NullProjector(a, np.ones(a.shape[1])).restore(x_dem.copy(), rhs)
         self.cone = ForceCone(normals, self.mu, tang, a, c, None, None, anchor=anchor, single=False)
         self.interior = self._interior(t_max, drop_pinned)
