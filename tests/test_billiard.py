@@ -9,7 +9,7 @@ import pytest
 from ensembles.errors import InvalidInputError
 from ensembles.forces import Cluster, SingleGrain, billiard, chains, random_grain
 from ensembles.forces.barrier_metric import constraint_rows
-from ensembles.forces.kernels import first_hit
+from ensembles.kernels.hit_and_run import first_hit
 from stat_checks import assert_cluster_law, assert_mean
 from test_cluster import fcc_ball, two_grains
 

@@ -10,7 +10,7 @@ from ensembles.errors import InvalidInputError
 from ensembles.forces import Cluster, SingleGrain, random_grain
 from ensembles.forces import barrier_metric, chains, rhmc
 from ensembles.forces.barrier import barrier, barrier_contraction, block_indices, inverse_hessian
-from ensembles.forces.ldl_kernels import ldl_solve, selected_inverse, supernodes
+from ensembles.kernels.ldl import ldl_solve, selected_inverse, supernodes
 from stat_checks import assert_cluster_law, assert_mean
 from test_cluster import _with_dem_forces, fcc_ball, two_grains
 

@@ -9,7 +9,7 @@ K(x) = E g^-1 E^T (sparse, positive definite; factorised by qdldl on a pattern f
 Q(x) = g^-1 - g^-1 E^T K^-1 E g^-1 the inverse metric on the set: a covector w has velocity Q w
 (w matters modulo the rows of E). The log-volume of the metric restricted to the set is
 (log det g + log det K) / 2 up to a constant; its gradient needs the contacts' diagonal blocks of
-Q, from the selected inverse of K's factor (``ldl_kernels``). Away from a factorised point,
+Q, from the selected inverse of K's factor (``ensembles.kernels.ldl``). Away from a factorised point,
 K systems are solved by conjugate gradients preconditioned with a nearby factor.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ from scipy import sparse
 
 from ..errors import SamplerError
 from .barrier import barrier, barrier_contraction, block_indices, inverse_hessian
-from .ldl_kernels import assemble_block_products, block_quadratic, ldl_solve, selected_inverse
+from ..kernels.ldl import assemble_block_products, block_quadratic, ldl_solve, selected_inverse
 from .null_projector import NullProjector
 from .sparse_centre import analytic_centre
 

@@ -15,7 +15,7 @@ y = S^-1 x with S block diagonal (one block per contact), directions w in y-spac
 along S w, and the reflection at contact j uses the normal n = P E_j S_j grad g_j of the
 section, which needs only P's columns at contact j's variables: computed once per metric by a
 sparse solve per column at the contact's first reflection and cached (``CACHE_BYTES``), a
-reflection costs O(m) in a numba kernel (``billiard_kernels``) instead of a pair of triangular
+reflection costs O(m) in a numba kernel (``ensembles.kernels.billiard``) instead of a pair of triangular
 solves (1184 grains: ~80 us against ~1.4 ms, benchmarks/RESULTS.md). S is where mixing is won or
 lost: at the analytic centre's Dikin metric, contacts whose typical force differs from their
 centre value by 20x (a 175-grain cluster) mix 10x slower than the rest. So during burn-in S is
@@ -42,9 +42,9 @@ from .barrier import barrier, block_indices, block_matrix
 from .barrier_metric import constraint_rows
 from .chains import run_chains, signature
 from .cone import to_force_units
-from .billiard_kernels import DONE, NEED_COLUMNS, billiard_path, normal_dot, section_normal
+from ..kernels.billiard import DONE, NEED_COLUMNS, billiard_path, normal_dot, section_normal
 from .null_projector import NullProjector
-from .sparse_centre import inverse_sqrt
+from ..convex import inverse_sqrt
 
 #: Mean path length per step, in units of sqrt(dof) in the rounded coordinates (each contact's
 #: forces have unit covariance there).
@@ -122,7 +122,7 @@ class BilliardChain:
         self.proj = NullProjector(cone.A, block_matrix(cone, self.blocks), slice_row=cone.c)
         self._s = self.proj.metric
         self._inverse = np.linalg.inv(self.blocks)
-        # projector columns per contact (billiard_kernels): a slot per contact while the cache has
+        # projector columns per contact (ensembles.kernels.billiard): a slot per contact while the cache has
         # room, assigned at the contact's first reflection under this metric (its ADMIT_AFTER-th
         # when the cache cannot hold every contact); the assignment and the counts are part of
         # the chain's state, so a resumed chain caches the same contacts and repeats the same
@@ -165,7 +165,7 @@ class BilliardChain:
 
     def _path(self, w, ell):
         """Follow the billiard from self.x along y-direction w for length ell
-        (``billiard_kernels.billiard_path``). Returns (end point or None if refused, reflections)."""
+        (``ensembles.kernels.billiard.billiard_path``). Returns (end point or None if refused, reflections)."""
         cone = self.cone
         x = self.x.copy()
         u = self._s @ w

@@ -38,7 +38,8 @@ from .feasibility import slice_interior_point
 from .geometry import tangent_basis
 from .local_moves import LocalDirections, local_directions
 from .null_projector import NullProjector
-from .sparse_centre import analytic_centre, block_matrix, inverse_sqrt
+from ..convex import inverse_sqrt
+from .sparse_centre import analytic_centre, block_matrix
 
 BOUNDARIES = ("free", "stress", "fixed")
 #: DEM forces further outside their cone than this (relative to the mean force) count in

@@ -44,7 +44,7 @@ from tqdm.auto import tqdm
 from ..errors import InvalidInputError, SamplerError
 from ..stats.mcmc import ess as _ess
 from .exact import EXACT_MAX_DIM, SliceTriangulation
-from .kernels import run_chain, run_local_chain, seed_kernel_rng
+from ..kernels.hit_and_run import run_chain, run_local_chain, seed_kernel_rng
 from .rounding import round_affine, round_slice
 from .billiard import sample_billiard
 from .rhmc import sample_rhmc

@@ -17,7 +17,7 @@ the metric restricted to the set, up to a constant), momentum w ~ N(0, g(x)).
 
 Integrator (Kook, Lee, Shen & Vempala, NeurIPS 2022): Strang splitting. V's half steps use its
 exact gradient q + tr(Q_j dg_j/dx) / 2, from the contacts' diagonal blocks Q_j of Q (selected
-inverse of K's factor, ``ldl_kernels``); the kinetic step is the implicit midpoint rule, solved
+inverse of K's factor, ``ensembles.kernels.ldl``); the kinetic step is the implicit midpoint rule, solved
 by fixed-point iteration, each iteration's K(midpoint) system by conjugate gradients
 preconditioned with the factor at the step's start. Both pieces are symplectic and the
 composition is symmetric, so a trajectory is reversible and volume preserving, and the

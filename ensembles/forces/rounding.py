@@ -19,11 +19,9 @@ import numpy as np
 
 from .barrier import barrier, block_matrix
 from .cone import ForceCone
-from .kernels import run_chain, seed_kernel_rng
+from ..convex import GROSS_ANISOTROPY, damped_newton, jittered_cholesky
+from ..kernels.hit_and_run import run_chain, seed_kernel_rng
 
-#: A pilot covariance more anisotropic than this (eigenvalue ratio, in the current map) updates the
-#: map. Sampling noise of a pilot with q/ESS ~ 0.5 reaches ratios ~ 30, so only gross misfits count.
-GROSS_ANISOTROPY = 100.0
 #: Frictionless vertex enumeration is used up to this many (d+1)-subsets.
 MAX_SUBSETS = 20000
 
@@ -53,12 +51,6 @@ def _n_subsets(z, d):
     return comb(z, d + 1)
 
 
-def _chol(cov):
-    cov = 0.5 * (cov + cov.T)
-    jitter = 1e-14 * max(np.trace(cov) / len(cov), 1e-300)
-    return np.linalg.cholesky(cov + jitter * np.eye(len(cov)))
-
-
 def uniform_chain(cone: ForceCone, x0: np.ndarray, directions: np.ndarray, n: int,
                   thin: int) -> np.ndarray:
     """Uniform hit-and-run from x0 (modified in place) on the slice {c . x = 1} of a cone, or on
@@ -82,27 +74,15 @@ def _barrier(cone: ForceCone, x: np.ndarray):
 
 
 def analytic_centre(cone: ForceCone, x0: np.ndarray, basis: np.ndarray, iters: int = 50):
-    """Analytic centre of {x0 + basis y} in the cone (damped Newton from x0) and the barrier
-    Hessian there in the coordinates y (q x q)."""
-    ns = basis
-    x = x0.copy()
-    val, grad, hess = _barrier(cone, x)
-    for _ in range(iters):
-        gw = ns.T @ grad
-        hw = ns.T @ hess @ ns
-        step = np.linalg.solve(hw, -gw)
-        dec = float(-gw @ step)               # Newton decrement squared
-        if dec < 1e-10:
-            break
-        t = 1.0 / (1.0 + np.sqrt(dec))        # damped Newton: stays inside for self-concordant barriers
-        while True:
-            x_new = x + t * (ns @ step)
-            v_new, g_new, h_new = _barrier(cone, x_new)
-            if v_new < val or t < 1e-12:
-                break
-            t *= 0.5
-        x, val, grad, hess = x_new, v_new, g_new, h_new
-    return x, ns.T @ hess @ ns
+    """Analytic centre of {x0 + basis y} in the cone (damped Newton from x0,
+    ``convex.damped_newton``) and the barrier Hessian there in the coordinates y (q x q)."""
+    def newton_step(x, grad, hess):
+        gw = basis.T @ grad
+        step = np.linalg.solve(basis.T @ hess @ basis, -gw)
+        return basis @ step, float(-gw @ step)     # step in x, Newton decrement squared
+    x, _, _, hess, _ = damped_newton(x0, lambda x: _barrier(cone, x), newton_step, iters=iters,
+                                     tol=1e-10)
+    return x, basis.T @ hess @ basis
 
 
 def round_slice(cone: ForceCone, x_start: np.ndarray, seed: int):
@@ -121,7 +101,7 @@ def round_slice(cone: ForceCone, x_start: np.ndarray, seed: int):
         # the polytope's own vertices fix its shape: no pilot needed. Chain starts: points halfway
         # between the vertex centroid and each vertex (interior, distinct).
         centre = verts.mean(axis=0)
-        chol = _chol(np.cov((verts - centre) @ ns, rowvar=False).reshape(q, q))
+        chol = jittered_cholesky(np.cov((verts - centre) @ ns, rowvar=False).reshape(q, q))
         return (ns @ chol).T.copy(), 0.5 * (centre + verts)
     return _dikin_and_pilot(cone, x_start, ns, seed)
 
@@ -137,7 +117,7 @@ def _dikin_and_pilot(cone, x_start, basis, seed, max_rounds=6, samples_per_dim=1
     """Dikin map at the analytic centre, checked (and refined) by pilot chains."""
     q = basis.shape[1]
     x, hw = analytic_centre(cone, x_start, basis)
-    chol = _chol(np.linalg.inv(hw))
+    chol = jittered_cholesky(np.linalg.inv(hw))
     seed_kernel_rng(seed)
     n_pilot = min(max(100, samples_per_dim * q), 1000)   # large clusters: cap the pilot cost
     pilot = None
@@ -149,5 +129,5 @@ def _dikin_and_pilot(cone, x_start, basis, seed, max_rounds=6, samples_per_dim=1
         eig = np.linalg.eigvalsh(inv @ cov @ inv.T)
         if eig.min() > 0 and eig.max() < GROSS_ANISOTROPY * eig.min():
             break                               # isotropic up to the noise of a short pilot
-        chol = _chol(cov)
+        chol = jittered_cholesky(cov)
     return (basis @ chol).T.copy(), pilot

@@ -13,22 +13,17 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import splu
 
+from ..convex import damped_newton
 from .barrier import barrier, block_matrix
-
-
-def inverse_sqrt(blocks):
-    """H^(-1/2) block by block (symmetric positive definite blocks)."""
-    lam, vec = np.linalg.eigh(blocks)
-    return np.einsum("cij,cj,ckj->cik", vec, 1.0 / np.sqrt(lam), vec)
 
 
 def analytic_centre(cone, x0, slice_row=None, iters=25, tol=1e-9, independent=None):
     """Minimum of the barrier on {A x = A x0} (and c . x = c . x0 with ``slice_row`` c) by damped
-    Newton, each step through the sparse Schur complement E H^-1 E^T (``independent``: indices of
-    rows of A that span the others, where known, to leave the dependent ones out). The KKT form
-    [[H, E^T], [E, -delta I]] used before needed delta ~1e-12 of H for a fast factorisation and
-    then let each step drift off the set (a 175-grain cluster's centre had |A x| / (|A| |x|) =
-    0.11). Callers restore the result onto the set.
+    Newton (``convex.damped_newton``), each step through the sparse Schur complement E H^-1 E^T
+    (``independent``: indices of rows of A that span the others, where known, to leave the
+    dependent ones out). The KKT form [[H, E^T], [E, -delta I]] used before needed delta ~1e-12
+    of H for a fast factorisation and then let each step drift off the set (a 175-grain
+    cluster's centre had |A x| / (|A| |x|) = 0.11). Callers restore the result onto the set.
     Returns (x, Hessian blocks at x, Newton steps)."""
     rows = sparse.csr_matrix(cone.A)
     if independent is not None:
@@ -36,10 +31,8 @@ def analytic_centre(cone, x0, slice_row=None, iters=25, tol=1e-9, independent=No
     if slice_row is not None:
         rows = sparse.vstack([rows, sparse.csr_matrix(slice_row[None, :])]).tocsr()
     r = rows.shape[0]
-    x = x0.copy()
-    val, grad, hb = barrier(cone, x)
-    steps = 0
-    for steps in range(1, iters + 1):
+
+    def newton_step(x, grad, hb):
         # Newton step on the set: dx = H^-1 (-g - E^T lam), K lam = -E H^-1 g with the Schur
         # complement K = E H^-1 E^T + delta I (positive semi-definite, sparse like A A^T: H is
         # block diagonal; delta 1e-14 of its diagonal absorbs dependent rows, E dx ~ delta)
@@ -50,16 +43,8 @@ def analytic_centre(cone, x0, slice_row=None, iters=25, tol=1e-9, independent=No
         lam = splu(k, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                    options=dict(SymmetricMode=True)).solve(-(rows @ (hinv @ grad)))
         step = hinv @ (-grad - rows.T @ lam)
-        dec = float(-grad @ step)
-        if dec < tol:
-            break
-        t = 1.0 / (1.0 + np.sqrt(max(dec, 0.0)))
-        while True:
-            v_new, g_new, h_new = barrier(cone, x + t * step)
-            if v_new < val or t < 1e-12:
-                break
-            t *= 0.5
-        if not v_new < val:
-            break
-        x, val, grad, hb = x + t * step, v_new, g_new, h_new
+        return step, float(-grad @ step)
+
+    x, _, _, hb, steps = damped_newton(x0, lambda x: barrier(cone, x), newton_step, iters=iters,
+                                       tol=tol, stop_without_decrease=True)
     return x, hb, steps

@@ -22,7 +22,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .cone import to_force_units
-from .kernels import run_chain, run_local_chain, seed_kernel_rng
+from ..kernels.hit_and_run import run_chain, run_local_chain, seed_kernel_rng
 
 #: Global (projected Gaussian) moves per sweep by default.
 GLOBAL_MOVES = 8

@@ -2,7 +2,7 @@
 
 Coordinates are scaled, xi_j = x_j / w_j, with w_j an a-priori upper bound of x_j (a class total,
 a cap), so that classes whose free volumes differ by many decades look alike to the LP and to the
-Newton steps. Hit-and-run itself runs in x through ``ensembles.forces.kernels.run_chain``.
+Newton steps. Hit-and-run itself runs in x through ``ensembles.kernels.hit_and_run.run_chain``.
 """
 from __future__ import annotations
 
@@ -13,13 +13,12 @@ from scipy import sparse
 from scipy.optimize import linprog
 
 from ..errors import SamplerError
-from ..forces.kernels import run_chain
+from ..convex import GROSS_ANISOTROPY, damped_newton, jittered_cholesky
+from ..kernels.hit_and_run import run_chain
 from ._checks import InfeasibleConstraintsError
 
 #: Max-min interior LP: an optimum t* (smallest scaled coordinate) below this means no interior.
 INTERIOR_TOL = 1e-9
-#: Pilot covariance more anisotropic than this (eigenvalue ratio, in the current map) updates it.
-GROSS_ANISOTROPY = 100.0
 #: Exchange moves: every pair of a block up to this many cells, else the edges of EXCHANGE_CYCLES
 #: random Hamiltonian cycles (a degree-6 expander: every linear observable relaxes in ~2 sweeps).
 ALL_PAIRS_MAX = 7
@@ -74,17 +73,19 @@ def interior_point(A, b):
 
 
 def analytic_centre(xi, N, iters=100):
-    """Minimiser of -sum log xi over xi + span(N) (damped Newton) and the barrier Hessian there."""
-    for _ in range(iters):
-        inv = 1.0 / xi
+    """Minimiser of -sum log xi over xi + span(N) (damped Newton, ``convex.damped_newton``) and
+    the barrier Hessian there."""
+    def barrier(x):
+        if np.any(x <= 0):
+            return np.inf, None, None
+        inv = 1.0 / x
+        return -np.sum(np.log(x)), inv, None
+
+    def newton_step(x, inv, _):
         g = -N.T @ inv
-        H = (N.T * inv ** 2) @ N
-        step = np.linalg.solve(H, -g)
-        dec = float(-g @ step)                       # Newton decrement squared
-        xi = xi + (N @ step) / (1.0 + np.sqrt(dec))  # damped: stays inside (self-concordance)
-        if dec < 1e-12:
-            break
-    inv = 1.0 / xi
+        step = np.linalg.solve((N.T * inv ** 2) @ N, -g)
+        return N @ step, float(-g @ step)              # step in xi, Newton decrement squared
+    xi, _, inv, _, _ = damped_newton(xi, barrier, newton_step, iters=iters, tol=1e-12)
     return xi, (N.T * inv ** 2) @ N
 
 
@@ -147,12 +148,6 @@ def block_basis(blocks, slack_of):
     return P
 
 
-def chol(cov):
-    cov = 0.5 * (cov + cov.T)
-    jitter = 1e-14 * max(np.trace(cov) / len(cov), 1e-300)
-    return np.linalg.cholesky(cov + jitter * np.eye(len(cov)))
-
-
 def chain(x, directions, project, anchor, n, thin, coordinate=True):
     """Uniform hit-and-run from x (changed in place) through the shared kernel: n points (n, m).
 
@@ -174,7 +169,7 @@ def rounded_directions(xi_c, H, N, w, project, anchor, pilot_n, max_rounds=4):
     The kernel RNG must be seeded by the caller.
     """
     q = N.shape[1]
-    L = chol(np.linalg.inv(H))
+    L = jittered_cholesky(np.linalg.inv(H))
     x0 = w * xi_c
     for _ in range(max_rounds):
         directions = (w[:, None] * (N @ L)).T.copy()
@@ -185,5 +180,5 @@ def rounded_directions(xi_c, H, N, w, project, anchor, pilot_n, max_rounds=4):
         eig = np.linalg.eigvalsh(Linv @ cov @ Linv.T)
         if eig.min() > 0 and eig.max() < GROSS_ANISOTROPY * eig.min():
             break                                    # isotropic up to the noise of a short pilot
-        L = chol(cov)
+        L = jittered_cholesky(cov)
     return directions, pilot

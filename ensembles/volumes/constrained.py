@@ -10,7 +10,7 @@ Sampling (``ConstrainedSimplex.sample``):
 
 - 'exact' (class constraints only): the classes with fixed volume and the remaining free cells are
   independent flat Dirichlets scaled by their excess volumes; iid samples.
-- 'hit-and-run' (any constraints): the shared kernel ``ensembles.forces.kernels.run_chain``
+- 'hit-and-run' (any constraints): the shared kernel ``ensembles.kernels.hit_and_run.run_chain``
   on x = (y, s) / T. Upper bounds become slack variables s_i = u_i - y_i >= 0, so every
   coordinate has only the kernel's half-space constraint x_j >= 0 (no cap); the equalities
   define an affine set, which the kernel's re-projection (anchor + span(project), every 1024
@@ -31,7 +31,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..errors import InvalidInputError, SamplerError
-from ..forces.kernels import seed_kernel_rng
+from ..kernels.hit_and_run import seed_kernel_rng
 from . import _checks as ck
 from . import _polytope as poly
 from .elementary import flat_dirichlet

@@ -1,5 +1,5 @@
 """Numba kernels of hit-and-run on force cones: chord ends, the exact step along a chord, chains;
-and the exit time along a ray (``first_hit``, the billiard sampler).
+and the exit time along a ray (``first_hit``, the billiard sampler). The cone itself: ``cone``.
 
 Pure functions on arrays. Layout of a point x (length m): normal magnitudes f_0..f_{z-1}, then,
 when mu > 0, tangential coordinates tau_j (d-1 each). Units are scaled so that alpha = 1: the
@@ -14,77 +14,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-INF = np.inf
+from .cone import INF, cone_quadratic, halfspace, soc_interval, sparse_cone_quadratic
 
 
 @njit(cache=True)
 def seed_kernel_rng(seed):
     """Seed numba's own generator (per thread); chains are then bitwise reproducible."""
     np.random.seed(seed)
-
-
-@njit(cache=True, inline="always")
-def _halfspace(value, rate, lo, hi):
-    """Keep value + s * rate >= 0."""
-    if rate > 0.0:
-        b = -value / rate
-        if b > lo:
-            lo = b
-    elif rate < 0.0:
-        b = -value / rate
-        if b < hi:
-            hi = b
-    return lo, hi
-
-
-@njit(cache=True, inline="always")
-def soc_interval(a, h, c, f, b, lo, hi):
-    """Intersect [lo, hi] with {s : a s^2 + 2 h s + c >= 0, f + s b >= 0} (one friction cone).
-
-    For the cone |tau| <= mu f along x + s u: a = mu^2 b^2 - |dtau|^2, h = mu^2 f b - tau . dtau,
-    c = mu^2 f^2 - |tau|^2 >= 0 at the current point. Roots from the cancellation-free formula;
-    a > 0 (direction inside the double cone) gives a half-line, a < 0 a bounded interval.
-    """
-    if c < 0.0:
-        c = 0.0                      # round-off: the current point is on the boundary
-    disc = h * h - a * c
-    if a < 0.0:                      # concave: a bounded interval around 0
-        qq = -(h + np.sqrt(disc)) if h >= 0.0 else -(h - np.sqrt(disc))
-        if qq == 0.0:
-            return 0.0, 0.0
-        r1 = qq / a
-        r2 = c / qq
-        lo = max(lo, min(r1, r2))
-        hi = min(hi, max(r1, r2))
-        return lo, hi
-    if a > 0.0 and disc > 0.0:       # a half-line, on the side where f grows
-        qq = -(h + np.sqrt(disc)) if h >= 0.0 else -(h - np.sqrt(disc))
-        r1 = qq / a
-        r2 = c / qq if qq != 0.0 else 0.0
-        if b > 0.0:
-            lo = max(lo, max(r1, r2))
-        else:
-            hi = min(hi, min(r1, r2))
-        return lo, hi
-    if a == 0.0 and h != 0.0:        # g linear
-        lo, hi = _halfspace(c, 2.0 * h, lo, hi)
-    return _halfspace(f, b, lo, hi)  # only the nappe condition binds
-
-
-@njit(cache=True, inline="always")
-def cone_quadratic(x, u, j, z, dm1, mu2):
-    """Coefficients (a, h, c) of mu^2 f^2 - |tau|^2 = a s^2 + 2 h s + c along x + s u, contact j."""
-    f = x[j]
-    b = u[j]
-    a = mu2 * b * b
-    h = mu2 * f * b
-    c = mu2 * f * f
-    k0 = z + j * dm1
-    for i in range(k0, k0 + dm1):
-        a -= u[i] * u[i]
-        h -= x[i] * u[i]
-        c -= x[i] * x[i]
-    return a, h, c
 
 
 @njit(cache=True)
@@ -227,19 +163,12 @@ def sparse_chord(x, cptr, con, blk, i, z, dm1, mu, fmax):
         f = x[j]
         b = blk[k, 0]
         if mu > 0.0:
-            a = mu2 * b * b
-            h = mu2 * f * b
-            c = mu2 * f * f
-            k0 = z + j * dm1
-            for t in range(dm1):
-                a -= blk[k, 1 + t] * blk[k, 1 + t]
-                h -= x[k0 + t] * blk[k, 1 + t]
-                c -= x[k0 + t] * x[k0 + t]
+            a, h, c = sparse_cone_quadratic(x, blk, k, j, z, dm1, mu2)
             lo, hi = soc_interval(a, h, c, f, b, lo, hi)
         else:
-            lo, hi = _halfspace(f, b, lo, hi)
+            lo, hi = halfspace(f, b, lo, hi)
         if fmax < INF:
-            lo, hi = _halfspace(fmax - f, -b, lo, hi)
+            lo, hi = halfspace(fmax - f, -b, lo, hi)
     if lo > 0.0:
         lo = 0.0
     if hi < 0.0:

@@ -1,4 +1,4 @@
-"""Numba kernel of the billiard walk's path (``billiard.BilliardChain``): straight flight through
+"""Numba kernel of the billiard walk's path (``ensembles.forces.samplers.billiard.BilliardChain``): straight flight through
 the product of cones, specular reflection at the cone it leaves, until the path length is used.
 
 Coordinates as in ``billiard``: y-space direction w (unit), force-space velocity u = S w with S
@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .kernels import first_hit
+from .cone import cone_gradient
+from .hit_and_run import first_hit
 
 #: Status codes of ``billiard_path``.
 DONE, TOO_MANY, NEED_COLUMNS, DEGENERATE = 0, 1, 2, 3
@@ -27,12 +28,7 @@ def section_normal(x, j, idx, blocks, mu):
     outward normal is -h; zero outside j's variables)."""
     width = idx.shape[1]
     g = np.empty(width)
-    if mu == 0.0:
-        g[0] = 1.0
-    else:
-        g[0] = 2.0 * mu * mu * x[idx[j, 0]]
-        for a in range(1, width):
-            g[a] = -2.0 * x[idx[j, a]]
+    cone_gradient(x, j, idx, mu, g)
     h = np.zeros(width)
     for a in range(width):
         for b in range(width):

@@ -1,0 +1,108 @@
+"""The Coulomb cone of one contact, for compiled code: its one home in the kernels.
+
+Contact j's variables in a point x (length m): the normal magnitude f_j = x[j] and, when mu > 0,
+the tangential coordinates tau_j = x[z + j (d-1) : z + (j+1)(d-1)]. The cone is
+g_j = mu^2 f_j^2 - |tau_j|^2 >= 0 with f_j >= 0 (the nappe), or f_j >= 0 alone when mu = 0.
+Along a line x + s u, g_j is the quadratic a s^2 + 2 h s + c (``cone_quadratic``) and the set
+of s inside the cone is an interval or half-line (``soc_interval``). The numpy side of the same
+cone (log barrier, its Hessian blocks) is ``ensembles.forces.cone``.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+INF = np.inf
+
+
+@njit(cache=True, inline="always")
+def halfspace(value, rate, lo, hi):
+    """Keep value + s * rate >= 0."""
+    if rate > 0.0:
+        b = -value / rate
+        if b > lo:
+            lo = b
+    elif rate < 0.0:
+        b = -value / rate
+        if b < hi:
+            hi = b
+    return lo, hi
+
+
+@njit(cache=True, inline="always")
+def soc_interval(a, h, c, f, b, lo, hi):
+    """Intersect [lo, hi] with {s : a s^2 + 2 h s + c >= 0, f + s b >= 0} (one friction cone).
+
+    For the cone |tau| <= mu f along x + s u: a = mu^2 b^2 - |dtau|^2, h = mu^2 f b - tau . dtau,
+    c = mu^2 f^2 - |tau|^2 >= 0 at the current point. Roots from the cancellation-free formula;
+    a > 0 (direction inside the double cone) gives a half-line, a < 0 a bounded interval.
+    """
+    if c < 0.0:
+        c = 0.0                      # round-off: the current point is on the boundary
+    disc = h * h - a * c
+    if a < 0.0:                      # concave: a bounded interval around 0
+        qq = -(h + np.sqrt(disc)) if h >= 0.0 else -(h - np.sqrt(disc))
+        if qq == 0.0:
+            return 0.0, 0.0
+        r1 = qq / a
+        r2 = c / qq
+        lo = max(lo, min(r1, r2))
+        hi = min(hi, max(r1, r2))
+        return lo, hi
+    if a > 0.0 and disc > 0.0:       # a half-line, on the side where f grows
+        qq = -(h + np.sqrt(disc)) if h >= 0.0 else -(h - np.sqrt(disc))
+        r1 = qq / a
+        r2 = c / qq if qq != 0.0 else 0.0
+        if b > 0.0:
+            lo = max(lo, max(r1, r2))
+        else:
+            hi = min(hi, min(r1, r2))
+        return lo, hi
+    if a == 0.0 and h != 0.0:        # g linear
+        lo, hi = halfspace(c, 2.0 * h, lo, hi)
+    return halfspace(f, b, lo, hi)  # only the nappe condition binds
+
+
+@njit(cache=True, inline="always")
+def cone_quadratic(x, u, j, z, dm1, mu2):
+    """Coefficients (a, h, c) of mu^2 f^2 - |tau|^2 = a s^2 + 2 h s + c along x + s u, contact j."""
+    f = x[j]
+    b = u[j]
+    a = mu2 * b * b
+    h = mu2 * f * b
+    c = mu2 * f * f
+    k0 = z + j * dm1
+    for i in range(k0, k0 + dm1):
+        a -= u[i] * u[i]
+        h -= x[i] * u[i]
+        c -= x[i] * x[i]
+    return a, h, c
+
+
+@njit(cache=True, inline="always")
+def sparse_cone_quadratic(x, blk, k, j, z, dm1, mu2):
+    """cone_quadratic() along a sparse direction: its (f, tau) components on contact j are
+    blk[k, 0] and blk[k, 1:]."""
+    f = x[j]
+    b = blk[k, 0]
+    a = mu2 * b * b
+    h = mu2 * f * b
+    c = mu2 * f * f
+    k0 = z + j * dm1
+    for t in range(dm1):
+        a -= blk[k, 1 + t] * blk[k, 1 + t]
+        h -= x[k0 + t] * blk[k, 1 + t]
+        c -= x[k0 + t] * x[k0 + t]
+    return a, h, c
+
+
+@njit(cache=True, inline="always")
+def cone_gradient(x, j, idx, mu, out):
+    """Gradient of g_j = mu^2 f_j^2 - |tau_j|^2 (of f_j when mu = 0) on contact j's variables
+    ``idx[j]`` = (f_j, tau_j), written to ``out`` (width,): the inward normal of the cone at x."""
+    if mu == 0.0:
+        out[0] = 1.0
+        return
+    out[0] = 2.0 * mu * mu * x[idx[j, 0]]
+    for a in range(1, idx.shape[1]):
+        out[a] = -2.0 * x[idx[j, a]]
