@@ -3,13 +3,17 @@
   python -m dem_reference analyse DIR --csv OUT --json SUMMARY   (per-grain table and summary)
 
   python -m dem_reference run --grains N --pressure P --out DIR [--ranks R] [--seed S]
-                              [--set NAME=VALUE ...] [--from RELAXED_DIR [--sequential]]
-                              [--nice K] [--progress bar|plain|none]
+                              [--insert-ranks auto|K] [--set NAME=VALUE ...]
+                              [--from RELAXED_DIR [--sequential]] [--nice K]
+                              [--progress bar|plain|none]
 
 ``run`` starts LIGGGHTS on decks/compress.in, or resumes the run in DIR from its newest checkpoint.
 ``--from`` compresses the relaxed state (end of stage 3) of another run at a new pressure;
 ``--sequential`` continues from that run's final state instead. ``--set`` overrides any deck
-variable (e.g. ``--set t_max=30 --set mu_wall=0.5``).
+variable (e.g. ``--set t_max=30 --set mu_wall=0.5``). After stage 1 the runner checks that all N
+grains were inserted at rest (kinetic energy 0); if not it stops with a message, or with
+``--insert-ranks auto`` on several ranks redoes stages 1-3 on one rank. ``--insert-ranks 1`` runs
+stages 1-3 on one rank and the compression on R.
 """
 from __future__ import annotations
 
@@ -39,7 +43,12 @@ def main(argv=None) -> int:
     r.add_argument("--grains", type=int, required=True)
     r.add_argument("--pressure", type=float, required=True, help="P_wall in Pa")
     r.add_argument("--out", required=True, help="run directory (resumed if it holds a run)")
-    r.add_argument("--ranks", type=int, default=1)
+    r.add_argument("--ranks", type=int, default=1, help="MPI ranks of the compression (default 1)")
+    r.add_argument("--insert-ranks", default="auto", metavar="auto|K",
+                   help="MPI ranks of stages 1-3 (insert, grow, relax). Default 'auto': --ranks, "
+                        "and if the insertion check (N grains, kinetic energy 0 after stage 1) "
+                        "fails on several ranks, stages 1-3 again on 1 rank. A number K: K ranks; "
+                        "a failed check then stops the run")
     r.add_argument("--seed", type=int, default=1)
     r.add_argument("--set", type=_kv, action="append", default=[], metavar="NAME=VALUE")
     r.add_argument("--from", dest="source", help="run directory whose relaxed state is compressed")
@@ -60,12 +69,16 @@ def main(argv=None) -> int:
         ck = checkpoints(Path(args.dir))
         now = {}
         if rec.get("invocations"):
-            follow = LogFollower(rec["invocations"][-1]["log"], rec["parameters"], enabled=False)
+            # (logs are recorded relative to the run directory; older records hold absolute paths)
+            follow = LogFollower(Path(args.dir) / rec["invocations"][-1]["log"],
+                                 rec["parameters"], enabled=False)
             follow.update()
             now = dict(follow.last_check, stage=STAGES.get(follow.state.get("stage")),
                        particle_steps_per_s=follow.summary()["particle_steps_per_s"])
         print(json.dumps({"status": rec.get("status"), "pressure": rec.get("pressure"),
                           "grains": rec.get("grains"), "latest": now, "final": rec.get("final"),
+                          "insertion": rec.get("insertion"),
+                          "relaxed_state": rec.get("relaxed_state"),
                           "newest_checkpoint_step": ck[-1][0] if ck else None,
                           "timings": rec.get("timings")}, indent=1))
         return 0
@@ -76,7 +89,7 @@ def main(argv=None) -> int:
     try:
         rec = run(args.grains, args.pressure, args.out, ranks=args.ranks, seed=args.seed,
                   overrides=dict(args.set), source=args.source, sequential=args.sequential,
-                  progress=args.progress, nice=args.nice)
+                  progress=args.progress, nice=args.nice, insert_ranks=args.insert_ranks)
     except (LiggghtsNotFoundError, LiggghtsRunError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

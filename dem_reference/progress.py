@@ -1,9 +1,12 @@
 """Follow a growing LIGGGHTS log of decks/compress.in: stage, simulated time, q/p, kinetic energy.
 
 :class:`LogFollower` reads the new part of the log at every :meth:`update`, parses the deck's
-``DEMSTAGE`` / ``DEMCHECK`` / ``DEMSTATUS`` lines, the thermo rows and the ``Loop time`` lines, and
+``DEMSTAGE`` / ``DEMINSERTED`` / ``DEMRELAXED`` / ``DEMCHECK`` / ``DEMSTATUS`` lines, the thermo rows
+and the ``Loop time`` lines, and
 drives a tqdm bar over simulated time (the compression's end is estimated from the strain rate and
-the bar total grows if it is passed).
+the bar total grows if it is passed). ``insertion`` holds the end of stage 1 (``step``, ``ke`` in J,
+``kin`` per grain / (P d^3) from its last thermo row; ``atoms`` from ``DEMINSERTED``), ``relaxed``
+the end of stage 3 (last stage-3 thermo row, or ``DEMRELAXED``).
 """
 from __future__ import annotations
 
@@ -38,6 +41,8 @@ class LogFollower:
         self.error = None
         self.state: dict = {}
         self.last_check: dict = {}
+        self.insertion: dict = {}
+        self.relaxed: dict = {}
         self.stages_seen: list[int] = []
         self.thermo_cols: list[str] | None = None
         self.loop_s, self.particle_steps, self.steps = 0.0, 0, 0
@@ -93,6 +98,9 @@ class LogFollower:
             k = int(s.split()[1])
             self.stages_seen.append(k)
             self.state["stage"] = k
+        elif s.startswith("DEMINSERTED") or s.startswith("DEMRELAXED"):
+            vals = {k: _num(v) for k, v in _KV.findall(s)}
+            (self.insertion if s.startswith("DEMINSERTED") else self.relaxed).update(vals)
         elif s.startswith("DEMCHECK") or s.startswith("DEMFINAL"):
             vals = {k: _num(v) for k, v in _KV.findall(s)}
             if s.startswith("DEMCHECK"):
@@ -124,6 +132,13 @@ class LogFollower:
                     for key in ("qp", "qpf", "kin", "pw"):
                         if key in row and self.state.get("stage") == 4:
                             self.state[key] = float(row[key])
+                    stage = self.state.get("stage")
+                    if stage in (1, 3) and "ke" in row and "kin" in row:
+                        keep = {"step": int(row["Step"]), "ke": float(row["ke"]),
+                                "kin": float(row["kin"])}
+                        if "kinrot" in row:
+                            keep["kinrot"] = float(row["kinrot"])
+                        (self.insertion if stage == 1 else self.relaxed).update(keep)
                 except ValueError:
                     pass
             else:
@@ -170,4 +185,5 @@ class LogFollower:
                 "steps": self.steps, "particle_steps": self.particle_steps,
                 "particle_steps_per_s": self.particle_steps / self.loop_s if self.loop_s else None,
                 "per_stage": self.per_stage, "last_check": self.last_check,
+                "insertion": self.insertion or None, "relaxed": self.relaxed or None,
                 "liggghts_version": self.version}

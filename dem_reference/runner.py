@@ -11,6 +11,17 @@ checkpoint interval. Physical parameters must be the same; run-control ones (``R
 change, e.g. a larger ``t_max``. A checkpoint that LIGGGHTS cannot read (killed while writing) is
 renamed ``*.bad`` and the previous one is used.
 
+Insertion check (issue 18): after stage 1 the runner reads ``DEMINSERTED atoms= ke= kin=`` from
+the log and stops the run with :class:`LiggghtsRunError` unless all N grains are in and at rest
+(kinetic energy per grain <= ``ke_insert_tol`` P d^3, default 1e-9; a clean insertion gives exactly
+0, a clean relaxed state ~2e-5). run.json records it (``insertion``) and the state at the end of
+stage 3 (``relaxed_state``). ``insert_ranks``: stages 1-3 on that many ranks and the compression on
+``ranks``; ``"auto"`` (default) uses ``ranks`` and, if the check fails on several ranks, redoes
+stages 1-3 on one rank (the failed insertion's restart files are renamed ``*.rejected``).
+
+Paths in run.json are relative to the run directory (LIGGGHTS runs in it): the deck
+(``compress.in``), logs, restart files and a source run (``../P55.5``); executables by name.
+
 Several pressures from one relaxed state (as in the paper: independent compressions):
 ``run(..., pressure=P2, source=DIR1)`` starts stage 4 at P2 from ``DIR1/relaxed.restart`` with the
 material and protocol of DIR1. ``sequential=True`` instead continues from ``DIR1/final.restart``
@@ -35,7 +46,7 @@ from .stl import write_plates
 
 DECK = Path(__file__).with_name("decks") / "compress.in"
 RUN_CONTROL = {"t_max", "stop_step", "restart_every", "thermo_every", "out", "stl", "resume",
-               "resume_file", "compress_start"}
+               "resume_file", "compress_start", "ke_insert_tol"}
 PHYSICS_FROM_SOURCE_EXCLUDED = {"P", "t_max", "stop_step"}
 _VAR = re.compile(r"^variable\s+(\w+)\s+index\s+(\S+)", re.M)
 _KEEP_CKPTS = 3
@@ -71,6 +82,41 @@ def stage_steps(params: dict) -> dict:
     return {"s1": s1, "s2": s2, "s3": s3}
 
 
+def check_insertion(insertion: dict | None, grains: int, ranks: int, ke_tol: float) -> None:
+    """Raise :class:`LiggghtsRunError` unless stage 1 put all ``grains`` in at rest.
+
+    ``insertion``: the stage-1 values read from the log by :class:`progress.LogFollower`
+    (``atoms`` from ``DEMINSERTED``, ``ke`` in J and ``kin`` = ke per grain / (P d^3) at the end of
+    stage 1). A clean insertion has zero kinetic energy (grains at rest, no gravity, no overlaps);
+    overlapping grains explode at step 1 (2 ranks with ``check_dist_from_subdomain_border no``:
+    0.07 J at N = 2000, ``kin`` ~3, where 1 rank gives 0).
+    """
+    ins = insertion or {}
+    atoms, kin, ke = ins.get("atoms"), ins.get("kin"), ins.get("ke")
+    fix = ("Run stages 1-3 on one rank and the compression on several: `python -m dem_reference "
+           f"run ... --ranks {ranks} --insert-ranks 1`." if ranks > 1 else
+           "On one rank this is the deck itself: lower phi_insert (--set phi_insert=0.15) or check "
+           "the insertion region and maxattempt of fix insert/pack.")
+    if atoms is None:
+        raise LiggghtsRunError("stage 1 ended without a `DEMINSERTED atoms=` line in the log: the "
+                               "deck is not decks/compress.in of this version, or LIGGGHTS stopped "
+                               "during insertion (see the log).")
+    if int(atoms) != int(grains):
+        raise LiggghtsRunError(
+            f"stage 1 inserted {atoms} of {grains} grains on {ranks} rank(s): fix insert/pack "
+            "found no room for the others (with check_dist_from_subdomain_border yes it keeps "
+            "grains away from the processor planes). " + fix)
+    if kin is None or not float(kin) <= float(ke_tol):
+        ke_txt = f"{float(ke):.3g} J, " if ke is not None else ""
+        kin_txt = f"{float(kin):.3g}" if kin is not None else "not in the log"
+        raise LiggghtsRunError(
+            f"the kinetic energy at the end of stage 1 (step {ins.get('step')}) is {ke_txt}"
+            f"{kin_txt} P d^3 per grain on {ranks} rank(s), above the limit {float(ke_tol):g} "
+            "(a clean insertion gives 0): inserted grains overlap and the packing explodes. On "
+            "several ranks this is grains inserted by neighbouring ranks overlapping across the "
+            "processor plane: keep `check_dist_from_subdomain_border yes` in the deck. " + fix)
+
+
 def find_liggghts(ranks: int = 1) -> list[str]:
     """Command prefix that starts LIGGGHTS on ``ranks`` MPI ranks; LiggghtsNotFoundError if absent."""
     exe = os.environ.get("DEM_LIGGGHTS") or shutil.which("liggghts")
@@ -93,6 +139,11 @@ def write_json_atomic(path: Path, data: dict) -> None:
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
     tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=str) + "\n")
     os.replace(tmp, path)
+
+
+def _rel(path, out: Path) -> str:
+    """``path`` relative to the run directory ``out`` (run.json holds no machine paths)."""
+    return os.path.relpath(Path(path).resolve(), out)
 
 
 def checkpoints(out: Path) -> list[tuple[int, Path]]:
@@ -184,13 +235,41 @@ def _resolve_parameters(grains, pressure, seed, overrides, record, source_record
     return params
 
 
+def _ranks_arg(value, name):
+    try:
+        n = int(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a whole number of MPI ranks >= 1, got {value!r}") from None
+    if n < 1 or n != float(value):
+        raise ValueError(f"{name} must be a whole number of MPI ranks >= 1, got {value!r}")
+    return n
+
+
+def _reject(out: Path) -> list[str]:
+    """Rename the restart files of a failed insertion ``*.rejected``: the next run starts afresh."""
+    moved = []
+    for p in [q for _, q in checkpoints(out)] + [out / "relaxed.restart"]:
+        if p.exists():
+            p.rename(p.with_name(p.name + ".rejected"))
+            moved.append(_rel(p.with_name(p.name + ".rejected"), out))
+    return moved
+
+
 def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overrides=None,
         source=None, sequential: bool = False, progress="bar", nice: int = 0,
-        max_attempts: int = 3) -> dict:
-    """Run (or resume) the compression in ``out``; return the run record (also ``out/run.json``)."""
+        max_attempts: int = 3, insert_ranks="auto") -> dict:
+    """Run (or resume) the compression in ``out``; return the run record (also ``out/run.json``).
+
+    ``insert_ranks``: MPI ranks for stages 1-3 (insert, grow, relax); the compression runs on
+    ``ranks``. ``"auto"``: ``ranks``, and if the insertion check fails on several ranks, stages
+    1-3 are redone on one rank. A number: that many, and a failed check raises LiggghtsRunError.
+    """
     from .progress import LogFollower  # local import keeps tqdm optional for readers
 
-    cmd0 = find_liggghts(ranks)
+    ranks = _ranks_arg(ranks, "ranks")
+    auto = insert_ranks in (None, "auto")
+    ins_ranks = ranks if auto else _ranks_arg(insert_ranks, "insert_ranks")
+    find_liggghts(max(ranks, ins_ranks))
     out = Path(out).resolve()
     for sub in ("restart", "final", "stl", "logs"):
         (out / sub).mkdir(parents=True, exist_ok=True)
@@ -211,55 +290,98 @@ def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overri
         record = {"format": "dem_reference.run/1", "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
                   "invocations": [], "seed": seed if source is None else src_rec.get("seed"),
                   "source": None if source is None else {
-                      "run": str(source), "restart": str(src_file), "sequential": sequential,
-                      "pressure": src_rec["parameters"]["P"]}}
+                      "run": _rel(source, out), "restart": _rel(src_file, out),
+                      "sequential": sequential, "pressure": src_rec["parameters"]["P"],
+                      "insertion": src_rec.get("insertion"),
+                      "relaxed_state": src_rec.get("relaxed_state")}}
     deck = out / "compress.in"  # the run keeps its own copy: later deck edits do not reach it
     if not deck.exists():
         origin = source / "compress.in" if source is not None else DECK
-        shutil.copyfile(origin if origin.exists() else DECK, deck)
-    params["out"], params["stl"] = str(out), str(out / "stl")
+        origin = origin if origin.exists() else DECK
+        shutil.copyfile(origin, deck)
+        record["deck_origin"] = ("dem_reference/decks/compress.in" if origin == DECK
+                                 else _rel(origin, out))
+    # LIGGGHTS runs in the run directory: every path it gets is relative to it
+    params["out"], params["stl"] = ".", "stl"
+    user_stop = int(params["stop_step"])
+    steps = stage_steps(params)
     record.update({"grains": int(grains), "pressure": float(pressure), "ranks": ranks,
+                   "insert_ranks": "auto" if auto else ins_ranks,
                    "parameters": {k: v for k, v in params.items() if k not in ("resume",
                                                                               "resume_file")},
-                   "deck": {"path": str(deck), "sha256": _sha256(deck), "origin": str(DECK)},
-                   "stage_steps": stage_steps(params), "box_side_initial_m": box_side(params),
+                   "deck": {"path": "compress.in", "sha256": _sha256(deck),
+                            "origin": record.get("deck_origin", "dem_reference/decks/compress.in")},
+                   "stage_steps": steps, "box_side_initial_m": box_side(params),
                    "choices": {"wall_friction": float(params["mu_wall"]),
                                "ke_criterion": "translational kinetic energy per grain < "
                                                f"{params['ke_tol']} * P d^3",
+                               "insertion_check": "after stage 1: N grains and kinetic energy "
+                                                  f"per grain <= {params['ke_insert_tol']} P d^3",
                                "note": "frictionless walls by default: with wall friction the "
                                        "walls carry shear and the grains' mean stress falls "
                                        "below P_wall (shared/notes/liggghts.md)"},
                    "packages": _versions(), "host": platform.node()})
-    if ranks > 1:
-        first = subprocess.run([cmd0[0], "--version"], capture_output=True, text=True).stdout
+    record.pop("deck_origin", None)
+    if max(ranks, ins_ranks) > 1:
+        first = subprocess.run([find_liggghts(2)[0], "--version"], capture_output=True,
+                               text=True).stdout
         record["packages"]["mpirun"] = (first.splitlines() or [""])[0]
     write_plates(out / "stl", box_side(params))
     lock = _lock(out)
+    bad = 0
     try:
-        for _attempt in range(max_attempts):
+        while True:
             ckpts = checkpoints(out)
-            if ckpts:
-                resume_file = ckpts[-1][1]
-            elif src_file is not None:
-                resume_file = src_file
-            else:
-                resume_file = None
-            try:
-                status = _invoke(cmd0, deck, out, params, resume_file, record, progress, nice,
-                                 LogFollower)
-            finally:
+            resume_file = ckpts[-1][1] if ckpts else src_file
+            pre = source is None and (not ckpts or ckpts[-1][0] < steps["s3"])  # stages 1-3
+            now = ranks
+            extra = {}
+            if pre:
+                now = record.get("insert_ranks_used") or ins_ranks
+                if now != ranks and not 0 <= user_stop <= steps["s3"]:
+                    extra["stop_step"] = str(steps["s3"])  # then the compression on `ranks`
+            status = _invoke(find_liggghts(now), now, deck, out, dict(params, **extra),
+                             resume_file, record, progress, nice, LogFollower)
+            write_json_atomic(rec_path, record)
+            if status == "bad_restart":
+                if resume_file.parent != out / "restart":
+                    raise LiggghtsRunError(f"LIGGGHTS cannot read {resume_file}: "
+                                           f"{record['invocations'][-1].get('error')}")
+                resume_file.rename(resume_file.with_name(resume_file.name + ".bad"))
+                bad += 1
+                if bad >= max_attempts:
+                    raise LiggghtsRunError(f"{max_attempts} checkpoints in {out / 'restart'} "
+                                           "could not be read (renamed *.bad); see the logs")
+                continue
+            if status == "insert_failed":
+                inv = record["invocations"][-1]
+                inv["rejected"] = _reject(out)
+                try:
+                    check_insertion(record.get("insertion"), grains, now,
+                                    float(params["ke_insert_tol"]))
+                    msg = "the deck reported a failed insertion (see the log)"
+                except LiggghtsRunError as err:
+                    msg = str(err)
+                inv["error"] = msg
+                if auto and now > 1:
+                    record["insert_ranks_used"] = 1
+                    record.setdefault("notes", []).append(
+                        f"insertion on {now} ranks failed ({msg.split(': ')[0]}); stages 1-3 "
+                        "redone on 1 rank, the compression on "
+                        f"{ranks} rank(s)")
+                    write_json_atomic(rec_path, record)
+                    continue
+                record["status"], record["error"] = "failed", msg
                 write_json_atomic(rec_path, record)
-            if status != "bad_restart":
-                break
-            if resume_file.parent != out / "restart":
-                raise LiggghtsRunError(f"LIGGGHTS cannot read {resume_file}: "
-                                       f"{record['invocations'][-1].get('error')}")
-            resume_file.rename(resume_file.with_name(resume_file.name + ".bad"))
-        else:
-            raise LiggghtsRunError(f"{max_attempts} checkpoints in {out / 'restart'} could not "
-                                   "be read (renamed *.bad); see the logs")
+                raise LiggghtsRunError(f"{msg} (run {out}; its restart files were renamed "
+                                       "*.rejected, so the next run starts afresh)")
+            if status == "stopped" and "stop_step" in extra and checkpoints(out) and \
+                    checkpoints(out)[-1][0] >= steps["s3"]:
+                continue  # stages 1-3 done on insert_ranks: compress on `ranks`
+            break
     finally:
         lock.unlink(missing_ok=True)
+        write_json_atomic(rec_path, record)
     record.pop("final", None)
     if record["status"] in ("converged", "max_time"):
         record["final"] = _final_summary(out, record)
@@ -267,20 +389,23 @@ def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overri
     return record
 
 
-def _invoke(cmd0, deck, out, params, resume_file, record, progress, nice, follower_cls) -> str:
+def _invoke(cmd0, ranks, deck, out, params, resume_file, record, progress, nice,
+            follower_cls) -> str:
     k = len(record["invocations"]) + 1
     log = out / "logs" / f"log.{k:03d}.lammps"
     variables = dict(params, resume="1" if resume_file else "0",
-                     resume_file=str(resume_file) if resume_file else "none")
+                     resume_file=_rel(resume_file, out) if resume_file else "none")
     # (not -screen none: LIGGGHTS 3.8 then crashes reading the STL meshes, it prints to screen)
-    cmd = [*cmd0, "-in", str(deck), "-log", str(log), "-echo", "none", "-nocite"]
+    cmd = [*cmd0, "-in", deck.name, "-log", _rel(log, out), "-echo", "none", "-nocite"]
     for name, value in variables.items():
         cmd += ["-var", name, value]
     if nice:
         cmd = ["nice", "-n", str(int(nice)), *cmd]
-    inv = {"k": k, "log": str(log), "resume_file": str(resume_file) if resume_file else None,
-           "ranks": record["ranks"], "start": time.strftime("%Y-%m-%dT%H:%M:%S"),
-           "command": " ".join(cmd)}
+    named = [Path(c).name if c in cmd0[:1] or (len(cmd0) > 1 and c == cmd0[-1]) else c
+             for c in cmd]  # executables by name: no machine paths in run.json
+    inv = {"k": k, "log": _rel(log, out), "resume_file": variables["resume_file"]
+           if resume_file else None, "ranks": ranks, "start": time.strftime("%Y-%m-%dT%H:%M:%S"),
+           "command": " ".join(named)}
     record["invocations"].append(inv)
     record["status"] = "running"
     write_json_atomic(out / "run.json", record)
@@ -290,11 +415,20 @@ def _invoke(cmd0, deck, out, params, resume_file, record, progress, nice, follow
     (out / ".lock").write_text(f"{os.getpid()} {proc.pid}\n")
     follower = follower_cls(log, params, enabled=progress)
     old_term = signal.signal(signal.SIGTERM, _raise_exit) if _main_thread() else None
+    insert_failed = False
     try:
         while proc.poll() is None:
             time.sleep(1.0)
             follower.update()
             _prune(out)
+            if follower.insertion.get("atoms") is not None and not insert_failed:
+                try:  # (the deck stops itself too; this also guards older deck copies)
+                    check_insertion(follower.insertion, int(params["N"]), ranks,
+                                    float(params["ke_insert_tol"]))
+                except LiggghtsRunError:
+                    insert_failed = True
+                    proc.terminate()
+                    proc.wait(timeout=60)
     except (KeyboardInterrupt, SystemExit):
         proc.terminate()  # the newest checkpoint is kept; the next run resumes from it
         proc.wait(timeout=60)
@@ -310,8 +444,21 @@ def _invoke(cmd0, deck, out, params, resume_file, record, progress, nice, follow
                     "returncode": proc.returncode, **follower.summary()})
         record["liggghts_version"] = follower.version or record.get("liggghts_version")
         record["timings"] = _timings(record)
+        if follower.insertion:
+            record["insertion"] = dict(follower.insertion, N=int(params["N"]), ranks=ranks,
+                                       ke_insert_tol=float(params["ke_insert_tol"]))
+        relaxed = follower.relaxed
+        if relaxed.get("step") == stage_steps(params)["s3"]:
+            record["relaxed_state"] = dict(relaxed, ranks=ranks)
         _prune(out)
     state = follower.state
+    if state.get("status") == "insert_failed" or (insert_failed and state.get("status") is None):
+        inv["status"] = record["status"] = "insert_failed"
+        record.setdefault("insertion", {})["ok"] = False
+        inv["insertion"] = dict(record["insertion"])
+        return "insert_failed"
+    if "insertion" in record and 1 in follower.stages_seen:
+        record["insertion"]["ok"] = True
     if state.get("status") in ("converged", "max_time", "stopped"):
         inv["status"] = record["status"] = state["status"]
         record.pop("error", None)

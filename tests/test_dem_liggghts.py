@@ -217,3 +217,153 @@ def test_repair_sliding_recovers_applied_forces():
     assert np.allclose(force, applied) and np.allclose(force_t, ft)
     w = project_wall_forces(np.array([0, 3, 5]), np.ones((3, 3)))
     assert np.array_equal(w, [[1, 0, 0], [0, 1, 0], [0, 0, 1]])
+
+
+# ---- issue 18: the insertion check, 1 rank vs 2 ranks, insert on 1 rank and compress on 2 -------
+# The end of stage 1 of the N = 2000 2-rank run with the old `check_dist_from_subdomain_border no`
+# (thermo row at step 100 and the DEMINSERTED line, as LIGGGHTS printed them): all grains are in
+# but they overlap across the processor plane and explode (0.070 J; 1 rank gives 0).
+OLD_LOG = """DEMSTAGE 1 insert step=0
+    Step           Time    Atoms             ke           erot            kin         kinrot             pw             qp            qpf           phiw             tc 
+       0              0        0              0              0              0              0              0              0              0              0         -0.701 
+INFO: Particle insertion ins: inserted 2000 particle templates (mass 3.375000e-01) at step 1
+     100          0.001     2000    0.070426939   0.0079519259      3.2857334      0.3709931      36.896699      1.5501903     0.51678961     0.29957693           -0.7 
+Loop time of 0.0400985 on 2 procs for 100 steps with 2000 atoms, finish time Wed Dec 16 22:02:03 2026
+DEMINSERTED atoms={atoms}
+DEMSTAGE 2 grow step=100
+"""
+
+
+def _insertion_from(text, tmp_path):
+    from dem_reference.progress import LogFollower
+    from dem_reference.runner import deck_defaults
+    log = tmp_path / "log.lammps"
+    log.write_text(text)
+    follow = LogFollower(log, deck_defaults(), enabled=False)
+    follow.update()
+    return follow.insertion
+
+
+def test_insertion_check_rejects_the_old_two_rank_insertion(tmp_path):
+    from dem_reference.errors import LiggghtsRunError
+    from dem_reference.runner import check_insertion
+    hot = _insertion_from(OLD_LOG.format(atoms=2000), tmp_path)
+    assert hot == {"step": 100, "ke": 0.070426939, "kin": 3.2857334, "kinrot": 0.3709931,
+                   "atoms": 2000}
+    with pytest.raises(LiggghtsRunError, match=r"kinetic energy .* 0\.0704 J.*--insert-ranks 1"):
+        check_insertion(hot, 2000, 2, 1e-9)
+    # too few grains (what `yes` could do on many ranks): the message says how many and what to do
+    short = _insertion_from(OLD_LOG.format(atoms=1990).replace("0.070426939", "0")
+                            .replace("3.2857334", "0"), tmp_path)
+    with pytest.raises(LiggghtsRunError, match=r"inserted 1990 of 2000 grains on 2 rank.*"
+                                               r"--insert-ranks 1"):
+        check_insertion(short, 2000, 2, 1e-9)
+    with pytest.raises(LiggghtsRunError, match=r"inserted 1990 of 2000 grains on 1 rank.*phi_insert"):
+        check_insertion(short, 2000, 1, 1e-9)
+    with pytest.raises(LiggghtsRunError, match="without a `DEMINSERTED atoms=` line"):
+        check_insertion(_insertion_from(OLD_LOG.split("DEMINSERTED")[0], tmp_path), 2000, 2, 1e-9)
+    # a clean insertion (the same log with `yes`: zero kinetic energy) passes; so does the new
+    # deck's DEMINSERTED line with its own ke and kin
+    clean = OLD_LOG.format(atoms=2000).replace("0.070426939", "0").replace("3.2857334", "0")
+    check_insertion(_insertion_from(clean, tmp_path), 2000, 2, 1e-9)
+    new = _insertion_from("DEMSTAGE 1 insert step=0\nDEMINSERTED atoms=2000 ke=0 kin=0\n", tmp_path)
+    assert new == {"atoms": 2000, "ke": 0, "kin": 0}
+    check_insertion(new, 2000, 2, 1e-9)
+
+
+@pytest.mark.parametrize("kw, match", [({"ranks": 0}, "ranks must be"),
+                                       ({"insert_ranks": "two"}, "insert_ranks must be"),
+                                       ({"insert_ranks": 0}, "insert_ranks must be"),
+                                       ({"ranks": 1.5}, "ranks must be")])
+def test_bad_rank_counts_refused(tmp_path, kw, match):
+    from dem_reference.runner import run
+    with pytest.raises(ValueError, match=match):
+        run(N, P, tmp_path / "x", progress=False, **kw)
+    assert not (tmp_path / "x").exists()
+
+
+SHORT3 = {"t_grow": "0.05", "t_relax": "0.02", "I": "5e-3"}   # stages 1-3: 7100 steps
+
+
+def _no_machine_paths(out):
+    text = (out / "run.json").read_text()
+    assert str(out) not in text and str(out.parent) not in text
+    assert shutil.which("liggghts") not in text
+
+
+@needs_liggghts
+@pytest.mark.skipif(shutil.which("mpirun") is None, reason="needs mpirun for 2 ranks")
+def test_two_rank_relaxed_state_matches_one_rank(tmp_path):
+    """Same deck and seed, N = 1000, stages 1-3 only: all grains in and at rest after insertion on
+    both, and the same kinetic energy at the end of stage 3 (the old deck: 0.07 J at step 100 on 2
+    ranks, 200x the 1-rank relaxed energy at the end of stage 3)."""
+    from dem_reference.runner import run, stage_steps, deck_defaults
+    n = 1000
+    s3 = stage_steps(dict(deck_defaults(), **SHORT3))["s3"]
+    recs = {}
+    for ranks in (1, 2):
+        out = tmp_path / f"r{ranks}"
+        recs[ranks] = run(n, P, out, ranks=ranks, insert_ranks=ranks, progress=False, nice=10,
+                          overrides=dict(SHORT3, stop_step=str(s3)))
+        rec = recs[ranks]
+        assert rec["status"] == "stopped" and (out / "relaxed.restart").exists()
+        assert [i["ranks"] for i in rec["invocations"]] == [ranks]
+        ins = rec["insertion"]
+        assert ins["ok"] and ins["atoms"] == n and ins["ranks"] == ranks
+        assert ins["step"] == 100 and ins["ke"] == 0 and ins["kin"] == 0
+        assert rec["relaxed_state"]["step"] == s3 and rec["relaxed_state"]["ke"] > 0
+        _no_machine_paths(out)
+    ratio = recs[2]["relaxed_state"]["ke"] / recs[1]["relaxed_state"]["ke"]
+    assert 0.5 < ratio < 2.0, ratio
+
+
+@needs_liggghts
+@pytest.mark.skipif(shutil.which("mpirun") is None, reason="needs mpirun for 2 ranks")
+def test_insert_on_one_rank_compress_on_two_resumes(tmp_path):
+    """--insert-ranks 1 --ranks 2: stages 1-3 on one rank, the compression on two; stopped in
+    stage 2 (as a killed run), it resumes there on one rank and loses nothing."""
+    from dem_reference.runner import run
+    out = tmp_path / "run"
+    kw = dict(ranks=2, insert_ranks=1, progress=False, nice=10)
+    first = run(N, P, out, overrides=dict(SHORT3, stop_step="3000", t_max="0.05"), **kw)
+    assert first["status"] == "stopped" and first["invocations"][0]["ranks"] == 1
+    rec = run(N, P, out, overrides=dict(SHORT3, t_max="0.05"), **kw)
+    invs = rec["invocations"]
+    assert [(i["ranks"], i["stages"], i["status"]) for i in invs] == [
+        (1, [1, 2], "stopped"), (1, [2, 3], "stopped"), (2, [4], "max_time")]
+    assert invs[1]["first_step"] == invs[0]["end_step"]          # resumed where it stopped
+    assert invs[2]["resume_file"] == "restart/ckpt.7100.restart"
+    assert invs[2]["per_stage"]["compress"]["ranks"] == 2
+    assert rec["insertion"]["ranks"] == 1 and rec["relaxed_state"]["ranks"] == 1
+    assert (out / "relaxed.restart").exists() and (out / "final.restart").exists()
+    assert rec["parameters"]["stop_step"] == "-1" and rec["insert_ranks"] == 1
+    _no_machine_paths(out)
+
+
+@needs_liggghts
+@pytest.mark.skipif(shutil.which("mpirun") is None, reason="needs mpirun for 2 ranks")
+def test_failed_insertion_falls_back_to_one_rank(tmp_path, monkeypatch):
+    """The old deck (`check_dist_from_subdomain_border no`) on 2 ranks: the check stops stage 1,
+    writes no restart, and `insert_ranks="auto"` redoes stages 1-3 on one rank; with
+    ``insert_ranks=2`` the run stops with the message instead."""
+    import dem_reference.runner as runner
+    from dem_reference.errors import LiggghtsRunError
+    old = tmp_path / "old.in"
+    old.write_text(runner.DECK.read_text().replace("check_dist_from_subdomain_border yes",
+                                                   "check_dist_from_subdomain_border no"))
+    monkeypatch.setattr(runner, "DECK", old)
+    n = 1000
+    with pytest.raises(LiggghtsRunError, match=r"kinetic energy at the end of stage 1.*"
+                                               r"--insert-ranks 1"):
+        runner.run(n, P, tmp_path / "strict", ranks=2, insert_ranks=2, progress=False,
+                   overrides=dict(SHORT3, stop_step="2000"))
+    strict = json.loads((tmp_path / "strict" / "run.json").read_text())
+    assert strict["status"] == "failed" and strict["insertion"]["ok"] is False
+    assert strict["insertion"]["atoms"] == n and strict["insertion"]["kin"] > 1e-3
+    assert runner.checkpoints(tmp_path / "strict") == []
+    rec = runner.run(n, P, tmp_path / "auto", ranks=2, progress=False,
+                     overrides=dict(SHORT3, stop_step="2000"))
+    assert [(i["ranks"], i["status"]) for i in rec["invocations"]] == [(2, "insert_failed"),
+                                                                       (1, "stopped")]
+    assert rec["insert_ranks_used"] == 1 and rec["insertion"]["ok"] and rec["insertion"]["ke"] == 0
+    assert "stages 1-3 redone on 1 rank" in rec["notes"][0]

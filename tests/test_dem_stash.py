@@ -39,3 +39,20 @@ def test_save_then_restore_round_trip(tmp_path):
     assert stash.save(runs, repo) == ["P27.8"]
     assert stash.restore(back, repo) == ["P27.8"]
     assert (back / "P27.8" / "restart" / "ckpt.1000.restart").read_bytes() == b"restart bytes"
+
+
+
+def test_shipped_run_records_hold_no_machine_paths():
+    """run.json of the shipped packings: paths relative to the run directory, executables by name."""
+    import re
+    from pathlib import Path
+    records = sorted((Path(stash.__file__).parent / "packings").glob("*/run.json"))
+    assert records
+    for path in records:
+        text = path.read_text()
+        assert not re.search(r'(^|[\s"=])/(work|usr|tmp|root|home)/', text), path
+        rec = json.loads(text)
+        assert rec["parameters"]["out"] == "." and rec["deck"]["path"] == "compress.in"
+        assert all(not i["log"].startswith("/") for i in rec["invocations"])
+        if rec.get("source"):
+            assert rec["source"]["run"] == "../P55.5"
