@@ -1,8 +1,34 @@
-"""DEM reference packings made with LIGGGHTS: protocol, runner, readers and packing analysis."""
-from .analysis import GrainTable, analyse
-from .analysis_summary import summary
-from .packing import Packing
-from .readers import load
+"""DEM reference packings made with LIGGGHTS: protocol, runner, readers and packing analysis.
+
+The first stage of the pipeline (dem_reference -> ensembles -> joint -> studies): it imports
+nothing from the later ones. The names in ``_LAZY`` load on first use (PEP 562), so ``import
+dem_reference`` or ``import dem_reference.errors`` costs no numpy, scipy, numba or tqdm.
+"""
+from __future__ import annotations
+
+import importlib
+
+# eager (pathlib only): the function ``reference`` shares its name with its module, and a lazy
+# import of the module would leave the module, not the function, as ``dem_reference.reference``
 from .reference import available, reference
 
+#: public name -> module (relative to this package) that defines it
+_LAZY = {
+    "Packing": ".packing", "load": ".readers", "GrainTable": ".analysis", "analyse": ".analysis",
+    "summary": ".analysis_summary",
+}
+
 __all__ = ["Packing", "load", "GrainTable", "analyse", "summary", "reference", "available"]
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'dem_reference' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -1,5 +1,6 @@
-"""Analysis of a static packing: per-grain table (Voronoi cells, contacts, pressure, rattlers) and
-a summary (stress tensor, packing fraction, coordination, k-gamma fits beside the paper's values).
+"""Analysis of a static packing: per-grain table (Voronoi cells, contacts, pressure, rattlers); the
+descriptive summary (stress tensor, packing fraction, coordination) is in ``analysis_summary``, the
+k-gamma fits of the table in ``ensembles.stats.packing`` (a later stage of the pipeline).
 
 Definitions (also written into every summary under ``"definitions"``):
 
@@ -34,16 +35,16 @@ Definitions (also written into every summary under ``"definitions"``):
 from __future__ import annotations
 
 import csv
+import os
 
 import numpy as np
 
-from ensembles.errors import InvalidInputError
-
+from .errors import InvalidInputError
 from .packing import Packing
 from .voronoi import tessellate
 
 __all__ = ["GrainTable", "analyse", "rattlers", "force_bearing", "AnalysisInputError",
-           "RATTLER_RULES", "FACE_AREA_CUT", "PAPER"]   # summary, stress: analysis_summary
+           "RATTLER_RULES", "FACE_AREA_CUT", "VMIN_OVER_VGRAIN"]   # summary, stress: analysis_summary
 
 #: default face-area cut in d^2. Measured on phi = 0.60 packings (shared/notes/voronoi.md): 1.6 %
 #: of the interior faces are below 1e-3 d^2, and mean s drops from 14.41 to 14.18. A face of
@@ -54,7 +55,8 @@ __all__ = ["GrainTable", "analyse", "rattlers", "force_bearing", "AnalysisInputE
 FACE_AREA_CUT = 1e-3
 #: |F_normal| below this fraction of the mean normal force is numerically zero
 ZERO_FORCE = 1e-9
-#: V_min / v_grain for the volume fits (the paper's location; regular dodecahedron about a sphere)
+#: V_min / v_grain for the volume fits (the paper's location; regular dodecahedron about a sphere).
+#: Its one home: ``ensembles.stats.packing`` and the studies import it from here.
 VMIN_OVER_VGRAIN = 1.3250
 RATTLER_RULES = {"load": (2, True), "dplus1": (4, False), "none": (0, False)}
 _SENSITIVITY = (("none", 0, False, "keep all grains (p = 0 grains too)"),
@@ -63,12 +65,6 @@ _SENSITIVITY = (("none", 0, False, "keep all grains (p = 0 grains too)"),
                 ("dplus1", 4, False, "drop grains with < 4 force-bearing contacts, one pass"),
                 ("dplus1_iterated", 4, True, "drop grains with < 4 force-bearing contacts, iterated "
                  "(the 4-core of the network)"))
-#: the paper's section-4 values at P_wall = 55.5 Pa (shared/paper_targets.json)
-PAPER = {"P_wall_Pa": 55.5,
-         "volumes": {"k_v": 14.0, "chi_over_d3": 0.0146, "per_s_chi_over_d3": [0.0085, 0.0004]},
-         "forces": {"k": 1.78, "alpha_inv_N": 4.78e-3, "per_z_alpha_inv_N": [0.0036, 0.0002]},
-         "analysis": "grains at least 3 diameters from the walls, rattlers excluded",
-         "source": "seed/paper.txt section 4 via shared/paper_targets.json"}
 FORMAT = "dem_reference.analysis/1"
 
 
@@ -274,12 +270,35 @@ def rattlers(n, pairs_rows, bearing, wall_rows, wall_bearing, min_contacts, iter
         rat = new
 
 
+def _as_packing(packing) -> Packing:
+    """The packing itself, or the run directory ``packing`` names read with ``load``; checked."""
+    if isinstance(packing, (str, os.PathLike)):
+        from .readers import load
+        packing = load(packing)
+    elif not isinstance(packing, Packing):
+        raise AnalysisInputError(f"analyse needs a dem_reference.Packing or a run directory (str or "
+                                 f"path), got {type(packing).__name__}")
+    _check(packing)
+    return packing
+
+
+def _check_options(rattler_rule, face_area_cut, interior_diameters):
+    if rattler_rule not in RATTLER_RULES:
+        raise AnalysisInputError(f"rattler_rule must be one of {sorted(RATTLER_RULES)}, got {rattler_rule!r}")
+    if not (np.isfinite(face_area_cut) and face_area_cut >= 0):
+        raise AnalysisInputError(f"face_area_cut must be >= 0 (in d^2), got {face_area_cut!r}")
+    if not (np.isfinite(interior_diameters) and interior_diameters >= 0):
+        raise AnalysisInputError(f"interior_diameters must be >= 0, got {interior_diameters!r}")
+
+
 # --------------------------------------------------------------------------- analyse
-def analyse(packing: Packing, *, rattler_rule: str = "load", force_threshold: float = 0.0,
+def analyse(packing, *, rattler_rule: str = "load", force_threshold: float = 0.0,
             face_area_cut: float = FACE_AREA_CUT, interior_diameters: float = 3.0,
             voronoi_backend: str = "pyvoro2") -> GrainTable:
     """Per-grain table of a static packing (definitions in the module docstring).
 
+    ``packing``: a :class:`Packing`, or a run directory (str or path, e.g.
+    ``dem_reference.reference(55.5)``), read with :func:`dem_reference.load`.
     ``rattler_rule``: "load" (default; < 2 force-bearing contacts, iterated), "dplus1" (< 4,
     one pass) or "none". ``force_threshold``: fraction of the mean normal force a contact must
     exceed to count as force-bearing (default 0, plus a 1e-9 floor). ``face_area_cut`` in d^2
@@ -287,13 +306,8 @@ def analyse(packing: Packing, *, rattler_rule: str = "load", force_threshold: fl
     many mean diameters from every wall. ``voronoi_backend``: "pyvoro2" or "numba" (see
     :func:`dem_reference.voronoi.tessellate`).
     """
-    _check(packing)
-    if rattler_rule not in RATTLER_RULES:
-        raise AnalysisInputError(f"rattler_rule must be one of {sorted(RATTLER_RULES)}, got {rattler_rule!r}")
-    if not (np.isfinite(face_area_cut) and face_area_cut >= 0):
-        raise AnalysisInputError(f"face_area_cut must be >= 0 (in d^2), got {face_area_cut!r}")
-    if not (np.isfinite(interior_diameters) and interior_diameters >= 0):
-        raise AnalysisInputError(f"interior_diameters must be >= 0, got {interior_diameters!r}")
+    packing = _as_packing(packing)
+    _check_options(rattler_rule, face_area_cut, interior_diameters)
     n = packing.n_grains
     pos = np.asarray(packing.positions, float)
     rad = np.asarray(packing.radii, float)
@@ -331,7 +345,3 @@ def analyse(packing: Packing, *, rattler_rule: str = "load", force_threshold: fl
                        "x": pos[:, 0], "y": pos[:, 1], "z": pos[:, 2]}, meta)
     table.cells = cells
     return table
-
-
-# --------------------------------------------------------------------------- stress
-

@@ -1,23 +1,21 @@
-"""Summary of an analysed packing: stress tensor, packing fraction, coordination, k-gamma fits
-beside the paper's values, the rattler-rule sensitivity table, and the ``analyse`` CLI.
+"""Descriptive summary of an analysed packing: stress tensor, packing fraction, coordination,
+counts, the rattler-rule sensitivity table, and the ``python -m dem_reference analyse`` CLI.
 
-Definitions: see ``dem_reference.analysis`` (also written into every summary).
+The k-gamma fits of the table belong to a later stage of the pipeline: ``ensembles.stats.packing``
+adds them (``granular-ensembles analyse`` writes the summary with fits). Definitions: see
+``dem_reference.analysis`` (also written into every summary).
 """
 from __future__ import annotations
 
 import argparse
 import math
 import sys
-import warnings
 
 import numpy as np
 
-from ensembles.errors import EnsembleError, FitError, InvalidInputError
-from ensembles.stats import fit_mle, fit_moments
-
-from .analysis import (FACE_AREA_CUT, FORMAT, PAPER, RATTLER_RULES, VMIN_OVER_VGRAIN, _SENSITIVITY,
-                       AnalysisInputError, GrainTable, _check, _rows_of, analyse, force_bearing,
-                       rattlers)
+from .analysis import (FACE_AREA_CUT, FORMAT, RATTLER_RULES, _SENSITIVITY, AnalysisInputError,
+                       GrainTable, _check, _rows_of, analyse, force_bearing, rattlers)
+from .errors import EnsembleError
 from .packing import Packing
 
 
@@ -93,7 +91,6 @@ def stress(packing: Packing, *, region=None, convention="midpoint", walls=True) 
     return out
 
 
-# --------------------------------------------------------------------------- fits
 def stress_profile(packing: Packing, bins: int = 6) -> dict:
     """Mean stress p (Pa) of the grain-grain contacts in ``bins`` equal slabs of the box along
     each axis (midpoint convention, walls left out): {"x": [...], "y": [...], "z": [...]}. A
@@ -109,35 +106,6 @@ def stress_profile(packing: Packing, bins: int = 6) -> dict:
             region[a] = (lo, hi)
             row.append(stress(packing, region=region, convention="midpoint")["p"])
         out[name] = row
-    return out
-
-
-def _fit(x, loc, methods=("moments", "mle"), scale=1.0, scale_name=None):
-    """JSON-ready fits of x with location loc; errors are recorded, not raised."""
-    out = {"n": int(len(x)), "loc": float(loc)}
-    if len(x):
-        out["mean"] = float(np.mean(x))
-    zeros = len(x) and loc == 0.0 and np.min(x) <= 0
-    for m in methods:
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                if m == "moments":
-                    # zeros (p = 0 grains kept): moments are fine with the location just below 0
-                    fit = fit_moments(x, -np.finfo(float).tiny if zeros else loc)
-                else:
-                    if zeros:
-                        raise FitError("p = 0 values present: the likelihood is undefined at loc 0")
-                    fit = fit_mle(x, loc)
-            d = {"k": fit.k, "k_err": fit.k_err, "theta": fit.theta, "theta_err": fit.theta_err}
-            if scale_name:
-                d[scale_name] = fit.theta / scale
-                d[scale_name + "_err"] = fit.theta_err / scale
-            if caught:
-                d["warnings"] = sorted({str(w.message) for w in caught})
-            out[m] = d
-        except (FitError, InvalidInputError) as exc:
-            out[m] = {"error": str(exc)}
     return out
 
 
@@ -168,58 +136,102 @@ DEFINITIONS = {
                             "(rattlers included)",
     "phi_interior_box": "sum of the volumes of the grains whose centre is interior / interior "
                         "region volume",
-    "fits": "k-gamma fits over interior non-rattler grains: volumes with loc V_min = 1.325 v_grain "
-            "(theta = chi), pressures with loc 0 (theta = alpha^-1, units of force); moments "
-            "(paper Eq. 4, 9) and maximum likelihood",
 }
 
 
-def summary(packing: Packing, table: GrainTable) -> dict:
-    """JSON-ready summary of an analysed packing (see ``DEFINITIONS``; fits beside :data:`PAPER`)."""
+def _check_pair(packing, table):
     _check(packing)
+    if not isinstance(table, GrainTable):
+        raise AnalysisInputError(f"expected a GrainTable (from analyse), got {type(table).__name__}")
     if len(table) != packing.n_grains or not np.array_equal(table.id, packing.ids):
         raise AnalysisInputError("the table is not of this packing (ids differ); run analyse(packing)")
+
+
+def sensitivity_masks(packing: Packing, table: GrainTable) -> list:
+    """(rule, description, mask) per row of the rattler-sensitivity table: the mask keeps the
+    interior grains that are not rattlers under that rule (the table's own force threshold)."""
+    _check_pair(packing, table)
+    pr = _rows_of(packing, packing.pairs, "contacts")
+    wr = _rows_of(packing, packing.wall_grain, "wall contacts")
+    bearing, wall_bearing, _, _ = force_bearing(packing, table.meta.get("force_threshold_rel", 0.0))
+    out = []
+    for name, kmin, it, text in _SENSITIVITY:
+        r = rattlers(packing.n_grains, pr, bearing, wr, wall_bearing, kmin, it)
+        out.append((name, text, table.interior & ~r))
+    return out
+
+
+def _mean(a):
+    return float(np.mean(a)) if len(a) else None
+
+
+def _sensitivity(packing, table) -> list:
+    rows = []
+    for name, text, sel in sensitivity_masks(packing, table):
+        rows.append({"rule": name, "description": text, "n": int(sel.sum()),
+                     "mean_contacts": _mean(table.contacts[sel]),
+                     "mean_pressure": _mean(table.pressure[sel])})
+    return rows
+
+
+def _stress_block(packing, ibox, v_int) -> dict:
+    return {"all": stress(packing),
+            "interior_midpoint": stress(packing, region=ibox, convention="midpoint") if v_int > 0 else None,
+            "interior_both": stress(packing, region=ibox, convention="both") if v_int > 0 else None,
+            "profile_sixths_Pa": stress_profile(packing)}
+
+
+def _network_contacts(packing, table):
+    """Force-bearing contacts per grain counting only contacts between non-rattlers."""
+    pr = _rows_of(packing, packing.pairs, "contacts")
+    bearing = force_bearing(packing, table.meta.get("force_threshold_rel", 0.0))[0]
+    alive = bearing & ~table.rattler[pr[:, 0]] & ~table.rattler[pr[:, 1]] if len(pr) else bearing
+    return np.bincount(pr[alive].ravel(), minlength=packing.n_grains)
+
+
+def _grains(packing, table, v_int) -> dict:
+    """Counts, packing fractions, mean contacts and faces of the interior (non-rattler) grains."""
+    interior = table.interior
+    good = table.mask(interior=True, rattler=False)
+    kept = table.select(interior=True, rattler=False)
+    box = np.asarray(packing.box, float)
+    v_grain = 4.0 / 3.0 * np.pi * np.asarray(packing.radii, float) ** 3
+    v_box = float(np.prod(box[:, 1] - box[:, 0]))
+    return {
+        "counts": {"interior": int(interior.sum()), "rattlers": int(table.rattler.sum()),
+                   "interior_rattlers": int(table.mask(interior=True, rattler=True).sum()),
+                   "interior_nonrattlers": len(kept)},
+        "packing_fraction": {
+            "interior_voronoi": float(v_grain[interior].sum() / table.volume[interior].sum())
+            if interior.any() else None,
+            "interior_box": float(v_grain[interior].sum() / v_int) if v_int > 0 else None,
+            "global": float(v_grain.sum() / v_box)},
+        "contacts": {"mean_interior_all": _mean(table.contacts[interior]),
+                     "mean_interior_nonrattlers": _mean(kept.contacts),
+                     "mean_interior_nonrattlers_network": _mean(_network_contacts(packing, table)[good]),
+                     "mean_interior_listed": _mean(table.contacts_all[interior])},
+        "faces": {"mean_interior_nonrattlers": _mean(kept.faces),
+                  "mean_interior_nonrattlers_cut": _mean(kept.faces_cut),
+                  "face_area_cut_d2": table.meta.get("face_area_cut_d2")},
+    }
+
+
+def summary(packing: Packing, table: GrainTable) -> dict:
+    """JSON-ready descriptive summary of an analysed packing (see ``DEFINITIONS``): counts,
+    stress, packing fraction, contacts, faces, rattler sensitivity. No fits: see
+    ``ensembles.stats.packing.summary_with_fits``."""
+    _check_pair(packing, table)
     m = table.meta
     d = m.get("diameter", 2.0 * float(np.mean(packing.radii)))
     box = np.asarray(packing.box, float)
     ibox = np.asarray(m.get("interior_box"), float)
     v_int = float(np.prod(np.maximum(ibox[:, 1] - ibox[:, 0], 0.0)))
-    v_grain = 4.0 / 3.0 * np.pi * np.asarray(packing.radii, float) ** 3
-    interior = table.interior
-    good = interior & ~table.rattler
     p_wall = packing.meta.get("pressure")
-
-    st_all = stress(packing)
-    profile = stress_profile(packing)
-    st_mid = stress(packing, region=ibox, convention="midpoint") if v_int > 0 else None
-    st_both = stress(packing, region=ibox, convention="both") if v_int > 0 else None
-
-    vmin = VMIN_OVER_VGRAIN * 4.0 / 3.0 * np.pi * (d / 2.0) ** 3
-    vol_fit = _fit(table.volume[good], vmin, scale=d**3, scale_name="chi_over_d3")
-    p_fit = _fit(table.pressure[good], 0.0, scale=1.0, scale_name="alpha_inv")
-
-    # rattler sensitivity: the same interior grains under each rule
-    pr = _rows_of(packing, packing.pairs, "contacts")
-    wr = _rows_of(packing, packing.wall_grain, "wall contacts")
-    bearing, wall_bearing, _, _ = force_bearing(packing, m.get("force_threshold_rel", 0.0))
-    sens = []
-    for name, kmin, it, text in _SENSITIVITY:
-        r = rattlers(packing.n_grains, pr, bearing, wr, wall_bearing, kmin, it)
-        sel = interior & ~r
-        sens.append({"rule": name, "description": text, "n": int(sel.sum()),
-                     "mean_contacts": float(table.contacts[sel].mean()) if sel.any() else None,
-                     "mean_pressure": float(table.pressure[sel].mean()) if sel.any() else None,
-                     "pressure": _fit(table.pressure[sel], 0.0, scale=1.0, scale_name="alpha_inv"),
-                     "volume": _fit(table.volume[sel], vmin, ("moments",), scale=d**3,
-                                    scale_name="chi_over_d3")})
-
-    # coordination of the rattler-free network (contacts between non-rattlers only)
-    alive = bearing & ~table.rattler[pr[:, 0]] & ~table.rattler[pr[:, 1]] if len(pr) else bearing
-    z_net = np.bincount(pr[alive].ravel(), minlength=packing.n_grains)
-    mean = lambda a: float(np.mean(a)) if len(a) else None  # noqa: E731
-    out = {
+    st = _stress_block(packing, ibox, v_int)
+    grains = _grains(packing, table, v_int)
+    return {
         "format": FORMAT,
-        "definitions": DEFINITIONS,
+        "definitions": dict(DEFINITIONS),
         "parameters": {k: m.get(k) for k in ("rattler_rule", "rattler_min_contacts", "rattler_iterated",
                                               "force_threshold_rel", "force_threshold_abs",
                                               "face_area_cut_d2", "interior_diameters",
@@ -230,49 +242,23 @@ def summary(packing: Packing, table: GrainTable) -> dict:
                     "P_wall": p_wall, "source": packing.meta.get("folder") or packing.meta.get("source"),
                     "status": packing.meta.get("status"),
                     "mean_normal_force": m.get("mean_normal_force")},
-        "counts": {"interior": int(interior.sum()), "rattlers": int(table.rattler.sum()),
-                   "interior_rattlers": int((interior & table.rattler).sum()),
-                   "interior_nonrattlers": int(good.sum())},
+        "counts": grains["counts"],
         "checks": {"voronoi_volume_sum_over_box": m.get("voronoi_volume_sum", float(table.volume.sum()))
                    / float(np.prod(box[:, 1] - box[:, 0]))},
-        "stress": {"all": st_all, "interior_midpoint": st_mid, "interior_both": st_both,
-                   "profile_sixths_Pa": profile},
-        "p_over_P_wall": ({"all": st_all["p"] / p_wall,
-                           "interior_midpoint": st_mid["p"] / p_wall if st_mid else None}
-                          if p_wall else None),
+        "stress": st,
+        "p_over_P_wall": ({"all": st["all"]["p"] / p_wall,
+                           "interior_midpoint": st["interior_midpoint"]["p"] / p_wall
+                           if st["interior_midpoint"] else None} if p_wall else None),
         "wall_stress": packing.meta.get("wall_stress"),
-        "packing_fraction": {
-            "interior_voronoi": float(v_grain[interior].sum() / table.volume[interior].sum())
-            if interior.any() else None,
-            "interior_box": float(v_grain[interior].sum() / v_int) if v_int > 0 else None,
-            "global": float(v_grain.sum() / np.prod(box[:, 1] - box[:, 0]))},
-        "contacts": {"mean_interior_all": mean(table.contacts[interior]),
-                     "mean_interior_nonrattlers": mean(table.contacts[good]),
-                     "mean_interior_nonrattlers_network": mean(z_net[good]),
-                     "mean_interior_listed": mean(table.contacts_all[interior])},
-        "faces": {"mean_interior_nonrattlers": mean(table.faces[good]),
-                  "mean_interior_nonrattlers_cut": mean(table.faces_cut[good]),
-                  "face_area_cut_d2": m.get("face_area_cut_d2")},
-        "fits": {"volume": vol_fit, "pressure": p_fit},
-        "paper": PAPER,
-        "rattler_sensitivity": sens,
+        "packing_fraction": grains["packing_fraction"],
+        "contacts": grains["contacts"],
+        "faces": grains["faces"],
+        "rattler_sensitivity": _sensitivity(packing, table),
     }
-    return out
 
 
-def _fmt_fit(f, key):
-    mo = f.get("moments", {})
-    if "error" in mo:
-        return f"n={f['n']} ({mo['error']})"
-    ml = f.get("mle", {})
-    s = f"n={f['n']} moments k={mo['k']:.3g}±{mo['k_err']:.2g} {key}={mo[key]:.4g}"
-    if "k" in ml:
-        s += f"; MLE k={ml['k']:.3g} {key}={ml[key]:.4g}"
-    return s
-
-
-def format_summary(s: dict) -> str:
-    """A few lines of text for the terminal."""
+def format_summary(s: dict, sensitivity: bool = True) -> str:
+    """A few lines of text for the terminal; ``sensitivity``: end with the rattler-rule table."""
     st = s["stress"]["all"]
     lines = [f"grains {s['packing']['n_grains']}, interior {s['counts']['interior']}, "
              f"interior non-rattlers {s['counts']['interior_nonrattlers']} "
@@ -294,51 +280,61 @@ def format_summary(s: dict) -> str:
     if c["mean_interior_all"] is not None:
         lines.append(f"mean contacts (interior): all {c['mean_interior_all']:.3f}, non-rattlers "
                      f"{c['mean_interior_nonrattlers'] or float('nan'):.3f}")
-    lines.append("volumes:  " + _fmt_fit(s["fits"]["volume"], "chi_over_d3")
-                 + f"   [paper k_v {PAPER['volumes']['k_v']}, chi/d^3 {PAPER['volumes']['chi_over_d3']}]")
-    lines.append("pressure: " + _fmt_fit(s["fits"]["pressure"], "alpha_inv")
-                 + f"   [paper k {PAPER['forces']['k']}, alpha^-1 {PAPER['forces']['alpha_inv_N']} N]")
-    lines.append("rattler rule sensitivity (pressure, moments):")
-    for row in s["rattler_sensitivity"]:
-        mo = row["pressure"].get("moments", {})
-        fit = (f"k={mo['k']:.3g} alpha^-1={mo['alpha_inv']:.4g}" if "k" in mo
-               else mo.get("error", ""))
-        lines.append(f"  {row['rule']:15s} n={row['n']:6d} z={row['mean_contacts'] or 0:.3f} {fit}")
+    if sensitivity:
+        lines.append("rattler rule sensitivity (interior grains kept, mean contacts, mean pressure):")
+        for row in s["rattler_sensitivity"]:
+            z, p = row["mean_contacts"], row["mean_pressure"]
+            lines.append(f"  {row['rule']:15s} n={row['n']:6d} " + (
+                f"z={z:.3f} p={p:.4g}" if row["n"] else "(no grain kept)"))
     return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------- CLI
-def main_analyse(argv=None) -> int:
-    """``python -m dem_reference analyse DIR --csv OUT --json SUMMARY [options]``."""
-    ap = argparse.ArgumentParser(prog="python -m dem_reference analyse",
-                                 description="Analyse a finished run: per-grain CSV and JSON summary.")
-    ap.add_argument("dir", help="run directory (or its final/ folder), read with dem_reference.load")
-    ap.add_argument("--csv", help="write the per-grain table here")
-    ap.add_argument("--json", help="write the summary (with provenance) here")
-    ap.add_argument("--rattler-rule", choices=sorted(RATTLER_RULES), default="load")
+def add_analysis_options(ap: argparse.ArgumentParser) -> None:
+    """The options of :func:`dem_reference.analyse` as command-line flags (shared by
+    ``python -m dem_reference analyse`` and ``granular-ensembles analyse``)."""
+    ap.add_argument("--rattler-rule", choices=sorted(RATTLER_RULES), default="load",
+                    help="rattler rule (default load: < 2 force-bearing contacts, iterated)")
     ap.add_argument("--force-threshold", type=float, default=0.0,
                     help="fraction of the mean normal force a contact must exceed (default 0)")
     ap.add_argument("--face-area-cut", type=float, default=FACE_AREA_CUT,
                     help=f"face-area cut for faces_cut, in d^2 (default {FACE_AREA_CUT})")
-    ap.add_argument("--interior-diameters", type=float, default=3.0)
-    ap.add_argument("--voronoi-backend", choices=("pyvoro2", "numba"), default="pyvoro2")
+    ap.add_argument("--interior-diameters", type=float, default=3.0,
+                    help="interior = centre at least this many mean diameters from every wall "
+                         "(default 3)")
+    ap.add_argument("--voronoi-backend", choices=("pyvoro2", "numba"), default="pyvoro2",
+                    help="Voronoi tessellation backend (default pyvoro2)")
+
+
+def analysis_options(args) -> dict:
+    """The keyword arguments of :func:`analyse` from parsed :func:`add_analysis_options` flags."""
+    return {"rattler_rule": args.rattler_rule, "force_threshold": args.force_threshold,
+            "face_area_cut": args.face_area_cut, "interior_diameters": args.interior_diameters,
+            "voronoi_backend": args.voronoi_backend}
+
+
+def main_analyse(argv=None) -> int:
+    """``python -m dem_reference analyse DIR --csv OUT --json SUMMARY [options]``."""
+    ap = argparse.ArgumentParser(prog="python -m dem_reference analyse",
+                                 description="Analyse a finished run: per-grain CSV and the "
+                                             "descriptive JSON summary (the k-gamma fits: "
+                                             "granular-ensembles analyse).")
+    ap.add_argument("dir", help="run directory (or its final/ folder), read with dem_reference.load")
+    ap.add_argument("--csv", help="write the per-grain table here (default: not written)")
+    ap.add_argument("--json", help="write the summary (with provenance) here (default: not written)")
+    add_analysis_options(ap)
     args = ap.parse_args(argv)
     try:
+        from .provenance import provenance, write_json_atomic
         from .readers import load
-        from ensembles.provenance import provenance, write_json_atomic
         packing = load(args.dir)
-        table = analyse(packing, rattler_rule=args.rattler_rule, force_threshold=args.force_threshold,
-                        face_area_cut=args.face_area_cut, interior_diameters=args.interior_diameters,
-                        voronoi_backend=args.voronoi_backend)
+        options = analysis_options(args)
+        table = analyse(packing, **options)
         s = summary(packing, table)
         if args.csv:
             table.to_csv(args.csv)
         if args.json:
-            s["provenance"] = provenance(dir=str(args.dir), rattler_rule=args.rattler_rule,
-                                         force_threshold=args.force_threshold,
-                                         face_area_cut=args.face_area_cut,
-                                         interior_diameters=args.interior_diameters,
-                                         voronoi_backend=args.voronoi_backend)
+            s["provenance"] = provenance(dir=str(args.dir), **options)
             write_json_atomic(args.json, s)
     except EnsembleError as exc:
         print(f"error: {exc}", file=sys.stderr)

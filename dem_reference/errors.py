@@ -1,5 +1,20 @@
-"""Typed errors of the LIGGGHTS reference tools (all derive from ensembles.errors.EnsembleError)."""
-from ensembles.errors import EnsembleError
+"""Typed errors of the toolkit's first stage, and the root of its one error hierarchy.
+
+:class:`EnsembleError` is the base of every error raised by ``dem_reference`` and ``ensembles``:
+it lives here, at the bottom of the pipeline (dem_reference -> ensembles -> studies), so that
+``dem_reference`` needs nothing from the later stages; ``ensembles.errors`` re-exports it and
+:class:`InvalidInputError` (the same classes, not copies), so ``except ensembles.errors.EnsembleError``
+catches a bad dump as well as a bad sampler argument. The input-validation errors also derive
+from :class:`ValueError`.
+"""
+
+
+class EnsembleError(Exception):
+    """Base class of all errors raised by ``ensembles`` and ``dem_reference``."""
+
+
+class InvalidInputError(EnsembleError, ValueError):
+    """An argument has the wrong shape, type or value (NaN, inf, out of range)."""
 
 
 class DumpFormatError(EnsembleError, ValueError):

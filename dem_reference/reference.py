@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ensembles.errors import InvalidInputError
+from .errors import InvalidInputError
 
 PACKINGS = Path(__file__).parent / "packings"
 

@@ -31,8 +31,7 @@ from numba import njit
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from ensembles.errors import InvalidInputError
-
+from .errors import InvalidInputError
 from .packing import Packing
 
 __all__ = ["synthetic_packing", "overlapping_pairs"]

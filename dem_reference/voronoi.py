@@ -34,7 +34,7 @@ from itertools import chain
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ensembles.errors import InvalidInputError
+from .errors import InvalidInputError
 
 __all__ = ["Cells", "tessellate", "VoronoiInputError", "PointsOutsideBoxError",
            "CoincidentPointsError", "WALL_CODES", "MIN_SEPARATION"]

@@ -1,27 +1,52 @@
 """Command line: ``granular-ensembles`` / ``python -m ensembles``.
 
     granular-ensembles grain --z 8 --mu 0.5 --alpha 2 --samples 100000 --seed 1 --json OUT
-    granular-ensembles scan --out results/alpha_scan      (alpha^-1 scan, studies.alpha_scan)
+    granular-ensembles analyse DIR --out OUT     (per-grain table and summary with k-gamma fits)
+    granular-ensembles scan --out results/alpha_scan      (alpha^-1 scan)
     granular-ensembles reproduce --out results            (paper table from the shipped packings)
+
+The study commands (scan, reproduce, ...) are not part of the library: installed packages declare
+them as entry points of the group ``granular_ensembles.commands`` (``name = "module:main"``,
+``main(argv) -> int``), and this command lists and runs whatever is declared there.
 """
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
-import numpy as np
-
-from .errors import EnsembleError
-from .forces import SingleGrain, random_grain
-from .provenance import provenance, write_json_atomic
-from .stats import fit_moments
+#: entry-point group of the subcommands implemented by other packages (the studies)
+COMMANDS_GROUP = "granular_ensembles.commands"
+METHODS = ("auto", "exact", "factorised", "rounded", "plain")
 
 
-def grain_report(samples, grain: SingleGrain) -> dict:
+def plugin_commands() -> dict:
+    """{name: entry point} of the installed ``granular_ensembles.commands`` entry points."""
+    from importlib.metadata import entry_points
+    return {ep.name: ep for ep in entry_points(group=COMMANDS_GROUP)}
+
+
+def _summary_line(ep) -> str:
+    """First line of the docstring of an entry point's module, read without importing it."""
+    import ast
+    from importlib.util import find_spec
+    module = ep.value.split(":")[0]
+    try:
+        spec = find_spec(module)
+        with open(spec.origin, encoding="utf-8") as fh:
+            doc = ast.get_docstring(ast.parse(fh.read())) or ""
+    except (ImportError, AttributeError, OSError, SyntaxError, TypeError, ValueError):
+        doc = ""
+    first = doc.strip().splitlines()[0].rstrip(".") if doc.strip() else "run it"
+    return f"{first} [{module}; see its --help]"
+
+
+# --------------------------------------------------------------------------- grain
+def grain_report(samples, grain) -> dict:
     """dof, k-hat and theta-hat (moments, Eq. 9) with error bars, ESS, timings of one run."""
-    p = samples.pressure
-    fit = fit_moments(p, 0.0)
+    import math
+
+    from .stats import fit_moments
+    fit = fit_moments(samples.pressure, 0.0)
     # the asymptotic errors assume iid values: inflate by sqrt(n / ESS) for correlated chains
     inflate = math.sqrt(samples.n / max(samples.ess["pressure"], 1.0))
     return {
@@ -49,6 +74,10 @@ def _print_report(r: dict) -> None:
 
 
 def cmd_grain(args) -> int:
+    import numpy as np
+
+    from .forces import SingleGrain, random_grain
+    from .provenance import provenance, write_json_atomic
     if args.normals:
         normals = np.loadtxt(args.normals, ndmin=2)
     else:
@@ -67,39 +96,121 @@ def cmd_grain(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _add_grain(sub) -> None:
+    g = sub.add_parser("grain", help="sample the force network ensemble of one grain")
+    g.add_argument("--z", type=int, default=8, help="contact number of a random steric grain (default 8)")
+    g.add_argument("--d", type=int, default=3, choices=(2, 3), help="dimension (default 3)")
+    g.add_argument("--normals", help="text file of contact normals, one row per contact; overrides "
+                                     "--z/--d (default: a random grain)")
+    g.add_argument("--mu", type=float, default=0.0, help="friction coefficient (default 0, frictionless)")
+    g.add_argument("--f-max", type=float, default=None, help="cap on normal forces (default: none)")
+    g.add_argument("--alpha", type=float, default=1.0, help="inverse angoricity alpha (default 1)")
+    g.add_argument("--samples", type=int, default=100000, help="samples to draw (default 100000)")
+    g.add_argument("--chains", type=int, default=1, help="independent chains (default 1)")
+    g.add_argument("--seed", type=int, default=None, help="random seed (default: fresh entropy)")
+    g.add_argument("--method", default="auto", choices=METHODS,
+                   help="sampler (default auto: exact for small frictionless grains, factorised "
+                        "otherwise, rounded with --f-max)")
+    g.add_argument("--json", help="write the report with provenance to this JSON file (default: not written)")
+    g.add_argument("--progress", action="store_true", help="show a progress bar (default: off)")
+    g.set_defaults(func=cmd_grain)
+
+
+# --------------------------------------------------------------------------- analyse
+def _fmt_fit(f, key):
+    mo = f.get("moments", {})
+    if "error" in mo:
+        return f"n={f['n']} ({mo['error']})"
+    ml = f.get("mle", {})
+    s = f"n={f['n']} moments k={mo['k']:.3g}±{mo['k_err']:.2g} {key}={mo[key]:.4g}"
+    if "k" in ml:
+        s += f"; MLE k={ml['k']:.3g} {key}={ml[key]:.4g}"
+    return s
+
+
+def format_fitted(s: dict) -> str:
+    """The descriptive lines of ``dem_reference``, then the fits and the rattler-rule table."""
+    from dem_reference.analysis_summary import format_summary
+    lines = [format_summary(s, sensitivity=False),
+             "volumes:  " + _fmt_fit(s["fits"]["volume"], "chi_over_d3"),
+             "pressure: " + _fmt_fit(s["fits"]["pressure"], "alpha_inv"),
+             "rattler rule sensitivity (pressure, moments):"]
+    for row in s["rattler_sensitivity"]:
+        mo = row["pressure"].get("moments", {})
+        fit = (f"k={mo['k']:.3g} alpha^-1={mo['alpha_inv']:.4g}" if "k" in mo
+               else mo.get("error", ""))
+        lines.append(f"  {row['rule']:15s} n={row['n']:6d} z={row['mean_contacts'] or 0:.3f} {fit}")
+    return "\n".join(lines)
+
+
+def cmd_analyse(argv) -> int:
+    """``granular-ensembles analyse DIR --out OUT``: OUT/grains.csv and OUT/summary.json."""
+    import os
+
+    from dem_reference.analysis_summary import add_analysis_options, analysis_options
+
+    from .errors import EnsembleError
+    ap = argparse.ArgumentParser(prog="granular-ensembles analyse",
+                                 description="Analyse a DEM run: the per-grain table (grains.csv) "
+                                             "and its summary with the k-gamma fits (summary.json).")
+    ap.add_argument("dir", help="run directory (or its final/ folder), e.g. a shipped packing")
+    ap.add_argument("--out", required=True, help="output folder for grains.csv and summary.json "
+                                                 "(created; required, no default)")
+    add_analysis_options(ap)
+    args = ap.parse_args(argv)
+    try:
+        from dem_reference.analysis import analyse
+        from dem_reference.readers import load
+
+        from .provenance import provenance, write_json_atomic
+        from .stats.packing import summary_with_fits
+        packing = load(args.dir)
+        options = analysis_options(args)
+        table = analyse(packing, **options)
+        s = summary_with_fits(packing, table)
+        s["provenance"] = provenance(dir=str(args.dir), **options)
+        os.makedirs(args.out, exist_ok=True)
+        table.to_csv(os.path.join(args.out, "grains.csv"))
+        write_json_atomic(os.path.join(args.out, "summary.json"), s)
+    except EnsembleError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(format_fitted(s))
+    print(f"wrote {os.path.join(args.out, 'grains.csv')} and {os.path.join(args.out, 'summary.json')}")
+    return 0
+
+
+# --------------------------------------------------------------------------- main
+#: subcommands with their own parser, run before the top-level one is built (keeps --help light)
+OWN_PARSER = {"analyse": (cmd_analyse, "analyse a DEM run: per-grain table and summary with "
+                                       "k-gamma fits (see its --help)")}
+#: the library's own subcommands; an entry point of the same name is ignored
+BUILTIN = ("grain", *OWN_PARSER)
+
+
+def build_parser(commands=None) -> argparse.ArgumentParser:
+    commands = plugin_commands() if commands is None else commands
     parser = argparse.ArgumentParser(prog="granular-ensembles", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    for name, module in STUDIES.items():
-        sub.add_parser(name, help=f"run {module} (see its --help)", add_help=False)
-    g = sub.add_parser("grain", help="sample the force network ensemble of one grain")
-    g.add_argument("--z", type=int, default=8, help="contact number of a random steric grain")
-    g.add_argument("--d", type=int, default=3, choices=(2, 3), help="dimension")
-    g.add_argument("--normals", help="text file of contact normals, one row per contact (overrides --z/--d)")
-    g.add_argument("--mu", type=float, default=0.0, help="friction coefficient (0 = frictionless)")
-    g.add_argument("--f-max", type=float, default=None, help="cap on normal forces")
-    g.add_argument("--alpha", type=float, default=1.0, help="inverse angoricity alpha")
-    g.add_argument("--samples", type=int, default=100000)
-    g.add_argument("--chains", type=int, default=1)
-    g.add_argument("--seed", type=int, default=None)
-    g.add_argument("--method", default="auto", choices=("auto", "exact", "factorised", "rounded", "plain"))
-    g.add_argument("--json", help="write the report with provenance to this JSON file")
-    g.add_argument("--progress", action="store_true", help="show a progress bar")
-    g.set_defaults(func=cmd_grain)
+    _add_grain(sub)
+    for name, (_, text) in OWN_PARSER.items():
+        sub.add_parser(name, help=text, add_help=False)
+    for name, ep in sorted(commands.items()):
+        if name not in BUILTIN:
+            sub.add_parser(name, help=_summary_line(ep), add_help=False)
     return parser
-
-
-#: Subcommands implemented by a study module's own ``main(argv)``.
-STUDIES = {"scan": "studies.alpha_scan", "reproduce": "studies.reproduce_paper"}
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in STUDIES:
-        import importlib
-        return importlib.import_module(STUDIES[argv[0]]).main(argv[1:])
-    args = build_parser().parse_args(argv)
+    if argv and argv[0] in OWN_PARSER:
+        return OWN_PARSER[argv[0]][0](argv[1:])
+    commands = plugin_commands()
+    if argv and argv[0] in commands and argv[0] not in BUILTIN:
+        return commands[argv[0]].load()(argv[1:])
+    args = build_parser(commands).parse_args(argv)
+    from .errors import EnsembleError
     try:
         return args.func(args)
     except EnsembleError as err:

@@ -3,15 +3,14 @@
 Every bad input raises one of these with a message that says what is wrong and what to do.
 All derive from :class:`EnsembleError`; the input-validation ones also derive from
 :class:`ValueError`, so ``except ValueError`` keeps working for callers that expect it.
+``EnsembleError`` and ``InvalidInputError`` are defined in :mod:`dem_reference.errors` (the first
+stage of the pipeline, which imports nothing from ``ensembles``) and re-exported here unchanged:
+one hierarchy, one root, whichever module a caller imports it from.
 """
+from dem_reference.errors import EnsembleError, InvalidInputError
 
-
-class EnsembleError(Exception):
-    """Base class of all errors raised by ``ensembles`` and ``dem_reference``."""
-
-
-class InvalidInputError(EnsembleError, ValueError):
-    """An argument has the wrong shape, type or value (NaN, inf, out of range)."""
+__all__ = ["EnsembleError", "InvalidInputError", "ContactGeometryError", "InfeasibleContactsError",
+           "FitError", "SamplerError"]
 
 
 class ContactGeometryError(InvalidInputError):

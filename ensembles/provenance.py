@@ -1,55 +1,5 @@
-"""Provenance of results (package versions, platform) and atomic JSON writes."""
-from __future__ import annotations
+"""Provenance of results and atomic JSON writes: re-exported from :mod:`dem_reference.provenance`
+(their one home, at the first stage of the pipeline)."""
+from dem_reference.provenance import PACKAGES, provenance, versions, write_json_atomic
 
-import json
-import os
-import platform
-import tempfile
-from datetime import datetime, timezone
-from importlib import metadata
-
-import numpy as np
-
-PACKAGES = ("granular-ensembles", "numpy", "scipy", "numba", "clarabel", "cvxpy", "pyvoro2", "qdldl", "cholespy", "tqdm")
-
-
-def versions() -> dict:
-    """Installed versions of the packages results depend on (None where absent)."""
-    out = {"python": platform.python_version()}
-    for name in PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
-
-
-def provenance(**parameters) -> dict:
-    """A provenance record: UTC time, host platform, package versions and the given parameters."""
-    return {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "platform": platform.platform(), "versions": versions(), "parameters": parameters}
-
-
-def _default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"cannot write {type(obj).__name__} to JSON")
-
-
-def write_json_atomic(path, obj) -> None:
-    """Write JSON to ``path`` atomically (temporary file in the same folder, then rename)."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(obj, fh, indent=2, default=_default)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+__all__ = ["PACKAGES", "provenance", "versions", "write_json_atomic"]

@@ -1,6 +1,7 @@
 """Packing analysis: Voronoi cells (pyvoro2 and the numba clipper) against an independent qhull
 computation, contacts against a brute-force overlap search, the stress tensor and rattler rules
-on hand-made packings, the GrainTable CSV, the summary and the typed errors.
+on hand-made packings, the GrainTable CSV, the summary (and its fits, ensembles.stats.packing),
+both analyse commands and the typed errors.
 """
 import json
 
@@ -341,7 +342,8 @@ def test_table_csv_round_trip(small, tmp_path):
     for c in GrainTable.COLUMNS:
         assert back[c].dtype == tab[c].dtype and np.array_equal(back[c], tab[c]), c
     sel = tab.select(interior=True, rattler=False)
-    assert len(sel) == int((tab.interior & ~tab.rattler).sum()) and sel.interior.all()
+    assert len(sel) == int((tab.interior & ~tab.rattler).sum()) and sel.interior.all()  # by hand on purpose
+    assert np.array_equal(tab.mask(interior=True, rattler=False), tab.interior & ~tab.rattler)
     with pytest.raises(KeyError, match="no column"):
         tab["nope"]
     bad = tmp_path / "bad.csv"
@@ -350,29 +352,51 @@ def test_table_csv_round_trip(small, tmp_path):
         GrainTable.from_csv(bad)
 
 
-def test_summary(medium, tmp_path):
+def test_summary(medium):
+    """The descriptive summary: counts, stress, packing fraction, sensitivity; no fits, no paper."""
     tab = analyse(medium)
     s = summary(medium, tab)
     json.dumps(s)  # JSON-ready
+    assert "fits" not in s and "paper" not in s and "fits" not in s["definitions"]
     assert s["checks"]["voronoi_volume_sum_over_box"] == pytest.approx(1.0, abs=1e-9)
     assert s["parameters"]["rattler_rule"] == "load"
-    good = tab.interior & ~tab.rattler
-    assert s["counts"]["interior_nonrattlers"] == good.sum()
-    d = 2 * medium.radii.mean()
-    v = tab.volume[good] - 1.325 * np.pi / 6 * d**3
-    k = v.mean() ** 2 / v.var(ddof=1)
-    assert s["fits"]["volume"]["moments"]["k"] == pytest.approx(k)
-    assert s["fits"]["volume"]["moments"]["chi_over_d3"] == pytest.approx(v.var(ddof=1) / v.mean() / d**3)
-    assert "k" in s["fits"]["pressure"]["mle"]
+    good = tab.select(interior=True, rattler=False)
+    assert s["counts"]["interior_nonrattlers"] == len(good)
+    assert s["contacts"]["mean_interior_nonrattlers"] == pytest.approx(good.contacts.mean())
     rules = [r["rule"] for r in s["rattler_sensitivity"]]
     assert rules == ["none", "p>0", "load", "dplus1", "dplus1_iterated"]
     none = s["rattler_sensitivity"][0]
-    assert none["n"] == tab.interior.sum() and "k" in none["pressure"]["moments"]
-    assert s["paper"]["volumes"]["k_v"] == 14.0
+    assert none["n"] == tab.interior.sum()
+    assert none["mean_pressure"] == pytest.approx(tab.pressure[tab.interior].mean())
+    assert set(none) == {"rule", "description", "n", "mean_contacts", "mean_pressure"}
     vg = 4 / 3 * np.pi * medium.radii**3
     assert s["packing_fraction"]["interior_voronoi"] == pytest.approx(
         vg[tab.interior].sum() / tab.volume[tab.interior].sum())
     assert s["stress"]["interior_midpoint"]["n_contacts"] > s["stress"]["interior_both"]["n_contacts"]
+
+
+def test_summary_with_fits(medium):
+    """ensembles.stats.packing adds the k-gamma fits (the later stage) to the same summary."""
+    from ensembles.stats.packing import fit_packing, summary_with_fits
+    tab = analyse(medium)
+    s = summary_with_fits(medium, tab)
+    json.dumps(s)
+    desc = summary(medium, tab)
+    assert list(s) == [k for k in desc if k != "rattler_sensitivity"] + ["fits", "rattler_sensitivity"]
+    assert s["counts"] == desc["counts"] and "fits" in s["definitions"]
+    good = tab.select(interior=True, rattler=False)
+    d = 2 * medium.radii.mean()
+    v = good.volume - 1.325 * np.pi / 6 * d**3
+    k = v.mean() ** 2 / v.var(ddof=1)
+    assert s["fits"]["volume"]["moments"]["k"] == pytest.approx(k)
+    assert s["fits"]["volume"]["moments"]["chi_over_d3"] == pytest.approx(v.var(ddof=1) / v.mean() / d**3)
+    assert "k" in s["fits"]["pressure"]["mle"]
+    none = s["rattler_sensitivity"][0]
+    assert none["rule"] == "none" and "k" in none["pressure"]["moments"]
+    # p = 0 grains are kept under "none": moments fit just below 0, the likelihood refuses
+    if np.any(tab.pressure[tab.interior] <= 0):
+        assert "error" in none["pressure"]["mle"]
+    assert fit_packing(medium, tab)["volume"] == s["fits"]["volume"]
 
 
 def test_cli(monkeypatch, medium, tmp_path, capsys):
@@ -382,7 +406,7 @@ def test_cli(monkeypatch, medium, tmp_path, capsys):
     assert main_analyse(["somewhere", "--csv", str(csv_path), "--json", str(js),
                          "--voronoi-backend", "numba"]) == 0
     s = json.loads(js.read_text())
-    assert s["parameters"]["voronoi_backend"] == "numba" and "provenance" in s
+    assert s["parameters"]["voronoi_backend"] == "numba" and "provenance" in s and "fits" not in s
     assert len(GrainTable.from_csv(csv_path)) == medium.n_grains
     assert "rattler rule sensitivity" in capsys.readouterr().out
 
@@ -390,6 +414,26 @@ def test_cli(monkeypatch, medium, tmp_path, capsys):
         raise AnalysisInputError("bad run")
     monkeypatch.setattr(readers, "load", boom)
     assert main_analyse(["x"]) == 2 and "error: bad run" in capsys.readouterr().err
+
+
+def test_cli_with_fits(monkeypatch, medium, tmp_path, capsys):
+    """granular-ensembles analyse DIR --out OUT: the table and the summary with fits."""
+    import dem_reference.readers as readers
+    from ensembles.cli import main
+    monkeypatch.setattr(readers, "load", lambda path: medium)
+    out = tmp_path / "out"
+    assert main(["analyse", "somewhere", "--out", str(out), "--rattler-rule", "dplus1"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["parameters"]["rattler_rule"] == "dplus1" and "provenance" in s
+    assert "k" in s["fits"]["volume"]["moments"] and "pressure" in s["rattler_sensitivity"][0]
+    assert len(GrainTable.from_csv(out / "grains.csv")) == medium.n_grains
+    text = capsys.readouterr().out
+    assert "volumes:" in text and "rattler rule sensitivity (pressure, moments)" in text
+
+    def boom(path):
+        raise AnalysisInputError("bad run")
+    monkeypatch.setattr(readers, "load", boom)
+    assert main(["analyse", "x", "--out", str(out)]) == 2 and "error: bad run" in capsys.readouterr().err
 
 
 # --------------------------------------------------------------------------- bad input
@@ -438,5 +482,12 @@ def test_bad_input_errors():
             analyse(good, **kw)
     with pytest.raises(AnalysisInputError, match="not of this packing"):
         summary(good, analyse(make_packing([[0.3, 0.5, 0.5]], 0.25, box)))
+    with pytest.raises(AnalysisInputError, match="expected a GrainTable"):
+        summary(good, {"id": good.ids})
+    with pytest.raises(AnalysisInputError, match="Packing or a run directory"):
+        analyse({"positions": [[0.5, 0.5, 0.5]]})
+    from ensembles.stats.packing import fit_packing
+    with pytest.raises(AnalysisInputError, match="not of this packing"):
+        fit_packing(good, analyse(make_packing([[0.3, 0.5, 0.5]], 0.25, box)))
     with pytest.raises(InvalidInputError):
         synthetic_packing(1)

@@ -75,6 +75,13 @@ def test_linear_fit_recovers_line_and_errors():
         linear_fit([1.0, 1.0], [1.0, 2.0], [1.0, 1.0])
 
 
+def test_linear_fit_lives_in_stats_and_stays_importable_from_joint():
+    """stats may not import joint (the pipeline), so the line fit's home is ensembles.stats.lines."""
+    from ensembles import stats
+    from ensembles.joint import link
+    assert linear_fit is stats.linear_fit is link.linear_fit and LineFit is stats.LineFit
+
+
 def test_class_means_and_joint_counts():
     keys, means, sem, counts = class_means([1.0, 3.0, 5.0, 7.0, 9.0], [4, 4, 5, 5, 6], min_count=2)
     assert keys.tolist() == [4, 5] and means.tolist() == [2.0, 6.0] and counts.tolist() == [2, 2]

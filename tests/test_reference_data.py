@@ -53,3 +53,11 @@ def test_stress_profile_averages_to_the_contact_pressure_and_shows_the_gradient(
         assert np.mean(prof[axis]) == pytest.approx(p_contacts, rel=1e-12)
     x = stress_profile(dem_reference.load(dem_reference.reference(55.5, grains=20000)))["x"]
     assert np.all(np.diff(x) > 0) and x[-1] > 1.5 * x[0]      # graded: 39 ... 71 Pa
+
+
+def test_analyse_takes_the_folder_reference_returns(p55):
+    """dem_reference.analyse(dem_reference.reference(55.5)) loads the folder itself."""
+    tab = dem_reference.analyse(dem_reference.reference(55.5))
+    assert len(tab) == p55.n_grains and np.array_equal(tab.id, p55.ids)
+    assert tab.meta["voronoi_volume_sum"] == pytest.approx(np.prod(np.diff(p55.box, axis=1)), rel=1e-9)
+    assert len(tab.select(interior=True, rattler=False)) > 0

@@ -1,8 +1,32 @@
-"""Force network ensemble (FNE) samplers: one grain now, clusters of a packing later."""
-from .cluster import Cluster
-from .feasibility import InteriorPoint, interior_point
-from .geometry import NormalsWarning, near_degenerate_grain, random_grain, validate_normals
-from .single_grain import ForceSamples, SingleGrain
+"""Force network ensemble (FNE) samplers: one grain now, clusters of a packing later.
+
+Names load on first use (PEP 562): ``import ensembles.forces`` compiles nothing; touching
+``ensembles.forces.SingleGrain`` imports its module (and numba) then.
+"""
+from __future__ import annotations
+
+import importlib
+
+#: public name -> module (relative to this package) that defines it
+_LAZY = {
+    "SingleGrain": ".single_grain", "ForceSamples": ".single_grain", "Cluster": ".cluster",
+    "random_grain": ".geometry", "near_degenerate_grain": ".geometry",
+    "validate_normals": ".geometry", "NormalsWarning": ".geometry",
+    "interior_point": ".feasibility", "InteriorPoint": ".feasibility",
+}
 
 __all__ = ["SingleGrain", "Cluster", "ForceSamples", "random_grain", "near_degenerate_grain",
            "validate_normals", "interior_point", "InteriorPoint", "NormalsWarning"]
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -16,6 +16,7 @@ import numpy as np
 from ..errors import FitError, InvalidInputError
 from .kgamma import KGammaFit, SmallSampleWarning
 from .kgamma_fit import fit_kgamma
+from .lines import linear_fit
 
 
 @dataclass
@@ -38,8 +39,7 @@ class ClassFits:
         return np.array(labels, dtype=float), vals, errs
 
     def line(self, method="moments"):
-        """Weighted line k = a label + b through the fitted classes (``ensembles.joint.LineFit``)."""
-        from ..joint.link import linear_fit
+        """Weighted line k = a label + b through the fitted classes (a :class:`.lines.LineFit`)."""
         x, k, e = self.column(method, "k")
         return linear_fit(x, k, e)
 

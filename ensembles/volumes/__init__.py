@@ -14,14 +14,36 @@ Public API:
 Bad input raises ``InvalidInputError``; constraint sets without interior raise
 :class:`InfeasibleConstraintsError` (a subclass of it). Excess volumes are available everywhere
 (``excess=True`` or ``CellSamples.excess``) for chi << v_min, where v_min + v' rounds.
+
+Names load on first use (PEP 562): ``import ensembles.volumes`` imports no sampler.
 """
-from ._checks import InfeasibleConstraintsError, PrecisionWarning
-from .constrained import CellSamples, ConstrainedSimplex
-from .elementary import compactivity, entropy, sample_canonical, sample_microcanonical
-from .voronoi import VoronoiCellModel
+from __future__ import annotations
+
+import importlib
+
+#: public name -> module (relative to this package) that defines it
+_LAZY = {
+    "InfeasibleConstraintsError": "._checks", "PrecisionWarning": "._checks",
+    "CellSamples": ".constrained", "ConstrainedSimplex": ".constrained",
+    "compactivity": ".elementary", "entropy": ".elementary", "sample_canonical": ".elementary",
+    "sample_microcanonical": ".elementary", "VoronoiCellModel": ".voronoi",
+}
 
 __all__ = [
     "sample_canonical", "sample_microcanonical", "ConstrainedSimplex", "CellSamples",
     "VoronoiCellModel", "entropy", "compactivity",
     "InfeasibleConstraintsError", "PrecisionWarning",
 ]
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
