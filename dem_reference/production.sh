@@ -5,8 +5,9 @@
 # Each run resumes from its newest checkpoint if its directory exists, so re-running this script
 # after a kill continues where it stopped. Start it detached, e.g.
 #   setsid nohup dem_reference/production.sh >> /work/dem_runs/production.log 2>&1 < /dev/null &
-# The code is snapshot once into $ROOT/code (later edits of the tree do not reach running runs;
-# remove that folder to take new code); every run also keeps its own copy of the deck.
+# The code is snapshot once into $ROOT/code from git HEAD (commit in $ROOT/code/COMMIT; later
+# edits do not reach running runs; remove that folder to take new code); every run also keeps its
+# own copy of the deck. INSERT_RANKS: ranks of stages 1-3 (default auto, see --insert-ranks).
 set -u
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 ROOT="${DEM_RUNS:-/work/dem_runs}"
@@ -18,11 +19,17 @@ PY="${PYTHON:-python3}"
 PRESSURES_FROM_RELAXED="${PRESSURES:-13.9 27.8 111.1 222.2}"
 mkdir -p "$ROOT"
 if [ ! -d "$ROOT/code/dem_reference" ]; then
-    mkdir -p "$ROOT/code/ensembles"
-    cp -r "$HERE/dem_reference" "$ROOT/code/"
-    cp "$HERE/ensembles/errors.py" "$ROOT/code/ensembles/errors.py"
-    : > "$ROOT/code/ensembles/__init__.py"
-    rm -rf "$ROOT/code/dem_reference/__pycache__"
+    # the committed code (git HEAD), both packages whole: `import dem_reference` imports
+    # ensembles.stats, and a partial copy falls back to the live tree (the editable install),
+    # which other work may be editing
+    mkdir -p "$ROOT/code"
+    if git -C "$HERE" rev-parse HEAD > /dev/null 2>&1; then
+        git -C "$HERE" archive HEAD dem_reference ensembles | tar -x -C "$ROOT/code"
+        git -C "$HERE" rev-parse HEAD > "$ROOT/code/COMMIT"
+    else
+        cp -r "$HERE/dem_reference" "$HERE/ensembles" "$ROOT/code/"
+    fi
+    find "$ROOT/code" -name __pycache__ -prune -exec rm -rf {} +
 fi
 export PYTHONPATH="$ROOT/code"
 # nice alone does not reach across sessions: with the kernel's autogroup scheduling a detached
