@@ -22,7 +22,7 @@ Their runs show progress and checkpoint each cluster in --out (checkpoint_P*.npz
 command to resume a killed run). ``--cache-gb``: the billiard's column cache per chain (a whole
 interior of 8780 grains needs 34 GB for all its contacts; the default, a quarter of the memory,
 holds 18% of them).
-Writes cluster_fne.json, cluster_fne.md and fig2_sampler_P*.png/pdf.
+Writes cluster_fne.json, cluster_fne.md and fig2_sampler_P*.png/pdf (studies.cluster_fne_figure).
 """
 from __future__ import annotations
 
@@ -35,12 +35,15 @@ from ensembles.errors import InfeasibleContactsError, InvalidInputError
 from ensembles.forces import Cluster, billiard
 from ensembles.forces.contact_network import select_shells
 from ensembles.provenance import provenance, write_json_atomic
-from ensembles.stats import KGamma, ess as _ess, fit_by_class, fit_moments, split_rhat
+from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat
 
-from . import data, plots
+from . import data, paper, plots
 
-PAPER = {"k_f_slope": 0.63, "k_f_intercept": -0.5, "per_z_alpha_inv_N": 0.0036}
 BATCHES = 10      # per chain, for the error of pooled per-class fits
+#: fewest inner grains of a contact class for its pooled fit, and for its histogram and the k_f(z) line
+MIN_FIT_GRAINS, MIN_PLOT_GRAINS = 3, 5
+#: fewest grains of a class for the DEM's fits: the cluster's inner grains, the whole interior
+DEM_SAME_MIN, DEM_ALL_MIN = 10, 100
 #: Default samples per cluster: rhmc trajectories or billiard paths (175 grains: 400 rhmc
 #: trajectories gave share ESS 141-286) or local-move sweeps.
 LONG_SAMPLES, LOCAL_SAMPLES = 400, 4000
@@ -48,13 +51,19 @@ LONG_SAMPLES, LOCAL_SAMPLES = 400, 4000
 
 def centre_grain(pk, table):
     """Id of the interior non-rattler grain nearest the packing's centre."""
-    m = table.interior & ~table.rattler
-    ids = table.id[m]
+    ids = table.select(interior=True, rattler=False).id
     pos = pk.positions[pk.rows(ids)]
     return int(ids[np.argmin(np.linalg.norm(pos - pk.box.mean(axis=1), axis=1))])
 
 
-def pooled_class_fits(p, z, chains, min_grains=3):
+def paper_record():
+    """The paper's numbers this study compares with (cluster_fne.json's "paper")."""
+    t = lambda path: float(paper.target(path).value)  # noqa: E731
+    return {"k_f_slope": t("forces.k_f_of_z.slope"), "k_f_intercept": t("forces.k_f_of_z.intercept"),
+            "per_z_alpha_inv_N": t("forces.per_z_alpha_inv")}
+
+
+def pooled_class_fits(p, z, chains, min_grains=MIN_FIT_GRAINS):
     """Moments fits (k, alpha^-1) per class of the pooled samples p (n, grains), classes z (grains,);
     standard errors from the spread of the fit over ``BATCHES`` consecutive batches per chain."""
     out = {}
@@ -76,6 +85,11 @@ def pooled_class_fits(p, z, chains, min_grains=3):
     return out
 
 
+def _corr(a, b):
+    """Pearson correlation; NaN (no warning) with fewer than two grains."""
+    return float(np.corrcoef(a, b)[0, 1]) if len(a) >= 2 else float("nan")
+
+
 def _series_ess(v, chains):
     try:
         return float(_ess(v.reshape(chains, -1)))
@@ -91,10 +105,10 @@ def _kt(x):
 def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto", burn=None,
                 checkpoint_dir=None):
     pk, table = data.analysed(folder)
-    m = table.interior & ~table.rattler
-    g = fit_moments(table.pressure[m], 0.0)
+    interior = table.select(interior=True, rattler=False)
+    g = fit_moments(interior.pressure, 0.0)
     alpha = 1.0 / g.theta
-    ids = table.id[m] if shells is None else select_shells(pk, centre_grain(pk, table), shells)
+    ids = interior.id if shells is None else select_shells(pk, centre_grain(pk, table), shells)
     cl = Cluster.from_packing(pk, grains=ids, mu=pk.mu,
                               boundary=boundary,
                               basis="sparse" if method in ("rhmc", "billiard") else "auto")
@@ -122,8 +136,8 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     z_in = z[ok]
     sampled = pooled_class_fits(p_s, z_in, chains)
     dem_p = table.pressure[trow][ok]
-    dem_same = fit_by_class(dem_p, z_in, methods=("moments",), min_count=10)
-    dem_all = fit_by_class(table.pressure[m], table.contacts[m], methods=("moments",), min_count=100)
+    dem_same = fit_by_class(dem_p, z_in, methods=("moments",), min_count=DEM_SAME_MIN)
+    dem_all = fit_by_class(interior.pressure, interior.contacts, methods=("moments",), min_count=DEM_ALL_MIN)
     mean_sampled = s.grain_pressure[:, ok].mean(axis=0)
     scale = float(dem_p.mean() / mean_sampled.mean())      # free: alpha_mean = alpha / scale
     mix = cl.mixing_values(s)      # shares p_i / P with free boundaries (see its docstring)
@@ -146,10 +160,11 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
                                      "alpha_inv": f.theta, "alpha_inv_err": f.theta_err}
                             for c, f in dem_all.fits["moments"].items()},
            "mean_p_ratio_dem_over_sampled": scale,
-           "corr_dem_p_vs_sampled_mean": float(np.corrcoef(dem_p, mean_sampled)[0, 1])}
+           "corr_dem_p_vs_sampled_mean": _corr(dem_p, mean_sampled),
+           "inner_grains_per_z": {int(c): int(n) for c, n in zip(*np.unique(z_in, return_counts=True))}}
     if boundary == "free":
         res["alpha_matching_mean_p"] = alpha / scale
-    lines = [c for c in sampled if sampled[c]["grains"] >= 5]
+    lines = [c for c in sampled if sampled[c]["grains"] >= MIN_PLOT_GRAINS]
     if len(lines) >= 2:
         from ensembles.joint.link import linear_fit
         x = np.array(lines, float)
@@ -160,84 +175,22 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     return res
 
 
-def _histograms(ax, p, z, classes, fits, what):
-    """Per-class histograms of p (steps, sqrt(n) bins, 4-30) and the k-gamma of each class's fit (dashed)."""
-    import matplotlib.pyplot as plt
-    for col, c in zip(plt.cm.viridis(np.linspace(0, 1, max(len(classes), 1))), classes):
-        x = p[..., z == c].ravel()
-        h, e = np.histogram(x, bins=int(np.clip(np.sqrt(x.size), 4, 30)), density=True)
-        ax.stairs(h, e, color=col, label=f"z={c}")
-        f = fits.get(c)
-        if f is not None:
-            grid = np.linspace(e[0], e[-1], 200)
-            ax.plot(grid, KGamma(f["k"], f["alpha_inv"]).pdf(grid), "--", color=col, lw=0.8)
-    ax.set_xlabel("p (N)")
-    ax.set_ylabel("density")
-    ax.set_title(what, fontsize=9)
-    if classes:
-        ax.legend(fontsize=7)
-
-
-def figure(results, path_base):
-    """Fig. 2 from the sampler's side: per-z pressure histograms of the sampled networks and of
-    the DEM (the same inner grains), each with its k-gamma fits (dashed); k against z with the
-    fitted k_f(z) lines (sampler, DEM's whole interior) and the paper's; <p> alpha and the per-z
-    alpha^-1 against z (sampled at the DEM's alpha, and rescaled to the alpha matching the DEM's
-    mean p where the boundary is free), beside the DEM's."""
-    fig, (ax, dx, bx, mx, tx) = plots.figure(5, (22, 4.2))
-    res0 = results[0]
-    classes = sorted(c for c in res0["sampled"] if res0["sampled"][c]["grains"] >= 5)
-    _histograms(ax, res0["_p"], res0["_z"], classes, res0["sampled"],
-                f"sampled ({res0['boundary']} boundary), dashed: k-gamma fits")
-    _histograms(dx, res0["_dem_p"], res0["_z"], classes, res0["dem_same_grains"],
-                "DEM, the same inner grains, dashed: k-gamma fits")
-    alpha = res0["alpha"]
-    x = np.array(sorted(res0["dem_interior"]), float)
-    for i, (res, fmt) in enumerate(zip(results, ("o", "s", "^"))):
-        cs = sorted(res["sampled"])
-        label, col = f"sampler, {res['boundary']} boundary", f"C{i}"
-        sam = [res["sampled"][c] for c in cs]
-        bx.errorbar(cs, [v["k"] for v in sam], [v["k_err"] for v in sam], fmt=fmt, color=col,
-                    label=label)
-        line = res.get("k_f_of_z_sampled")
-        if line:
-            bx.plot(x, line["slope"] * x + line["intercept"], "-", lw=0.8, color=col,
-                    label=f"{label}: {line['slope']:.2f} z {line['intercept']:+.2f}")
-        mx.plot(cs, [v["mean_p"] * alpha for v in sam], fmt, color=col, label=label)
-        tx.errorbar(cs, [v["alpha_inv"] for v in sam], [v["alpha_inv_err"] for v in sam], fmt=fmt,
-                    color=col, label=f"{label}, DEM alpha")
-        if "alpha_matching_mean_p" in res:
-            r = res["mean_p_ratio_dem_over_sampled"]     # free: forces scale as 1 / alpha
-            tx.errorbar(cs, [v["alpha_inv"] * r for v in sam], [v["alpha_inv_err"] * r for v in sam],
-                        fmt=fmt, color=col, mfc="none", label=f"{label}, alpha matching <p>")
-    for key, fmt, label in (("dem_interior", "kD", "DEM, whole interior"),
-                            ("dem_same_grains", "kx", "DEM, the same inner grains")):
-        dem = res0[key]
-        cs = sorted(dem)
-        bx.errorbar(cs, [dem[c]["k"] for c in cs], [dem[c]["k_err"] for c in cs], fmt=fmt, label=label)
-        mx.plot(cs, [dem[c]["k"] * dem[c]["alpha_inv"] * alpha for c in cs], fmt, label=label)
-        tx.errorbar(cs, [dem[c]["alpha_inv"] for c in cs], [dem[c]["alpha_inv_err"] for c in cs],
-                    fmt=fmt, label=label)
-    line = res0["k_f_of_z_dem"]
-    bx.plot(x, line["slope"] * x + line["intercept"], "k-", lw=0.8,
-            label=f"DEM interior: {line['slope']:.2f} z {line['intercept']:+.2f}")
-    bx.plot(x, PAPER["k_f_slope"] * x + PAPER["k_f_intercept"], "k--", label="paper: 0.63 z - 0.5")
-    if res0["P_wall"] == 55.5:
-        tx.axhline(PAPER["per_z_alpha_inv_N"], color="k", ls="--", lw=0.8, label="paper (55.5 Pa)")
-    bx.set_xlabel("contacts z")
-    bx.set_ylabel("k")
-    bx.set_yscale("log")
-    bx.legend(fontsize=6)
-    mx.set_xlabel("contacts z")
-    mx.set_ylabel("<p> alpha (alpha: the DEM's)")
-    mx.legend(fontsize=7)
-    tx.set_xlabel("contacts z")
-    tx.set_ylabel("alpha^-1 per z (N)")
-    tx.set_yscale("log")
-    tx.legend(fontsize=6)
-    fig.suptitle(f"P_wall = {res0['P_wall']} Pa: cluster of {res0['grains']} grains "
-                 f"({res0['inner_grains']} inner) at the DEM's alpha")
-    plots.save(fig, path_base)
+def too_few(res, minimum=MIN_FIT_GRAINS, need="a fit"):
+    """Why contact classes of a cluster result have no fit (or no histogram, ``need``): None when
+    every class has at least ``minimum`` inner grains, else a sentence naming the classes, their
+    counts and the minimum."""
+    per_z = res["inner_grains_per_z"]
+    if not per_z:
+        return ("no inner grain (every grain of the cluster has a contact leaving it): "
+                "nothing to fit; take more --shells")
+    few = {c: n for c, n in sorted(per_z.items()) if n < minimum}
+    if not few:
+        return None
+    which = ("every contact class has" if len(few) == len(per_z)
+             else f"{len(few)} of {len(per_z)} contact classes have")
+    counts = ", ".join(f"z = {c}: {n}" for c, n in few.items())
+    return (f"{which} fewer than the {minimum} inner grains {need} needs (inner grains: {counts}); "
+            "take more --shells")
 
 
 def table_lines(results):
@@ -245,36 +198,71 @@ def table_lines(results):
              "k DEM (interior) | alpha^-1 sampled (N) | alpha^-1 DEM (interior) (N) | ESS of k |",
              "|" + "---|" * 12]
     for r in results:
+        head = f"| {r['P_wall']} | {r['boundary']} | {r['grains']} ({r['inner_grains']}) | {r['dof']} | "
         for c in sorted(r["sampled"]):
             s = r["sampled"][c]
             d1, d2 = r["dem_same_grains"].get(c), r["dem_interior"].get(c)
             f1 = f"{d1['k']:.2f}({d1['k_err']:.2f})" if d1 else "-"
             f2 = f"{d2['k']:.2f}({d2['k_err']:.2f})" if d2 else "-"
             a2 = f"{d2['alpha_inv']:.2e}({d2['alpha_inv_err']:.0e})" if d2 else "-"
-            lines.append(f"| {r['P_wall']} | {r['boundary']} | {r['grains']} ({r['inner_grains']}) | "
-                         f"{r['dof']} | {c} | {s['grains']} | {s['k']:.2f}({s['k_err']:.2f}) | {f1} | "
+            lines.append(head + f"{c} | {s['grains']} | {s['k']:.2f}({s['k_err']:.2f}) | {f1} | "
                          f"{f2} | {s['alpha_inv']:.2e}({s['alpha_inv_err']:.0e}) | {a2} | "
                          f"{s.get('k_ess', float('nan')):.0f} |")
+        for c, n in sorted(r["inner_grains_per_z"].items()):
+            if c not in r["sampled"]:
+                lines.append(head + f"{c} | {n} | not fitted (< {MIN_FIT_GRAINS} inner grains) |" + " - |" * 5)
+        if not r["inner_grains_per_z"]:
+            lines.append(head + "- | 0 | not fitted (no inner grain) |" + " - |" * 5)
+    for r in results:
+        why = too_few(r)
+        if why:
+            lines.append(f"\nP_wall {r['P_wall']}, {r['boundary']} boundary: not fitted: {why}.")
     return lines
 
 
-def main(argv=None) -> int:
+def parser():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="results/cluster")
-    ap.add_argument("--packing", nargs="*", default=None, help="folders (default: the shipped packings)")
-    ap.add_argument("--shells", type=int, default=5)
+    ap.add_argument("--out", default="results/cluster", help="output folder (default: %(default)s)")
+    ap.add_argument("--packing", nargs="*", default=None,
+                    help="packing folders (default: every shipped reference packing)")
+    ap.add_argument("--shells", type=int, default=5,
+                    help="contact shells around the centre grain (default: %(default)s)")
     ap.add_argument("--interior", action="store_true",
-                    help="the whole interior (non-rattlers) as one cluster instead of shells")
-    ap.add_argument("--boundary", nargs="+", default=["free", "stress"])
+                    help="the whole interior (non-rattlers) as one cluster instead of shells (default: off)")
+    ap.add_argument("--boundary", nargs="+", default=["free", "stress"],
+                    help="boundary conditions to sample, each in turn (default: %(default)s)")
     ap.add_argument("--samples", type=int, default=None,
                     help=f"per cluster (default {LONG_SAMPLES} for rhmc and billiard, {LOCAL_SAMPLES} otherwise)")
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
     ap.add_argument("--method", default="auto", choices=("auto", "local", "rhmc", "billiard"),
                     help="sampler (ForceEnsemble.sample's method; auto: the billiard walk with free "
-                         "boundaries, Riemannian HMC (stress) on large clusters, local moves on small)")
+                         "boundaries, Riemannian HMC (stress) on large clusters, local moves on small) "
+                         "(default: %(default)s)")
     ap.add_argument("--burn", type=int, default=None, help="burn-in per chain (default: the sampler's)")
     ap.add_argument("--cache-gb", type=float, default=None,
                     help="the billiard's column cache per chain (default: a quarter of the memory)")
+    return ap
+
+
+def report_lines(everything, failed):
+    """The markdown of a run: the per-class table, the clusters not sampled, the mixing, the caption."""
+    lines = table_lines(everything)
+    for f in failed:
+        lines.append(f"\n{f['folder']}, {f['boundary']} boundary: not sampled: {f['error']}")
+    for r in everything:
+        lines.append(f"\nP_wall {r['P_wall']}, {r['boundary']}: corr(DEM p_i, sampled <p_i>) = "
+                     f"{r['corr_dem_p_vs_sampled_mean']:.3f}; <p> DEM / sampled = "
+                     f"{r['mean_p_ratio_dem_over_sampled']:.3f}; ESS of {r['ess_of']} worst "
+                     f"{r['ess_worst']:.0f}, median "
+                     f"{r['ess_median']:.0f}, split R-hat median / max {r['rhat_median']:.3f} / "
+                     f"{r['rhat_max']:.3f} ({r['method']}); set-up {r['setup_s']:.1f} s, sampling "
+                     f"{r['sample_s']:.1f} s")
+    from .cluster_fne_figure import CAPTION
+    return lines + plots.caption_lines("fig2_sampler_P*", CAPTION)
+
+
+def main(argv=None) -> int:
+    ap = parser()
     args = ap.parse_args(argv)
     if args.cache_gb is not None:
         if not args.cache_gb > 0:
@@ -295,24 +283,17 @@ def main(argv=None) -> int:
                                "error": str(err), "t_star": err.t_star})
                 print(f"{folder} {b}: {err}", flush=True)
         if results:
+            from .cluster_fne_figure import figure
             figure(results, os.path.join(args.out, f"fig2_sampler_P{results[0]['P_wall']}"))
         everything.extend(results)
-    lines = table_lines(everything)
-    for f in failed:
-        lines.append(f"\n{f['folder']}, {f['boundary']} boundary: not sampled: {f['error']}")
-    for r in everything:
-        lines.append(f"\nP_wall {r['P_wall']}, {r['boundary']}: corr(DEM p_i, sampled <p_i>) = "
-                     f"{r['corr_dem_p_vs_sampled_mean']:.3f}; <p> DEM / sampled = "
-                     f"{r['mean_p_ratio_dem_over_sampled']:.3f}; ESS of {r['ess_of']} worst "
-                     f"{r['ess_worst']:.0f}, median "
-                     f"{r['ess_median']:.0f}, split R-hat median / max {r['rhat_median']:.3f} / "
-                     f"{r['rhat_max']:.3f} ({r['method']}); set-up {r['setup_s']:.1f} s, sampling "
-                     f"{r['sample_s']:.1f} s")
+    lines = report_lines(everything, failed)
     with open(os.path.join(args.out, "cluster_fne.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in everything]
+    for r in clean:
+        r["not_fitted"] = too_few(r)
     write_json_atomic(os.path.join(args.out, "cluster_fne.json"),
-                      {"clusters": clean, "not_sampled": failed, "paper": PAPER,
+                      {"clusters": clean, "not_sampled": failed, "paper": paper_record(),
                        "provenance": provenance(**vars(args))})
     print("\n".join(lines))
     return 0

@@ -37,8 +37,7 @@ def make_tasks(folder, boundaries=("free", "stress"), factors=tuple(np.logspace(
 
 def run_task(task: dict) -> dict:
     pk, table = data.analysed(task["folder"])
-    m = table.interior & ~table.rattler
-    alpha_dem_inv = fit_moments(table.pressure[m], 0.0).theta
+    alpha_dem_inv = fit_moments(table.select(interior=True, rattler=False).pressure, 0.0).theta
     alpha = 1.0 / (task["factor"] * alpha_dem_inv)
     ids = select_shells(pk, centre_grain(pk, table), task["shells"])
     cl = Cluster.from_packing(pk, grains=ids, mu=pk.mu,

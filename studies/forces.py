@@ -17,17 +17,22 @@ from scipy import stats
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import KGamma, fit_by_class, fit_moments
 
-from . import data, plots
+from . import data, paper, plots
 from .plots import class_histograms
 
-PAPER = {"k": 1.78, "alpha_inv_N": 4.78e-3, "per_z_alpha_inv_N": 0.0036, "k_f_slope": 0.63,
-         "k_f_intercept": -0.5}
+
+def paper_record():
+    """The paper's numbers this study compares with (forces.json's "paper")."""
+    t = lambda path: float(paper.target(path).value)  # noqa: E731
+    return {"k": t("forces.global_k"), "alpha_inv_N": t("forces.global_alpha_inv"),
+            "per_z_alpha_inv_N": t("forces.per_z_alpha_inv"), "k_f_slope": t("forces.k_f_of_z.slope"),
+            "k_f_intercept": t("forces.k_f_of_z.intercept")}
 
 
 def analyse_forces(folder, min_count=100):
     pk, table = data.analysed(folder)
-    m = table.interior & ~table.rattler
-    p, z = table.pressure[m], table.contacts[m]
+    grains = table.select(interior=True, rattler=False)
+    p, z = grains.pressure, grains.contacts
     g = fit_moments(p, 0.0)
     fits = fit_by_class(p, z, methods=("moments", "lsq", "mle"), min_count=min_count)
     line = fits.line("moments")
@@ -35,7 +40,7 @@ def analyse_forces(folder, min_count=100):
     ks = {c: float(stats.kstest(p[z == c], KGamma(f.k, f.theta).cdf).pvalue)
           for c, f in fits.fits["moments"].items()}
     labels, mean_p = fits.labels("moments"), [float(p[z == c].mean()) for c in fits.labels("moments")]
-    return {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "n": int(m.sum()),
+    return {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "n": len(grains),
             "global": {"k": g.k, "k_err": g.k_err, "alpha_inv": g.theta, "alpha_inv_err": g.theta_err},
             "k_f_of_z": line.as_dict(), "alpha_inv_per_class": ainv, "alpha_inv_per_class_err": ainv_err,
             "alpha_mean_p_per_z": {c: mp / ainv for c, mp in zip(labels, mean_p)},
@@ -43,33 +48,52 @@ def analyse_forces(folder, min_count=100):
 
 
 def figure(res, path_base):
+    """Fig. 2 (DEM): per-contact-class histograms of p with their fits, on a log density axis
+    (left); k_f and alpha <p> against z with our line and the paper's (right)."""
     fig, (ax, bx) = plots.figure(2, (11, 4.2))
     fits = res["_fits"]
-    class_histograms(ax, fits, res["_p"], res["_z"], 1.0)
-    ax.set_xlabel("p (N) (legend: contacts z)")
+    class_histograms(ax, fits, res["_p"], res["_z"], 1.0, class_name="z", log=True)
+    ax.set_xlabel("p (N), the sum of a grain's normal contact forces")
+    ax.set_ylabel("probability density (1/N)")
     x, k, e = fits.column("moments", "k")
-    bx.errorbar(x, k, e, fmt="o", label=r"$k_f$")
-    bx.plot(x, fits.line("moments")(x), "-")
-    bx.plot(x, [res["alpha_mean_p_per_z"][int(c)] for c in x], "s", label=r"$\alpha \langle p \rangle$")
-    bx.plot(x, PAPER["k_f_slope"] * x + PAPER["k_f_intercept"], "--", label="paper: 0.63 z - 0.5")
-    bx.set_xlabel("contacts z")
+    bx.errorbar(x, k, e, fmt="o", label=r"$k_f$ per contact class (moments fit, 1$\sigma$)")
+    line = fits.line("moments")
+    bx.plot(x, line(x), "-", label=f"ours: k_f = {line.slope:.2f}({line.slope_err:.2f}) z {line.intercept:+.2f}")
+    bx.plot(x, [res["alpha_mean_p_per_z"][int(c)] for c in x], "s",
+            label=r"$\alpha \langle p \rangle$ per class ($\alpha$ of the class fit)")
+    a, b = paper.target("forces.k_f_of_z.slope").value, paper.target("forces.k_f_of_z.intercept").value
+    bx.plot(x, a * x + b, "--", label=paper.line_label("forces.k_f_of_z", "z"))
+    bx.set_xlabel("contacts z (per grain)")
+    bx.set_ylabel(r"$k_f$ and $\alpha \langle p \rangle$ (dimensionless)")
     bx.legend(fontsize=8)
     fig.suptitle(f"P_wall = {res['P_wall']} Pa, {res['n']} interior grains")
     plots.save(fig, path_base)
 
 
+CAPTION = ("Fig. 2 (DEM). Left: histograms (points) of the pressure per grain p (sum of its normal "
+           "contact forces, N) of the interior non-rattler grains per contact number z, on a "
+           "logarithmic density axis so that the z = 2 class, whose fitted k < 1 density diverges "
+           "at p = 0, does not flatten the others (a k-gamma tail is a straight line there); solid "
+           "lines: the k-gamma fit by moments (Eq. 9), dotted: the least-squares fit to the "
+           "histogram. Right: k_f per class (moments fit, 1-sigma error bars) and alpha <p> per "
+           "class (squares); solid: our weighted line k_f = a z + b; dashed: the paper's 0.63 z - 0.5.")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="results/forces")
-    ap.add_argument("--packing", nargs="*", default=None, help="folders (default: the shipped packings)")
-    ap.add_argument("--min-count", type=int, default=100)
+    ap.add_argument("--out", default="results/forces", help="output folder (default: %(default)s)")
+    ap.add_argument("--packing", nargs="*", default=None,
+                    help="packing folders (default: every shipped reference packing)")
+    ap.add_argument("--min-count", type=int, default=100,
+                    help="fewest grains for a contact class to be fitted (default: %(default)s)")
     args = ap.parse_args(argv)
     folders = data.folders(args.packing)
     os.makedirs(args.out, exist_ok=True)
     results = [analyse_forces(f, args.min_count) for f in folders]
+    ref = paper_record()
     lines = ["| P_wall | n | k | alpha^-1 (N) | k_f(z) slope | intercept | alpha^-1 per z (N) |",
              "|---|---|---|---|---|---|---|",
-             f"| paper 55.5 | 80000 | {PAPER['k']} | {PAPER['alpha_inv_N']} | 0.63(9) | -0.5(3) | 0.0036(2) |"]
+             f"| paper 55.5 | 80000 | {ref['k']} | {ref['alpha_inv_N']} | 0.63(9) | -0.5(3) | 0.0036(2) |"]
     for res in results:
         figure(res, os.path.join(args.out, f"fig2_P{res['P_wall']}"))
         g, ln = res["global"], res["k_f_of_z"]
@@ -77,10 +101,11 @@ def main(argv=None) -> int:
                      f"{g['alpha_inv']:.3e}({g['alpha_inv_err']:.1e}) | {ln['slope']:.3f}({ln['slope_err']:.3f}) | "
                      f"{ln['intercept']:.2f}({ln['intercept_err']:.2f}) | "
                      f"{res['alpha_inv_per_class']:.3e}({res['alpha_inv_per_class_err']:.1e}) |")
+    lines += plots.caption_lines("fig2_P*", CAPTION)
     with open(os.path.join(args.out, "forces.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in results]
-    write_json_atomic(os.path.join(args.out, "forces.json"), {"packings": clean, "paper": PAPER,
+    write_json_atomic(os.path.join(args.out, "forces.json"), {"packings": clean, "paper": ref,
                                                               "provenance": provenance(**vars(args))})
     print("\n".join(lines))
     return 0

@@ -17,15 +17,24 @@ import os
 
 import numpy as np
 
+from dem_reference.analysis import VMIN_OVER_VGRAIN
 from ensembles.joint import bootstrap, class_means, compose_kv_of_z, joint_counts, linear_fit
 from ensembles.joint.entropy import LAMBDA_OVER_D, entropy_per_grain, entropy_slope, reference_pressure
 from ensembles.provenance import provenance, write_json_atomic
 
-from . import data, plots
 from ensembles.stats import fit_by_class
 
-VMIN_OVER_VGRAIN = 1.3250
-PAPER = {"s_of_z": (-0.30, 15.9), "M_v": 0.87, "B": 27, "M_f": 0.63, "D": 0.5, "M_v_over_M_f": 1.38}
+from . import data, paper, plots
+
+__all__ = ["VMIN_OVER_VGRAIN", "analyse_link", "entropy_statistic", "laws", "main", "paper_record"]
+
+
+def paper_record():
+    """The paper's numbers this study compares with (link.json's "paper")."""
+    t = lambda path: paper.target(path).value  # noqa: E731
+    return {"s_of_z": (t("link.s_of_z.slope"), t("link.s_of_z.intercept")), "M_v": t("link.M_v"),
+            "B": t("link.B"), "M_f": t("link.M_f"), "D": t("link.D"),
+            "M_v_over_M_f": t("entropy.expected_slope_Mv_over_Mf")}
 
 
 def laws(v, p, s, z, vmin, min_count, fits=False):
@@ -58,8 +67,8 @@ def entropy_statistic(v, p, s, z, vmin, d3, min_count, iso_class=4):
 
 def analyse_link(folder, min_count=100, n_boot=200, seed=0):
     pk, t = data.analysed(folder)
-    m = t.interior & ~t.rattler
-    v, p, s, z = t.volume[m], t.pressure[m], t.faces[m], t.contacts[m]
+    g = t.select(interior=True, rattler=False)
+    v, p, s, z = g.volume, g.pressure, g.faces, g.contacts
     vmin = VMIN_OVER_VGRAIN * 4.0 / 3.0 * np.pi * float(np.mean(t.radius)) ** 3
     m_v, b, m_f, d, s_line, kv, kf, cov = laws(v, p, s, z, vmin, min_count)
     d3 = (2 * float(np.mean(t.radius))) ** 3
@@ -74,7 +83,7 @@ def analyse_link(folder, min_count=100, n_boot=200, seed=0):
                 out[int(c)] = float(np.corrcoef(v[sel], p[sel])[0, 1])
         return out
 
-    return {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "n": int(m.sum()),
+    return {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "n": len(g),
             "s_of_z": s_line.as_dict(), "k_v_of_s": kv.as_dict(), "k_f_of_z": kf.as_dict(),
             "M_v": m_v, "B": b, "M_v_err": float(np.sqrt(cov[0, 0])), "B_err": float(np.sqrt(cov[1, 1])),
             "M_f": m_f, "D": d, "M_f_err": kf.slope_err, "D_err": kf.intercept_err,
@@ -90,34 +99,47 @@ def analyse_link(folder, min_count=100, n_boot=200, seed=0):
 
 
 def figure(res, path_base):
-    fig, (ax, bx) = plots.figure(2, (10, 4))
+    """Fig. 3: the joint counts of (z, s) as a heat map with its colour bar (left); mean s per z
+    with our line and the paper's (right)."""
+    fig, (ax, bx) = plots.figure(2, (10.5, 4))
     j = res["joint"]
-    ax.imshow(np.array(j["counts"]), origin="lower", aspect="auto", cmap="viridis",
-              extent=(min(j["z"]) - 0.5, max(j["z"]) + 0.5, min(j["s"]) - 0.5, max(j["s"]) + 0.5))
-    ax.set_xlabel("contacts z")
-    ax.set_ylabel("faces s")
+    im = ax.imshow(np.array(j["counts"]), origin="lower", aspect="auto", cmap="viridis",
+                   extent=(min(j["z"]) - 0.5, max(j["z"]) + 0.5, min(j["s"]) - 0.5, max(j["s"]) + 0.5))
+    fig.colorbar(im, ax=ax, label="grains per (z, s) cell")
+    ax.set_xlabel("contacts z (per grain)")
+    ax.set_ylabel("faces s (per Voronoi cell)")
     ln = res["s_of_z"]
     x = np.array(j["z"], float)
     bx.plot(x, ln["slope"] * x + ln["intercept"], "-",
-            label=f"s = {ln['slope']:.3f}({ln['slope_err']:.3f}) z + {ln['intercept']:.2f}")
-    bx.plot(x, PAPER["s_of_z"][0] * x + PAPER["s_of_z"][1], "--", label="paper: -0.30 z + 15.9")
+            label=f"ours: s = {ln['slope']:.3f}({ln['slope_err']:.3f}) z + {ln['intercept']:.2f}")
+    a, b = paper.target("link.s_of_z.slope").value, paper.target("link.s_of_z.intercept").value
+    bx.plot(x, a * x + b, "--", label=paper.line_label("link.s_of_z", "z"))
     counts = np.array(j["counts"])
     sv = np.array(j["s"], float)
     with np.errstate(invalid="ignore"):
-        bx.plot(x, (sv[:, None] * counts).sum(0) / counts.sum(0), "o", label="mean s per z")
-    bx.set_xlabel("contacts z")
-    bx.set_ylabel("faces s")
+        bx.plot(x, (sv[:, None] * counts).sum(0) / counts.sum(0), "o", label="mean s per z (all classes)")
+    bx.set_xlabel("contacts z (per grain)")
+    bx.set_ylabel("mean faces s (per Voronoi cell)")
     bx.legend(fontsize=8)
     fig.suptitle(f"P_wall = {res['P_wall']} Pa, {res['n']} interior grains")
     plots.save(fig, path_base)
 
 
+CAPTION = ("Fig. 3. Left: number of interior non-rattler grains in each (contacts z, faces s) cell "
+           "(colour bar: grains per cell). Right: mean s per z class (points, every class, also "
+           "those below --min-count); solid: our weighted line s = a z + b through the classes "
+           "with at least --min-count grains; dashed: the paper's -0.30 z + 15.9.")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="results/link")
-    ap.add_argument("--packing", nargs="*", default=None, help="folders (default: the shipped packings)")
-    ap.add_argument("--min-count", type=int, default=100)
-    ap.add_argument("--n-boot", type=int, default=200)
+    ap.add_argument("--out", default="results/link", help="output folder (default: %(default)s)")
+    ap.add_argument("--packing", nargs="*", default=None,
+                    help="packing folders (default: every shipped reference packing)")
+    ap.add_argument("--min-count", type=int, default=100,
+                    help="fewest grains for a class (s or z) to enter the fits (default: %(default)s)")
+    ap.add_argument("--n-boot", type=int, default=200,
+                    help="bootstrap replicates over grains for the errors (default: %(default)s)")
     args = ap.parse_args(argv)
     folders = data.folders(args.packing)
     os.makedirs(args.out, exist_ok=True)
@@ -133,10 +155,11 @@ def main(argv=None) -> int:
                      f"{r['D']:.2f}({bs['D']:.2f}) | {r['M_v_over_M_f']:.2f}({r['bootstrap']['M_v_over_M_f_sd']:.2f}) | "
                      f"{r['corr_V_p']['all']:.3f} |")
     with open(os.path.join(args.out, "link.md"), "w") as fh:
-        fh.write("\n".join(lines) + "\n(errors in parentheses: bootstrap over grains)\n")
-    write_json_atomic(os.path.join(args.out, "link.json"), {"packings": results, "paper": PAPER,
+        fh.write("\n".join(lines + ["(errors in parentheses: bootstrap over grains)"]
+                           + plots.caption_lines("fig3_P*", CAPTION)) + "\n")
+    write_json_atomic(os.path.join(args.out, "link.json"), {"packings": results, "paper": paper_record(),
                                                             "provenance": provenance(**vars(args))})
-    print("\n".join(lines))
+    print("\n".join(lines + plots.caption_lines("fig3_P*", CAPTION)))
     return 0
 
 

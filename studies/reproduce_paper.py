@@ -20,41 +20,43 @@ import os
 import dem_reference
 from ensembles.provenance import provenance, write_json_atomic
 
-from . import entropy, forces, link, volumes
+from . import entropy, forces, link, paper, volumes
+from .results import EntropyResult, ForcesResult, LinkResult, Value, VolumesResult
 
-#: the paper's section-4 values (value, 1-sigma or None), from shared/paper_targets.json
-PAPER = {
-    "global k_v": (14, None), "global chi/d^3": (0.0146, None), "per-s chi/d^3": (0.0085, 0.0004),
-    "k_v(s) slope": (2.9, 0.1), "k_v(s) intercept": (-19, 2),
-    "global k (pressure)": (1.78, None), "global alpha^-1 (N)": (4.78e-3, None),
-    "per-z alpha^-1 (N)": (0.0036, 0.0002), "k_f(z) slope": (0.63, 0.09), "k_f(z) intercept": (-0.5, 0.3),
-    "s(z) slope": (-0.30, 0.01), "s(z) intercept": (15.9, 0.9),
-    "M_v": (0.87, 0.08), "B": (27, 7), "M_f": (0.63, 0.09), "D": (0.5, 0.3),
-    "M_v/M_f": (1.38, None), "entropy variation over pressures": (0.03, None),
-    "Fig. 4 slope (log alpha^-1 vs log chi)": (2.94, 1.21),
-    "Eq. 5 A/d^3 (the paper's references)": (0.04481, None),
+#: the table's rows: quantity -> its dotted path in studies/paper_targets.json (studies.paper)
+ROWS = {
+    "global k_v": "volumes.global_k_v", "global chi/d^3": "volumes.global_chi_over_d3",
+    "per-s chi/d^3": "volumes.per_s_chi_over_d3",
+    "k_v(s) slope": "volumes.k_v_of_s.slope", "k_v(s) intercept": "volumes.k_v_of_s.intercept",
+    "global k (pressure)": "forces.global_k", "global alpha^-1 (N)": "forces.global_alpha_inv",
+    "per-z alpha^-1 (N)": "forces.per_z_alpha_inv", "k_f(z) slope": "forces.k_f_of_z.slope",
+    "k_f(z) intercept": "forces.k_f_of_z.intercept",
+    "s(z) slope": "link.s_of_z.slope", "s(z) intercept": "link.s_of_z.intercept",
+    "M_v": "link.M_v", "B": "link.B", "M_f": "link.M_f", "D": "link.D",
+    "M_v/M_f": "entropy.expected_slope_Mv_over_Mf",
+    "entropy variation over pressures": "entropy.variation_over_pressures",
+    "Fig. 4 slope (log alpha^-1 vs log chi)": "entropy.eos_slope",
+    "Eq. 5 A/d^3 (the paper's references)": "references_in_paper.eos_A_over_d3",
 }
 PENDING = ("entropy variation over pressures", "Fig. 4 slope (log alpha^-1 vs log chi)",
            "Eq. 5 A/d^3 (the paper's references)")
 
 
-def ours(vol, frc, lnk):
-    v = vol["by_vmin"]["fixed"]
-    g, ln = frc["global"], frc["k_f_of_z"]
-    bs = lnk["bootstrap"]["sd"]
+def paper_values():
+    """{quantity: Value} of the paper, in the table's order."""
+    return {key: paper.target(path) for key, path in ROWS.items()}
+
+
+def ours(vol: VolumesResult, frc: ForcesResult, lnk: LinkResult):
+    """{quantity: Value} of one packing's study results."""
     return {
-        "global k_v": (v["global"]["k_v"], v["global"]["k_err"]),
-        "global chi/d^3": (v["global"]["chi_over_d3"], v["global"]["chi_err"]),
-        "per-s chi/d^3": (v["chi_per_class_over_d3"], v["chi_per_class_err"]),
-        "k_v(s) slope": (v["k_v_of_s"]["slope"], v["k_v_of_s"]["slope_err"]),
-        "k_v(s) intercept": (v["k_v_of_s"]["intercept"], v["k_v_of_s"]["intercept_err"]),
-        "global k (pressure)": (g["k"], g["k_err"]), "global alpha^-1 (N)": (g["alpha_inv"], g["alpha_inv_err"]),
-        "per-z alpha^-1 (N)": (frc["alpha_inv_per_class"], frc["alpha_inv_per_class_err"]),
-        "k_f(z) slope": (ln["slope"], ln["slope_err"]), "k_f(z) intercept": (ln["intercept"], ln["intercept_err"]),
-        "s(z) slope": (lnk["s_of_z"]["slope"], lnk["s_of_z"]["slope_err"]),
-        "s(z) intercept": (lnk["s_of_z"]["intercept"], lnk["s_of_z"]["intercept_err"]),
-        "M_v": (lnk["M_v"], bs["M_v"]), "B": (lnk["B"], bs["B"]), "M_f": (lnk["M_f"], bs["M_f"]),
-        "D": (lnk["D"], bs["D"]), "M_v/M_f": (lnk["M_v_over_M_f"], lnk["bootstrap"]["M_v_over_M_f_sd"]),
+        "global k_v": vol.k_v, "global chi/d^3": vol.chi, "per-s chi/d^3": vol.chi_per_class,
+        "k_v(s) slope": vol.k_v_of_s.slope, "k_v(s) intercept": vol.k_v_of_s.intercept,
+        "global k (pressure)": frc.k, "global alpha^-1 (N)": frc.alpha_inv,
+        "per-z alpha^-1 (N)": frc.alpha_inv_per_class,
+        "k_f(z) slope": frc.k_f_of_z.slope, "k_f(z) intercept": frc.k_f_of_z.intercept,
+        "s(z) slope": lnk.s_of_z.slope, "s(z) intercept": lnk.s_of_z.intercept,
+        "M_v": lnk.M_v, "B": lnk.B, "M_f": lnk.M_f, "D": lnk.D, "M_v/M_f": lnk.M_v_over_M_f,
     }
 
 
@@ -63,57 +65,88 @@ def agree(p, pe, o, oe):
     return abs(o - p) <= 2.0 * math.hypot(pe or 0.0, oe or 0.0)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="granular-ensembles reproduce", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="results")
-    ap.add_argument("--n-boot", type=int, default=200)
-    args = ap.parse_args(argv)
-    sub = {name: os.path.join(args.out, name) for name in ("volumes", "forces", "link", "entropy")}
+def run_studies(out, n_boot):
+    """Run the four studies into ``out``/<study>; their output folders by name."""
+    sub = {name: os.path.join(out, name) for name in ("volumes", "forces", "link", "entropy")}
     volumes.main(["--out", sub["volumes"]])
     forces.main(["--out", sub["forces"]])
-    link.main(["--out", sub["link"], "--n-boot", str(args.n_boot)])
+    link.main(["--out", sub["link"], "--n-boot", str(n_boot)])
     entropy.main(["--out", sub["entropy"]] + [a for name in ("volumes", "forces", "link")
                                               for a in (f"--{name}", os.path.join(sub[name], f"{name}.json"))])
-    ent = json.load(open(os.path.join(sub["entropy"], "entropy.json")))
-    load = lambda name: json.load(open(os.path.join(sub[name], f"{name}.json")))["packings"]  # noqa: E731
-    per_p = {r["P_wall"]: r for r in load("volumes")}
-    frc = {r["P_wall"]: r for r in load("forces")}
-    lnk = {r["P_wall"]: r for r in load("link")}
+    return sub
+
+
+def _load(sub, name):
+    with open(os.path.join(sub[name], f"{name}.json")) as fh:
+        return json.load(fh)
+
+
+def our_values(sub):
+    """(P_wall of the table, {quantity: Value}, EntropyResult) from the studies' JSON files."""
+    vol_json = _load(sub, "volumes")
+    per_p = {r["P_wall"]: r for r in vol_json["packings"]}
+    frc = {r["P_wall"]: r for r in _load(sub, "forces")["packings"]}
+    lnk = {r["P_wall"]: r for r in _load(sub, "link")["packings"]}
+    ent = EntropyResult.from_record(_load(sub, "entropy"))
     at = 55.5 if 55.5 in per_p else sorted(per_p)[0]
-    mine = ours(per_p[at], frc[at], lnk[at])
-    if ent["variation"] is not None:
-        mine["entropy variation over pressures"] = (ent["variation"], ent.get("variation_err"))
-    eos = json.load(open(os.path.join(sub["volumes"], "volumes.json")))["eos"]
+    mine = ours(VolumesResult.from_record(per_p[at]), ForcesResult.from_record(frc[at]),
+                LinkResult.from_record(lnk[at]))
+    if ent.variation is not None:
+        mine["entropy variation over pressures"] = ent.variation
+    eos = vol_json["eos"]
     if "A_over_d3" in eos:
-        mine["Eq. 5 A/d^3 (the paper's references)"] = (eos["A_over_d3"], eos["A_err"])
-    if ent["fig4_slope"]:
-        mine["Fig. 4 slope (log alpha^-1 vs log chi)"] = (ent["fig4_slope"]["slope"], ent["fig4_slope"]["slope_err"])
+        mine["Eq. 5 A/d^3 (the paper's references)"] = Value.of(eos, "A_over_d3", "A_err")
+    if ent.fig4_slope is not None:
+        mine["Fig. 4 slope (log alpha^-1 vs log chi)"] = ent.fig4_slope
+    return at, mine, ent
+
+
+def table_rows(at, mine, ent):
+    """One row per paper number: ours beside it, agreement within 2 sigma, or why pending."""
     rows = []
-    for key, (pv, pe) in PAPER.items():
+    for key, target in paper_values().items():
+        pv, pe = target.as_tuple()
         if key in mine:
-            ov, oe = mine[key]
+            ov, oe = mine[key].as_tuple()
             across = key in PENDING
             rows.append({"quantity": key, "paper": pv, "paper_err": pe, "ours": ov, "ours_err": oe,
                          "P_wall": "all" if across else at,
                          "agree_2sigma": None if oe is None and pe is None else agree(pv, pe, ov, oe),
-                         "note": f"across {ent['pressures']} Pa" if across else ""})
+                         "note": f"across {ent.pressures} Pa" if across else ""})
         else:
             rows.append({"quantity": key, "paper": pv, "paper_err": pe, "ours": None, "ours_err": None,
                          "P_wall": None, "agree_2sigma": None,
                          "note": f"pending: needs all five pressures (shipped: {dem_reference.available()})"})
+    return rows
+
+
+def markdown(rows):
+    md = ["| quantity | paper | ours | agree (2 sigma) |", "|---|---|---|---|"]
+    for r in rows:
+        theirs = f"{r['paper']:.4g}" + (f" +- {r['paper_err']:.2g}" if r["paper_err"] else "")
+        mine_s = ("pending" if r["ours"] is None else f"{r['ours']:.4g}"
+                  + (f" +- {r['ours_err']:.2g}" if r["ours_err"] is not None else ""))
+        md.append(f"| {r['quantity']} | {theirs} | {mine_s} | {'' if r['agree_2sigma'] is None else ('yes' if r['agree_2sigma'] else 'no')} |")
+    return md
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="granular-ensembles reproduce", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="results", help="output folder (default: %(default)s)")
+    ap.add_argument("--n-boot", type=int, default=200,
+                    help="bootstrap replicates of the link study (default: %(default)s)")
+    args = ap.parse_args(argv)
+    sub = run_studies(args.out, args.n_boot)
+    at, mine, ent = our_values(sub)
+    rows = table_rows(at, mine, ent)
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "paper_table.csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=["quantity", "paper", "paper_err", "ours", "ours_err",
                                            "P_wall", "agree_2sigma", "note"])
         w.writeheader()
         w.writerows(rows)
-    md = ["| quantity | paper | ours | agree (2 sigma) |", "|---|---|---|---|"]
-    for r in rows:
-        paper = f"{r['paper']:.4g}" + (f" +- {r['paper_err']:.2g}" if r["paper_err"] else "")
-        mine_s = ("pending" if r["ours"] is None else f"{r['ours']:.4g}"
-                  + (f" +- {r['ours_err']:.2g}" if r["ours_err"] is not None else ""))
-        md.append(f"| {r['quantity']} | {paper} | {mine_s} | {'' if r['agree_2sigma'] is None else ('yes' if r['agree_2sigma'] else 'no')} |")
+    md = markdown(rows)
     with open(os.path.join(args.out, "paper_table.md"), "w") as fh:
         fh.write(f"Shipped packings at P_wall = {dem_reference.available()} Pa; table at {at} Pa.\n\n")
         fh.write("\n".join(md) + "\n")

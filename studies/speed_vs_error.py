@@ -48,9 +48,11 @@ def measure(grain, centroid, variant, n, repeats):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="results/speed_vs_error")
-    ap.add_argument("--repeats", type=int, default=8)
-    ap.add_argument("--budgets", type=int, nargs="+", default=list(BUDGETS))
+    ap.add_argument("--out", default="results/speed_vs_error", help="output folder (default: %(default)s)")
+    ap.add_argument("--repeats", type=int, default=8,
+                    help="independent runs per (grain, variant, budget) (default: %(default)s)")
+    ap.add_argument("--budgets", type=int, nargs="+", default=list(BUDGETS),
+                    help="samples per run (default: %(default)s)")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     grains = {"z=8 typical": random_grain(8, 3, rng=np.random.default_rng(7)),

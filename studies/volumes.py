@@ -20,22 +20,29 @@ import warnings
 import numpy as np
 from scipy import stats
 
+from dem_reference.analysis import VMIN_OVER_VGRAIN
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import KGamma, fit_by_class, fit_mle, fit_moments
 from ensembles.volumes import VoronoiCellModel
 
-from . import data, plots
+from . import data, paper, plots
 from .plots import class_histograms
 
-VMIN_OVER_VGRAIN = 1.3250
-PAPER = {"k_v": 14.0, "chi_over_d3": 0.0146, "per_s_chi_over_d3": 0.0085, "k_v_slope": 2.9,
-         "k_v_intercept": -19.0, "A_over_d3": 0.04481}
+__all__ = ["VMIN_OVER_VGRAIN", "analyse_volumes", "equation_of_state", "main", "paper_record"]
+
+
+def paper_record():
+    """The paper's numbers this study compares with (volumes.json's "paper")."""
+    t = lambda path: float(paper.target(path).value)  # noqa: E731
+    return {"k_v": t("volumes.global_k_v"), "chi_over_d3": t("volumes.global_chi_over_d3"),
+            "per_s_chi_over_d3": t("volumes.per_s_chi_over_d3"), "k_v_slope": t("volumes.k_v_of_s.slope"),
+            "k_v_intercept": t("volumes.k_v_of_s.intercept"), "A_over_d3": t("references_in_paper.eos_A_over_d3")}
 
 
 def analyse_volumes(folder, min_count=100, seed=0):
     pk, table = data.analysed(folder)
-    m = table.interior & ~table.rattler
-    v, s = table.volume[m], table.faces[m]
+    grains = table.select(interior=True, rattler=False)
+    v, s = grains.volume, grains.faces
     r = float(np.mean(table.radius))
     d3, vg = (2 * r) ** 3, 4.0 / 3.0 * np.pi * r ** 3
     vmins = {"fixed": VMIN_OVER_VGRAIN * vg}
@@ -43,8 +50,8 @@ def analyse_volumes(folder, min_count=100, seed=0):
         warnings.simplefilter("ignore")
         free = fit_mle(v, loc=None)
     vmins["fitted"] = free.loc
-    phi = float(np.sum(4.0 / 3.0 * np.pi * table.radius[m] ** 3) / np.sum(v))
-    out = {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "n": int(m.sum()), "phi": phi,
+    phi = float(np.sum(4.0 / 3.0 * np.pi * grains.radius ** 3) / np.sum(v))
+    out = {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "n": len(grains), "phi": phi,
            "d3": d3, "v_grain": vg, "by_vmin": {}}
     for name, vmin in vmins.items():
         g = fit_moments(v, vmin)
@@ -84,21 +91,32 @@ def analyse_volumes(folder, min_count=100, seed=0):
 
 
 def figure(res, path_base):
+    """Fig. 1: per-face-class histograms of V_voro / d^3 with their fits (left), k_v against s
+    with our line and the paper's (right); V_min fixed at 1.325 v_grain."""
     fig, (ax, bx) = plots.figure(2, (11, 4.2))
     sel = res["by_vmin"]["fixed"]
     fits, v, s, d3 = sel["_fits"], res["_v"], res["_s"], res["d3"]
-    class_histograms(ax, fits, v, s, d3)
-    ax.set_xlabel(r"$V_{voro} / d^3$ (legend: faces s)")
+    class_histograms(ax, fits, v, s, d3, class_name="s")
+    ax.set_xlabel(r"$V_{voro} / d^3$ (Voronoi volume in units of $d^3$)")
+    ax.set_ylabel(r"probability density (per unit $V/d^3$)")
     x, k, e = fits.column("moments", "k")
-    bx.errorbar(x, k, e, fmt="o")
+    bx.errorbar(x, k, e, fmt="o", label=r"$k_v$ per face class (moments fit, 1$\sigma$)")
     line = fits.line("moments")
-    bx.plot(x, line(x), "-", label=f"k_v = {line.slope:.2f}({line.slope_err:.2f}) s {line.intercept:+.1f}")
-    bx.plot(x, PAPER["k_v_slope"] * x + PAPER["k_v_intercept"], "--", label="paper: 2.9 s - 19")
-    bx.set_xlabel("faces s")
-    bx.set_ylabel(r"$k_v$")
+    bx.plot(x, line(x), "-", label=f"ours: k_v = {line.slope:.2f}({line.slope_err:.2f}) s {line.intercept:+.1f}")
+    a, b = paper.target("volumes.k_v_of_s.slope").value, paper.target("volumes.k_v_of_s.intercept").value
+    bx.plot(x, a * x + b, "--", label=paper.line_label("volumes.k_v_of_s", "s"))
+    bx.set_xlabel("faces s (per Voronoi cell)")
+    bx.set_ylabel(r"$k_v$ (dimensionless)")
     bx.legend(fontsize=8)
     fig.suptitle(f"P_wall = {res['P_wall']} Pa, {res['n']} interior grains, V_min = 1.325 v_grain")
     plots.save(fig, path_base)
+
+
+CAPTION = ("Fig. 1. Left: histograms (points) of the Voronoi volume of the interior non-rattler "
+           "grains per face class s, in units of d^3; solid lines: the k-gamma fit by moments "
+           "(Eq. 4), dotted: the least-squares fit to the histogram, both with V_min = 1.325 v_grain. "
+           "Right: k_v per face class (moments fit, 1-sigma error bars); solid: our weighted line "
+           "k_v = a s + b; dashed: the paper's 2.9 s - 19.")
 
 
 def equation_of_state(results):
@@ -111,7 +129,7 @@ def equation_of_state(results):
         x = 1.0 / r["phi"] - VMIN_OVER_VGRAIN
         rows.append({"P_wall": r["P_wall"], "phi": r["phi"], "x": x, "chi_over_d3": b["chi_over_d3"],
                      "chi_err": b["chi_err"], "A_over_d3": b["chi_over_d3"] / x, "A_err": b["chi_err"] / x})
-    out = {"rows": rows, "paper_A_over_d3": PAPER["A_over_d3"]}
+    out = {"rows": rows, "paper_A_over_d3": paper_record()["A_over_d3"]}
     if len(rows) >= 2:
         x = np.array([r["x"] for r in rows])
         y = np.array([r["chi_over_d3"] for r in rows])
@@ -136,17 +154,20 @@ def eos_lines(eos):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="results/volumes")
-    ap.add_argument("--packing", nargs="*", default=None, help="folders (default: the shipped packings)")
-    ap.add_argument("--min-count", type=int, default=100)
+    ap.add_argument("--out", default="results/volumes", help="output folder (default: %(default)s)")
+    ap.add_argument("--packing", nargs="*", default=None,
+                    help="packing folders (default: every shipped reference packing)")
+    ap.add_argument("--min-count", type=int, default=100,
+                    help="fewest grains for a face class to be fitted (default: %(default)s)")
     args = ap.parse_args(argv)
     folders = data.folders(args.packing)
     os.makedirs(args.out, exist_ok=True)
     results = [analyse_volumes(f, args.min_count) for f in folders]
+    ref = paper_record()
     lines = ["| P_wall | V_min | n | phi | k_v | chi/d^3 | k_v(s) slope | intercept | chi/d^3 per s | "
              "KS mixture p | smallest per-class KS p |",
              "|---|---|---|---|---|---|---|---|---|---|---|",
-             f"| paper 55.5 | 1.325 | 80000 | - | {PAPER['k_v']} | {PAPER['chi_over_d3']} | 2.9(1) | -19(2) | 0.0085(4) | - | - |"]
+             f"| paper 55.5 | 1.325 | 80000 | - | {ref['k_v']} | {ref['chi_over_d3']} | 2.9(1) | -19(2) | 0.0085(4) | - | - |"]
     for res in results:
         figure(res, os.path.join(args.out, f"fig1_P{res['P_wall']}"))
         for name, b in res["by_vmin"].items():
@@ -158,12 +179,13 @@ def main(argv=None) -> int:
                          f"{min(b['ks2_sampler_per_class_p'].values()):.3g} |")
     eos = equation_of_state(results)
     lines += eos_lines(eos)
+    lines += plots.caption_lines("fig1_P*", CAPTION)
     with open(os.path.join(args.out, "volumes.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     clean = [{k: v for k, v in r.items() if not k.startswith("_")} for r in results]
     for r in clean:
         r["by_vmin"] = {n: {k: v for k, v in b.items() if not k.startswith("_")} for n, b in r["by_vmin"].items()}
-    write_json_atomic(os.path.join(args.out, "volumes.json"), {"packings": clean, "paper": PAPER, "eos": eos,
+    write_json_atomic(os.path.join(args.out, "volumes.json"), {"packings": clean, "paper": ref, "eos": eos,
                                                                "provenance": provenance(**vars(args))})
     print("\n".join(lines))
     return 0

@@ -47,3 +47,30 @@ def test_cache_size_must_be_positive(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cluster_fne.main(["--out", str(tmp_path), "--cache-gb", "0"])
     assert "--cache-gb must be > 0" in capsys.readouterr().err
+
+
+def test_too_few_names_the_classes_their_counts_and_the_minimum():
+    assert cluster_fne.too_few({"inner_grains_per_z": {3: 4, 4: 7}}) is None
+    why = cluster_fne.too_few({"inner_grains_per_z": {3: 1, 4: 7}})
+    assert why.startswith("1 of 2 contact classes have fewer than the 3 inner grains a fit needs")
+    assert "z = 3: 1" in why and "z = 4" not in why
+    assert "every contact class" in cluster_fne.too_few({"inner_grains_per_z": {4: 1}})
+    assert "no inner grain" in cluster_fne.too_few({"inner_grains_per_z": {}})
+
+
+def test_empty_cluster_says_why_in_stdout_table_json_and_figure(tmp_path, capsys, monkeypatch):
+    """One shell around the centre grain: one inner grain, no class to fit; the study says so."""
+    from studies import plots
+    said = []
+    monkeypatch.setattr(plots, "say_empty", lambda ax, why, **kw: said.append(why))
+    assert cluster_fne.main(["--out", str(tmp_path), "--shells", "1", "--samples", "200",
+                             "--boundary", "free", "--packing", str(dem_reference.reference(55.5))]) == 0
+    res = json.load(open(tmp_path / "cluster_fne.json"))["clusters"][0]
+    assert res["inner_grains"] == 1 and res["sampled"] == {} and sum(res["inner_grains_per_z"].values()) == 1
+    why = "every contact class has fewer than the 3 inner grains a fit needs"
+    assert res["not_fitted"].startswith(why)
+    md = (tmp_path / "cluster_fne.md").read_text()
+    assert "not fitted (< 3 inner grains)" in md and why in md and "Figure fig2_sampler_P*" in md
+    assert why in capsys.readouterr().out
+    assert len(said) == 2 and all("fewer than the 5 inner grains a histogram needs" in w for w in said)
+    assert (tmp_path / "fig2_sampler_P55.5.png").stat().st_size > 0

@@ -18,9 +18,13 @@ def records(P, chi, ainv, slope_true=1.5, M=(0.8, 24.0, 1.0, 1.0)):
     frc_rows = [{"class": z, "count": 400 + 100 * z, "method": "moments",
                  "theta": math.exp(const + slope_true * math.log(chis[17 - z])),
                  "theta_err": 0.01 * ainv} for z in range(3, 7)]
-    vol = {"P_wall": P, "d3": d3, "by_vmin": {"fixed": {"chi_per_class_over_d3": chi, "classes": vol_rows}}}
-    frc = {"P_wall": P, "alpha_inv_per_class": ainv, "classes": frc_rows}
-    lnk = {"P_wall": P, "M_v": M[0], "B": M[1], "M_f": M[2], "D": M[3],
+    line = {"slope": 1.0, "slope_err": 0.1, "intercept": 0.0, "intercept_err": 0.1}   # not used here
+    vol = {"P_wall": P, "d3": d3, "by_vmin": {"fixed": {
+        "chi_per_class_over_d3": chi, "classes": vol_rows, "k_v_of_s": line,
+        "global": {"k_v": 14.0, "k_err": 0.5, "chi_over_d3": chi, "chi_err": 1e-4}}}}
+    frc = {"P_wall": P, "alpha_inv_per_class": ainv, "classes": frc_rows, "k_f_of_z": line,
+           "global": {"k": 1.8, "k_err": 0.05, "alpha_inv": ainv, "alpha_inv_err": 1e-5}}
+    lnk = {"P_wall": P, "M_v": M[0], "B": M[1], "M_f": M[2], "D": M[3], "M_v_over_M_f": M[0] / M[2],
            "s_of_z": {"slope": -1.0, "intercept": 17.0}}
     return vol, frc, lnk
 
@@ -71,10 +75,30 @@ def test_link_bootstrap_statistic_matches_the_entropy_study():
     lnk = link.analyse_link(folder, n_boot=3)
     s_n = entropy.per_packing(vol, frc, lnk)["S_over_N"]
     _, t = analysed(folder)
-    m = t.interior & ~t.rattler
+    g = t.select(interior=True, rattler=False)
     r = float(np.mean(t.radius))
     vmin = link.VMIN_OVER_VGRAIN * 4.0 / 3.0 * np.pi * r ** 3
-    stat = link.entropy_statistic(t.volume[m], t.pressure[m], t.faces[m], t.contacts[m], vmin,
-                                  (2 * r) ** 3, 100)
+    stat = link.entropy_statistic(g.volume, g.pressure, g.faces, g.contacts, vmin, (2 * r) ** 3, 100)
     assert stat[4] == pytest.approx(s_n, rel=1e-9)
     assert len(lnk["bootstrap"]["S_over_N_reps"]) == 3 and lnk["bootstrap"]["S_over_N_sd"] > 0
+
+
+def test_typed_results_from_records_and_a_missing_key():
+    from studies.results import ForcesResult, LinkResult, StudyRecordError, Value, VolumesResult
+    vol, frc, lnk = records(55.5, 0.0103, 2.3e-3)
+    v, f, k = VolumesResult.from_record(vol), ForcesResult.from_record(frc), LinkResult.from_record(lnk)
+    assert v.chi_per_class == Value(0.0103, None) and v.k_v == Value(14.0, 0.5)
+    assert v.classes[13].theta.value == pytest.approx(0.0103) and f.counts[4] == 800
+    assert k.s_of_z.slope == Value(-1.0, None) and k.M_f.value == 1.0 and k.S_over_N_err is None
+    assert entropy.per_packing(v, f, k) == entropy.per_packing(vol, frc, lnk)   # typed or records
+    del frc["global"]
+    with pytest.raises(StudyRecordError, match="lacks 'global'"):
+        entropy.per_packing(vol, frc, lnk)
+    with pytest.raises(StudyRecordError, match="lacks 'by_vmin.fixed'"):
+        VolumesResult.from_record({"P_wall": 1.0, "by_vmin": {}})
+
+
+def test_entropy_report_has_its_caption():
+    res = entropy.analyse(*[[x] for x in records(55.5, 0.0103, 2.3e-3)])
+    text = "\n".join(entropy.report(res))
+    assert "Figure fig4:" in text and "natural logarithms (ln)" in text and "Solid line" in text

@@ -11,3 +11,5 @@ def test_force_study_on_shipped_packing(tmp_path):
     assert res["k_f_of_z"]["slope"] > 0                       # more contacts, more force freedom
     assert min(res["ks_per_class_p"].values()) > 1e-4          # each class is k-gamma
     assert (tmp_path / "fig2_P55.5.png").stat().st_size > 0
+    assert "dotted: the least-squares fit" in (tmp_path / "forces.md").read_text()   # the caption
+    assert json.loads((tmp_path / "forces.json").read_text())["paper"]["k_f_slope"] == 0.63

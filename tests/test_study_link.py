@@ -16,6 +16,8 @@ def test_link_study_on_shipped_packing(tmp_path):
     assert r["B"] == pytest.approx(kv["slope"] * sz["intercept"] + kv["intercept"])
     assert r["M_v_over_M_f"] == pytest.approx(r["M_v"] / r["M_f"])
     assert (tmp_path / "fig3_P55.5.png").stat().st_size > 0
+    md = (tmp_path / "link.md").read_text()
+    assert "Figure fig3_P*" in md and "colour bar" in md
 
 
 def test_bootstrap_is_reproducible():

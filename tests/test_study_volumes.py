@@ -14,6 +14,8 @@ def test_volume_study_on_shipped_packing(tmp_path):
         assert b["ks_mixture_p"] > 1e-3                                  # the class laws fit the data
         assert min(b["ks_per_class_p"].values()) > 1e-4
     assert (tmp_path / "fig1_P55.5.png").stat().st_size > 0
+    assert "Figure fig1_P*: Fig. 1." in (tmp_path / "volumes.md").read_text()         # the caption
+    assert json.loads((tmp_path / "volumes.json").read_text())["paper"]["k_v_slope"] == 2.9
 
 
 def test_equation_of_state_recovers_A_across_packings():
