@@ -8,7 +8,7 @@
 
 One cluster (contact shells around the grain nearest the packing's centre, as in
 benchmarks/cluster.py), one start and metric (the Dikin metric at the analytic centre), the same
-seed: ``billiard.CACHE_BYTES = 0`` (every reflection projects its normal: one pair of triangular
+seed: ``BilliardOptions(cache_bytes=0)`` (every reflection projects its normal: one pair of triangular
 solves, what the sampler did before the cache and does for contacts beyond the cap) against the
 default cache (columns P E_j computed at a contact's first reflection, then a pass over them),
 twice each, alternating. Prints seconds, reflections, microseconds per reflection (fills
@@ -25,7 +25,8 @@ import numpy as np
 
 import dem_reference
 from cluster import grains_near
-from ensembles.forces import Cluster, billiard
+from ensembles.forces import Cluster
+from ensembles.forces.samplers import billiard
 from ensembles.forces.barrier import block_indices
 from ensembles.forces.barrier_metric import constraint_rows
 
@@ -37,8 +38,8 @@ def max_rss_mb():
 def run(cone, start, blocks, length, paths, cache_bytes, seed=5, budget=np.inf):
     """``paths`` paths (fewer if ``budget`` seconds run out: the path that crosses it is the
     last); prints each path's seconds, reflections and direct ones (contacts beyond the cap)."""
-    billiard.CACHE_BYTES = cache_bytes
-    chain = billiard.BilliardChain(cone, start, blocks, length, burn=0)
+    options = billiard.BilliardOptions(cache_bytes=cache_bytes)
+    chain = billiard.BilliardChain(cone, start, blocks, length, burn=0, options=options)
     direct = [0]
     per_contact = np.zeros(cone.z, dtype=np.int64)
     reflect = chain._reflect_here
@@ -91,28 +92,24 @@ def main(argv=None):
     cone = cl.cone
     start = constraint_rows(cl)[3][0]
     blocks = billiard.dikin_blocks(cone, start)
-    length = billiard.LENGTH * np.sqrt(cl.dof)
+    length = 5.0 * np.sqrt(cl.dof)                # BilliardOptions' default length
     width = block_indices(cone).shape[1]
     print(f"{cl.n_grains} grains, {cone.z} contacts, m = {cone.m}, dof = {cl.dof}, {args.paths} "
           f"paths; all columns {8 * cone.m * width * cone.z / 1e9:.2f} GB, cache cap "
-          f"{billiard.cache_limit() / 1e9:.2f} GB")
-    saved = billiard.CACHE_BYTES
+          f"{billiard.BilliardOptions().cache_limit() / 1e9:.2f} GB")
     out = {}
-    try:
-        modes = {"no cache": 0, "cache": None}
-        full = 8 * cone.m * width * cone.z
-        for f in args.fractions:
-            modes[f"{f:.0%} cache"] = int(f * full) + 1
-        for label in (args.modes + [f"{f:.0%} cache" for f in args.fractions]) * args.repeat:
-            s, k, rej, used, pts, direct, times = run(cone, start, blocks, length, args.paths,
-                                               modes[label], budget=args.seconds)
-            out.setdefault(label, []).append((s, k, pts))
-            half = np.mean(times[len(times) // 2:])
-            print(f"{label:9s}: {s:7.2f} s, {len(pts)} paths (second half {half:.2f} s each), {k} reflections ({rej} paths "
-                  f"refused, {direct} direct), {1e6 * s / max(k, 1):7.1f} us per reflection, "
-                  f"{used} contacts cached; max RSS {max_rss_mb():.0f} MB", flush=True)
-    finally:
-        billiard.CACHE_BYTES = saved
+    modes = {"no cache": 0, "cache": None}
+    full = 8 * cone.m * width * cone.z
+    for f in args.fractions:
+        modes[f"{f:.0%} cache"] = int(f * full) + 1
+    for label in (args.modes + [f"{f:.0%} cache" for f in args.fractions]) * args.repeat:
+        s, k, rej, used, pts, direct, times = run(cone, start, blocks, length, args.paths,
+                                           modes[label], budget=args.seconds)
+        out.setdefault(label, []).append((s, k, pts))
+        half = np.mean(times[len(times) // 2:])
+        print(f"{label:9s}: {s:7.2f} s, {len(pts)} paths (second half {half:.2f} s each), {k} reflections ({rej} paths "
+              f"refused, {direct} direct), {1e6 * s / max(k, 1):7.1f} us per reflection, "
+              f"{used} contacts cached; max RSS {max_rss_mb():.0f} MB", flush=True)
     if "no cache" not in out or "cache" not in out:
         return
     a, b = out["no cache"][0][2], out["cache"][0][2]

@@ -10,8 +10,8 @@ Clusters are contact shells around the grain nearest the packing's centre, grown
 reach each target size; ``interior`` is every interior non-rattler grain (dem_reference.analyse).
 Method ``sparse`` is the local sampler on a cluster built with basis='sparse' (no dense
 null-space basis: sparse factorisation, projected Gaussian moves); ``rhmc`` is Riemannian HMC
-(ensembles.forces.rhmc) on the same sparse cluster, one sample per trajectory; ``billiard`` the
-billiard walk (ensembles.forces.billiard, free boundaries), one sample per path. These run beyond
+(ensembles.forces.samplers.rhmc) on the same sparse cluster, one sample per trajectory; ``billiard`` the
+billiard walk (ensembles.forces.samplers.billiard, free boundaries), one sample per path. These run beyond
 ensembles.forces.cluster.MAX_DENSE_VARIABLES. Per cluster: grains, contacts, dof, set-up seconds (constraints, null
 space, interior point, rounding), sampling seconds, ESS of every grain's pressure (worst and
 median) and the cost per effective sample of the worst grain, for each sampler method on the same
@@ -28,6 +28,8 @@ import time
 import numpy as np
 
 import dem_reference
+from ensembles.forces.samplers.hit_and_run import rounding
+from ensembles.forces.samplers.local import LocalOptions
 from ensembles.forces import Cluster
 from ensembles.forces.contact_network import select_shells
 from ensembles.provenance import provenance, write_json_atomic
@@ -38,7 +40,7 @@ def grains_near(packing, target):
     if target == "interior":
         from dem_reference import analyse
         t = analyse(packing)
-        return None, None, t.id[t.interior & ~t.rattler]
+        return None, None, t.select(interior=True, rattler=False).id
     target = int(target)
     centre = packing.box.mean(axis=1)
     seed = int(packing.ids[np.argmin(np.linalg.norm(packing.positions - centre, axis=1))])
@@ -56,12 +58,13 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=
     cl = Cluster.from_packing(packing, grains=ids, mu=mu, boundary=boundary,
                               basis="sparse" if sparse else "dense")
     if not sparse:
-        cl.rounding(0)
+        rounding(cl, 0)
     if method in ("local", "sparse"):
         cl.local_moves()
     setup = time.perf_counter() - t0
     f_dem = -np.sum(cl.contacts.dem_force * cl.contacts.normal, axis=1)
-    kw = ({"global_moves": global_moves, "method": "local"} if method == "sparse" else
+    local = LocalOptions() if global_moves is None else LocalOptions(global_moves=global_moves)
+    kw = ({"options": local, "method": "local"} if method == "sparse" else
           {"method": method, "burn": burn} if method in ("rhmc", "billiard") else {"method": method})
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
     v = cl.mixing_values(s)

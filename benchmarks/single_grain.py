@@ -17,6 +17,8 @@ import time
 
 import numpy as np
 
+from ensembles.forces.samplers.exact import triangulation
+from ensembles.forces.samplers.hit_and_run import rounding
 from ensembles.forces import SingleGrain, near_degenerate_grain, random_grain
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import ess, fit_moments
@@ -50,9 +52,9 @@ def setup_ms(z, d, mu, tz, method, n_grains=7):
         t0 = time.perf_counter()
         g = SingleGrain(normals, mu=mu)
         if method == "exact":
-            g.triangulation()
+            triangulation(g)
         elif method != "plain":
-            g.rounding(0)
+            rounding(g, 0)
         times.append(time.perf_counter() - t0)
     return 1e3 * float(np.median(times))
 

@@ -16,7 +16,7 @@ only rescales alpha^-1: it is reported from the same samples. With fixed boundar
 scale is set by the boundary, and alpha changes the shape: only the DEM alpha is sampled.
 Also: the correlation, grain by grain, of the DEM pressure with the sampled mean pressure.
 On clusters of 1000+ grains the samplers that mix are the billiard walk (free boundaries,
-ensembles.forces.billiard) and Riemannian HMC (ensembles.forces.rhmc); ``--method auto`` picks
+ensembles.forces.samplers.billiard) and Riemannian HMC (ensembles.forces.samplers.rhmc); ``--method auto`` picks
 the billiard with free boundaries at every size, rhmc with fixed stress on large clusters.
 Their runs show progress and checkpoint each cluster in --out (checkpoint_P*.npz: rerun the same
 command to resume a killed run). ``--cache-gb``: the billiard's column cache per chain (a whole
@@ -32,7 +32,8 @@ import os
 import numpy as np
 
 from ensembles.errors import InfeasibleContactsError, InvalidInputError
-from ensembles.forces import Cluster, billiard
+from ensembles.forces import Cluster
+from ensembles.forces.samplers.billiard import BilliardOptions
 from ensembles.forces.contact_network import select_shells
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat
@@ -103,7 +104,7 @@ def _kt(x):
 
 
 def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto", burn=None,
-                checkpoint_dir=None):
+                checkpoint_dir=None, cache_bytes=None):
     pk, table = data.analysed(folder)
     interior = table.select(interior=True, rattler=False)
     g = fit_moments(interior.pressure, 0.0)
@@ -119,6 +120,8 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     kw = {}
     if long_run:              # progress bar, and a checkpoint to resume from
         kw = {"progress": True}
+        if chosen == "billiard" and cache_bytes is not None:
+            kw["options"] = BilliardOptions(cache_bytes=cache_bytes)
         if checkpoint_dir is not None:
             kw["checkpoint"] = os.path.join(checkpoint_dir, f"checkpoint_P{pk.meta.get('pressure')}_"
                                             f"{boundary}_{'interior' if shells is None else shells}_{chosen}"
@@ -235,7 +238,7 @@ def parser():
                     help=f"per cluster (default {LONG_SAMPLES} for rhmc and billiard, {LOCAL_SAMPLES} otherwise)")
     ap.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
     ap.add_argument("--method", default="auto", choices=("auto", "local", "rhmc", "billiard"),
-                    help="sampler (ForceEnsemble.sample's method; auto: the billiard walk with free "
+                    help="sampler (ensembles.forces.samplers' method; auto: the billiard walk with free "
                          "boundaries, Riemannian HMC (stress) on large clusters, local moves on small) "
                          "(default: %(default)s)")
     ap.add_argument("--burn", type=int, default=None, help="burn-in per chain (default: the sampler's)")
@@ -267,7 +270,7 @@ def main(argv=None) -> int:
     if args.cache_gb is not None:
         if not args.cache_gb > 0:
             ap.error("--cache-gb must be > 0")
-        billiard.CACHE_BYTES = int(args.cache_gb * 1e9)
+    cache_bytes = None if args.cache_gb is None else int(args.cache_gb * 1e9)
     os.makedirs(args.out, exist_ok=True)
     everything, failed = [], []
     for folder in data.folders(args.packing):
@@ -277,7 +280,7 @@ def main(argv=None) -> int:
             try:
                 results.append(run_cluster(folder, shells, b, args.samples, args.seed,
                                            method=args.method, burn=args.burn,
-                                           checkpoint_dir=args.out))
+                                           checkpoint_dir=args.out, cache_bytes=cache_bytes))
             except InfeasibleContactsError as err:     # reported, not sampled
                 failed.append({"folder": str(folder), "boundary": b, "shells": shells,
                                "error": str(err), "t_star": err.t_star})

@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 from ensembles.forces import SingleGrain, near_degenerate_grain, random_grain
+from ensembles.forces.samplers.exact import triangulation
 from ensembles.provenance import provenance, write_json_atomic
 
 VARIANTS = ("exact", "factorised", "rounded", "plain")
@@ -26,7 +27,7 @@ BUDGETS = (1000, 3000, 10000, 30000, 100000)
 
 def exact_centroid(grain: SingleGrain) -> np.ndarray:
     """Centroid of the frictionless slice from its triangulation (exact up to round-off)."""
-    tri = grain.triangulation()
+    tri = triangulation(grain)
     corners = tri.vertices[tri.simplices]                 # (simplices, q+1, z)
     return np.einsum("s,sz->z", tri.weights, corners.mean(axis=1))
 

@@ -1,13 +1,16 @@
-"""The billiard sampler (ensembles.forces.billiard): chord kernel, law, constraints, resume."""
+"""The billiard sampler (ensembles.forces.samplers.billiard): chord kernel, law, constraints, resume."""
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
 import pytest
 
 from ensembles.errors import InvalidInputError
-from ensembles.forces import Cluster, SingleGrain, billiard, chains, random_grain
+from ensembles.forces import Cluster, SingleGrain, random_grain
+from ensembles.forces.samplers import billiard, chains
+from ensembles.forces.samplers.hit_and_run import HitAndRunOptions
 from ensembles.forces.barrier_metric import constraint_rows
 from ensembles.kernels.hit_and_run import first_hit
 from stat_checks import assert_cluster_law, assert_mean
@@ -39,8 +42,8 @@ def test_first_hit_is_where_the_line_leaves_the_cones(d, mu):
 
 
 @pytest.fixture()
-def short_burn(monkeypatch):
-    monkeypatch.setattr(billiard, "ROUNDS", 2)
+def short_burn():
+    return billiard.BilliardOptions(rounds=2)
 
 
 @pytest.mark.parametrize("mu,n", [(0.5, 2000), pytest.param(0.0, 3000, marks=pytest.mark.slow)])
@@ -71,8 +74,8 @@ def test_billiard_keeps_every_sample_balanced_and_in_its_cones(short_burn):
     """13 grains: every kept network balances every grain to 1e-9 (relative) and lies in the
     friction cones; the metric is re-estimated in burn-in and then fixed."""
     cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
-    out = cl.sample(1.0, 200, seed=2, chains=2, method="billiard", burn=30)
-    assert all(c["max_reflections"] < billiard.MAX_REFLECTIONS_BURN for c in out.ess["billiard_chains"])
+    out = cl.sample(1.0, 200, seed=2, chains=2, method="billiard", options=short_burn, burn=30)
+    assert all(c["max_reflections"] < short_burn.max_reflections_burn for c in out.ess["billiard_chains"])
     x = np.concatenate([out.normal, np.einsum("cak,nca->nck", cl.cone.tangents, out.tangential)
                         .reshape(len(out.normal), -1)], axis=1)
     rel = np.abs(cl.cone.A @ x.T) / np.maximum(abs(cl.cone.A) @ np.abs(x.T), 1e-300)
@@ -83,10 +86,10 @@ def test_billiard_keeps_every_sample_balanced_and_in_its_cones(short_burn):
 
 def test_billiard_same_seed_same_samples(short_burn):
     cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
-    a = cl.sample(1.0, 20, seed=9, method="billiard", burn=8)
-    b = cl.sample(1.0, 20, seed=9, method="billiard", burn=8)
+    a = cl.sample(1.0, 20, seed=9, method="billiard", options=short_burn, burn=8)
+    b = cl.sample(1.0, 20, seed=9, method="billiard", options=short_burn, burn=8)
     assert np.array_equal(a.normal, b.normal) and np.array_equal(a.tangential, b.tangential)
-    c = cl.sample(1.0, 20, seed=9, method="billiard", burn=8, total_pressure=3.0)
+    c = cl.sample(1.0, 20, seed=9, method="billiard", options=short_burn, burn=8, total_pressure=3.0)
     np.testing.assert_allclose(c.pressure, 3.0)
 
 
@@ -96,8 +99,8 @@ def test_billiard_refuses_what_it_cannot_sample():
         g.sample(1.0, 10, method="billiard")
     pk = fcc_ball()
     cl = Cluster.from_packing(pk, grains=[1, 2, 3, 4], mu=0.5)
-    with pytest.raises(InvalidInputError, match="chooses its own directions"):
-        cl.sample(1.0, 10, method="billiard", direction="gaussian")
+    with pytest.raises(InvalidInputError, match="the billiard sampler takes a BilliardOptions"):
+        cl.sample(1.0, 10, method="billiard", options=HitAndRunOptions(direction="gaussian"))
     s = cl.sample(1.0, 50, seed=1, method="rounded")
     from test_cluster import _with_dem_forces
     fixed = Cluster.from_packing(_with_dem_forces(pk, cl, (s.normal[-1], s.tangential[-1])),
@@ -113,9 +116,9 @@ def test_billiard_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, 
     columns cached for every contact, or for only 3 (the resumed chain caches the same 3). Its
     sampling seconds include the killed runs' (each of their saved steps took >= 20 ms)."""
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
-    if cached is not None:
-        monkeypatch.setattr(billiard, "CACHE_BYTES", 8 * cl.cone.m * 3 * cached)
-    kw = dict(seed=3, chains=2, method="billiard", burn=40)
+    options = dataclasses.replace(short_burn, cache_bytes=None if cached is None
+                                  else 8 * cl.cone.m * 3 * cached)
+    kw = dict(seed=3, chains=2, method="billiard", options=options, burn=40)
     full = cl.sample(1.0, 40, **kw)
     path = tmp_path / "run.npz"
     monkeypatch.setattr(chains, "CHECKPOINT_SECONDS", 0.0)      # save after every path
@@ -169,7 +172,7 @@ def test_auto_picks_billiard_on_free_and_rhmc_on_prescribed_sparse_clusters():
 def test_billiard_without_burn_in_keeps_the_burn_in_cap():
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
     out = cl.sample(1.0, 10, seed=1, method="billiard", burn=0)
-    assert out.ess["billiard_chains"][0]["max_reflections"] == billiard.MAX_REFLECTIONS_BURN
+    assert out.ess["billiard_chains"][0]["max_reflections"] == billiard.BilliardOptions().max_reflections_burn
 
 
 @pytest.mark.parametrize("mu", [0.5, 0.0])
@@ -180,9 +183,9 @@ def test_billiard_cache_size_changes_only_round_off(monkeypatch, mu):
     width = 3 if mu > 0 else 1
     runs = []
     for contacts in (None, 5, 0):
-        monkeypatch.setattr(billiard, "CACHE_BYTES",
-                            None if contacts is None else 8 * cl.cone.m * width * contacts)
-        runs.append(cl.sample(1.0, 3, seed=4, chains=1, method="billiard", burn=1))
+        options = billiard.BilliardOptions(
+            cache_bytes=None if contacts is None else 8 * cl.cone.m * width * contacts)
+        runs.append(cl.sample(1.0, 3, seed=4, chains=1, method="billiard", burn=1, options=options))
     assert runs[0].ess["billiard_chains"][0]["reflections_per_step"] > 5
     for other in runs[1:]:
         np.testing.assert_allclose(other.normal, runs[0].normal, rtol=1e-6)
@@ -196,8 +199,8 @@ def test_partial_cache_gives_slots_to_contacts_hit_twice(monkeypatch):
     start = constraint_rows(cl)[3][0]
     blocks = billiard.dikin_blocks(cl.cone, start)
     for slots, admit in ((8, 2), (cl.cone.z, 1)):
-        monkeypatch.setattr(billiard, "CACHE_BYTES", 8 * cl.cone.m * 3 * slots)
-        chain = billiard.BilliardChain(cl.cone, start, blocks, billiard.LENGTH * np.sqrt(cl.dof), 0)
+        options = billiard.BilliardOptions(cache_bytes=8 * cl.cone.m * 3 * slots)
+        chain = billiard.BilliardChain(cl.cone, start, blocks, 5.0 * np.sqrt(cl.dof), 0, options)
         rng = np.random.default_rng(2)
         for _ in range(6):
             chain.step(rng)

@@ -6,6 +6,7 @@ from scipy.optimize import linprog
 
 from dem_reference.packing import Packing
 from ensembles.errors import InfeasibleContactsError, InvalidInputError
+from ensembles.forces.samplers.hit_and_run import HitAndRunOptions
 from ensembles.forces import Cluster, SingleGrain, random_grain
 from stat_checks import assert_mean, assert_same_law
 
@@ -283,5 +284,5 @@ def test_microcanonical_fixed_total_pressure():
         cl.sample(1.0, 100, method="rounded", total_pressure=1.0)
     with pytest.raises(InvalidInputError, match="total_pressure must be finite and > 0"):
         cl.sample(1.0, 100, method="local", total_pressure=-1.0)
-    with pytest.raises(InvalidInputError, match="leave direction='coordinate'"):
-        cl.sample(1.0, 100, method="local", direction="gaussian")
+    with pytest.raises(InvalidInputError, match="the local sampler takes a LocalOptions"):
+        cl.sample(1.0, 100, method="local", options=HitAndRunOptions(direction="gaussian"))

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from ensembles.errors import InvalidInputError, SamplerError
+from ensembles.forces.samplers.local import LocalOptions
 from ensembles.forces import Cluster
 from ensembles.forces import cluster as cluster_module
 from ensembles.forces import null_projector
@@ -117,7 +118,8 @@ def test_sparse_global_moves_alone_same_law():
     sp = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5, basis="sparse")
     assert sp.local_moves().n == 0
     dense = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5, basis="dense")
-    a = sp.sample(1.0, 20000, seed=1, chains=2, method="local", global_moves=4)
+    a = sp.sample(1.0, 20000, seed=1, chains=2, method="local",
+                  options=LocalOptions(global_moves=4))
     b = dense.sample(1.0, 20000, seed=2, chains=2, method="factorised")
     assert_cluster_law(a, b, grains=(0,), contacts=(0, 4))
 
@@ -155,13 +157,13 @@ def test_sparse_cluster_refuses_other_samplers_and_bad_arguments():
     for method in ("factorised", "rounded", "plain"):
         with pytest.raises(InvalidInputError, match="only the local, rhmc and billiard samplers"):
             sp.sample(1.0, 10, method=method)
-    with pytest.raises(InvalidInputError, match="global_moves"):
-        sp.sample(1.0, 10, method="local", global_moves=0)
-    with pytest.raises(InvalidInputError, match="global_moves is for sparse clusters"):
-        sp.sample(1.0, 10, method="rhmc", global_moves=4)
+    with pytest.raises(InvalidInputError, match="global_moves must be an integer >= 1"):
+        sp.sample(1.0, 10, method="local", options=LocalOptions(global_moves=0))
+    with pytest.raises(InvalidInputError, match="the rhmc sampler takes a RHMCOptions"):
+        sp.sample(1.0, 10, method="rhmc", options=LocalOptions(global_moves=4))
     dense = Cluster.from_packing(pk, grains=grains, mu=0.5, basis="dense")
     with pytest.raises(InvalidInputError, match="global_moves is for sparse clusters"):
-        dense.sample(1.0, 10, global_moves=4)
+        dense.sample(1.0, 10, method="local", options=LocalOptions(global_moves=4))
     with pytest.raises(InvalidInputError, match="basis must be"):
         Cluster.from_packing(pk, grains=grains, basis="qr")
 

@@ -8,7 +8,9 @@ from scipy import sparse
 
 from ensembles.errors import InvalidInputError
 from ensembles.forces import Cluster, SingleGrain, random_grain
-from ensembles.forces import barrier_metric, chains, rhmc
+from ensembles.forces import barrier_metric
+from ensembles.forces.samplers import chains, rhmc
+from ensembles.forces.samplers.hit_and_run import HitAndRunOptions
 from ensembles.forces.barrier import barrier, barrier_contraction, block_indices, inverse_hessian
 from ensembles.kernels.ldl import ldl_solve, selected_inverse, supernodes
 from stat_checks import assert_cluster_law, assert_mean
@@ -124,8 +126,8 @@ def test_trajectory_is_reversible_and_conserves_energy(fcc_geometry):
 
 
 @pytest.fixture()
-def short_trajectories(monkeypatch):
-    monkeypatch.setattr(rhmc, "TRAJECTORY_TIME", 1.5)
+def short_trajectories():
+    return rhmc.RHMCOptions(trajectory_time=1.5)
 
 
 @pytest.mark.parametrize("mu,n", [(0.5, 1600), pytest.param(0.0, 3000, marks=pytest.mark.slow)])
@@ -135,7 +137,7 @@ def test_rhmc_same_law_as_dense_factorised(mu, n, short_trajectories):
     kw = dict(grains=[1, 2, 3, 4], mu=mu)
     cl = Cluster.from_packing(fcc_ball(), basis="sparse", **kw)
     dense = Cluster.from_packing(fcc_ball(), basis="dense", **kw)
-    a = cl.sample(1.0, n, seed=5, chains=2, method="rhmc")
+    a = cl.sample(1.0, n, seed=5, chains=2, method="rhmc", options=short_trajectories)
     b = dense.sample(1.0, 20000, seed=6, chains=2, method="factorised")
     assert a.method == "rhmc" and cl.dof == dense.dof
     assert all(0.5 < c["acceptance"] <= 1.0 for c in a.ess["rhmc_chains"])
@@ -147,7 +149,7 @@ def test_rhmc_same_law_as_dense_factorised(mu, n, short_trajectories):
 def test_rhmc_two_grains_dense_basis(short_trajectories):
     """The sampler needs only the balance rows: a dense-basis cluster runs it too."""
     cl = Cluster.from_packing(two_grains(5), grains=[1, 2], mu=0.5, basis="dense")
-    a = cl.sample(1.0, 3000, seed=1, chains=2, method="rhmc")
+    a = cl.sample(1.0, 3000, seed=1, chains=2, method="rhmc", options=short_trajectories)
     b = cl.sample(1.0, 20000, seed=2, chains=2, method="factorised")
     assert_cluster_law(a, b, contacts=(0, 4))
 
@@ -160,7 +162,7 @@ def test_rhmc_prescribed_boundaries_keep_balance(boundary, short_trajectories):
     s = free.sample(1.0, 100, seed=1, method="rounded")
     pk = _with_dem_forces(pk0, free, (s.normal[-1], s.tangential[-1]))
     cl = Cluster.from_packing(pk, grains=grains, mu=0.5, boundary=boundary, basis="sparse")
-    out = cl.sample(1.0, 100, seed=2, chains=2, method="rhmc", burn=10)
+    out = cl.sample(1.0, 100, seed=2, chains=2, method="rhmc", options=short_trajectories, burn=10)
     a, b = cl.cone.A, cl.cone.A @ cl.cone.anchor
     x = np.concatenate([out.normal, np.einsum("cak,nca->nck", cl.cone.tangents, out.tangential)
                         .reshape(len(out.normal), -1)], axis=1)
@@ -172,8 +174,8 @@ def test_rhmc_prescribed_boundaries_keep_balance(boundary, short_trajectories):
 
 def test_rhmc_same_seed_same_samples(short_trajectories):
     cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
-    a = cl.sample(1.0, 20, seed=9, method="rhmc", burn=5)
-    b = cl.sample(1.0, 20, seed=9, method="rhmc", burn=5)
+    a = cl.sample(1.0, 20, seed=9, method="rhmc", options=short_trajectories, burn=5)
+    b = cl.sample(1.0, 20, seed=9, method="rhmc", options=short_trajectories, burn=5)
     assert np.array_equal(a.normal, b.normal) and np.array_equal(a.tangential, b.tangential)
 
 
@@ -182,15 +184,15 @@ def test_rhmc_refuses_single_grains_and_directions():
     with pytest.raises(InvalidInputError, match="rhmc sampler is for clusters"):
         g.sample(1.0, 10, method="rhmc")
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5)
-    with pytest.raises(InvalidInputError, match="chooses its own directions"):
-        cl.sample(1.0, 10, method="rhmc", direction="gaussian")
+    with pytest.raises(InvalidInputError, match="the rhmc sampler takes a RHMCOptions"):
+        cl.sample(1.0, 10, method="rhmc", options=HitAndRunOptions(direction="gaussian"))
 
 
 def test_rhmc_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, short_trajectories):
     """A run killed mid-chain resumes from its checkpoint and ends with the samples of an
     uninterrupted run; a checkpoint of another run is refused."""
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
-    full = cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", burn=5)
+    full = cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", options=short_trajectories, burn=5)
     path = tmp_path / "run.npz"
     monkeypatch.setattr(chains, "CHECKPOINT_SECONDS", 0.0)      # save after every trajectory
     calls = {"n": 0}
@@ -203,15 +205,15 @@ def test_rhmc_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, shor
         return step(self, rng, adapt)
     monkeypatch.setattr(rhmc.RHMCChain, "step", dying_step)
     with pytest.raises(KeyboardInterrupt):
-        cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", burn=5, checkpoint=path)
+        cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", options=short_trajectories, burn=5, checkpoint=path)
     monkeypatch.setattr(rhmc.RHMCChain, "step", step)
-    resumed = cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", burn=5, checkpoint=path)
+    resumed = cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", options=short_trajectories, burn=5, checkpoint=path)
     assert np.array_equal(resumed.normal, full.normal)
     assert resumed.ess["rhmc_chains"] == full.ess["rhmc_chains"]
     with pytest.raises(InvalidInputError, match="belongs to another run"):
-        cl.sample(1.0, 40, seed=4, chains=2, method="rhmc", burn=5, checkpoint=path)
+        cl.sample(1.0, 40, seed=4, chains=2, method="rhmc", options=short_trajectories, burn=5, checkpoint=path)
     with pytest.raises(InvalidInputError, match="checkpoint's folder does not exist"):
-        cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", burn=5,
+        cl.sample(1.0, 40, seed=3, chains=2, method="rhmc", options=short_trajectories, burn=5,
                   checkpoint=tmp_path / "missing" / "run.npz")
     with pytest.raises(InvalidInputError, match="checkpoint is for method='rhmc'"):
         cl.sample(1.0, 40, seed=4, method="local", checkpoint=path)
@@ -224,7 +226,7 @@ def test_rhmc_checkpoint_knows_its_target(tmp_path, short_trajectories):
     free = Cluster.from_packing(pk0, grains=grains, mu=0.5)
     s = free.sample(1.0, 100, seed=1, method="rounded")
     path = tmp_path / "run.npz"
-    kw = dict(seed=2, method="rhmc", burn=2, checkpoint=path)
+    kw = dict(seed=2, method="rhmc", options=short_trajectories, burn=2, checkpoint=path)
     one = Cluster.from_packing(_with_dem_forces(pk0, free, (s.normal[-1], s.tangential[-1])),
                                grains=grains, mu=0.5, boundary="fixed", basis="sparse")
     out = one.sample(1.0, 4, **kw)

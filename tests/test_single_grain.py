@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy import integrate
 
+from ensembles.forces.samplers.hit_and_run import HitAndRunOptions
 from ensembles.forces import SingleGrain, near_degenerate_grain, random_grain
 from reference import SliceReference
 from stat_checks import assert_mean, assert_same_law
@@ -277,7 +278,8 @@ def test_z12_frictional_paths_agree():
     is checked against the rounded cone chain with Gaussian directions (other moves, same law)."""
     g = SingleGrain(grain(12, 3, 91, mu=0.5), mu=0.5)
     a = g.sample(1.0, 40000, seed=8, chains=2)
-    b = g.sample(1.0, 40000, seed=9, method="rounded", direction="gaussian", chains=2)
+    b = g.sample(1.0, 40000, seed=9, method="rounded", chains=2,
+                 options=HitAndRunOptions(direction="gaussian"))
     check_gamma_moments(b, g.dof)
     for j in (0, 5, 11):
         assert_same_law(a.ratios[:, j], b.ratios[:, j], chains=2, reference_iid=False,

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from ensembles.errors import ContactGeometryError, InfeasibleContactsError, InvalidInputError
+from ensembles.forces.samplers.hit_and_run import HitAndRunOptions
 from ensembles.forces import NormalsWarning, SingleGrain, random_grain
 
 GOOD = random_grain(6, 3, rng=np.random.default_rng(0))
@@ -77,7 +78,9 @@ def test_bad_alpha(alpha):
     ({"n": 100, "chains": 3}, "chains must be a positive integer dividing"),
     ({"n": 100, "chains": 0}, "chains"),
     ({"n": 100, "method": "magic"}, "method must be one of"),
-    ({"n": 100, "direction": "up"}, "direction"),
+    ({"n": 100, "options": HitAndRunOptions(direction="gaussian"), "method": "exact"},
+     "the exact sampler takes no options"),
+    ({"n": 100, "direction": "up"}, "takes no argument 'direction'"),
     ({"n": 100, "thin": 0}, "thin must be >= 1"),
 ])
 def test_bad_sample_arguments(kw, match):
@@ -117,3 +120,17 @@ def test_cli_bad_input_is_a_clear_error(tmp_path):
     r = subprocess.run([sys.executable, "-m", "ensembles", "grain", "--normals", str(f)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "cannot hold" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_sampler_options_validate_their_fields():
+    from ensembles.forces.samplers.billiard import BilliardOptions
+    from ensembles.forces.samplers.local import LocalOptions
+    from ensembles.forces.samplers.rhmc import RHMCOptions
+    for make, match in ((lambda: HitAndRunOptions(direction="up"), "direction must be"),
+                        (lambda: LocalOptions(global_moves=0), "global_moves must be"),
+                        (lambda: BilliardOptions(length=-1.0), "path length must be"),
+                        (lambda: BilliardOptions(cache_bytes=-5), "cache_bytes must be"),
+                        (lambda: RHMCOptions(step_size=0.0), "step_size must be"),
+                        (lambda: RHMCOptions(target_accept=1.5), "target_accept must lie")):
+        with pytest.raises(InvalidInputError, match=match):
+            make()

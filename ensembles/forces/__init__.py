@@ -9,7 +9,7 @@ import importlib
 
 #: public name -> module (relative to this package) that defines it
 _LAZY = {
-    "SingleGrain": ".single_grain", "ForceSamples": ".single_grain", "Cluster": ".cluster",
+    "SingleGrain": ".single_grain", "ForceSamples": ".samples", "Cluster": ".cluster",
     "random_grain": ".geometry", "near_degenerate_grain": ".geometry",
     "validate_normals": ".geometry", "NormalsWarning": ".geometry",
     "interior_point": ".feasibility", "InteriorPoint": ".feasibility",

@@ -5,7 +5,7 @@ on its two grains, and force and torque balance on every grain of the cluster, w
 the grain centre to the contact point (so polydisperse and overlapping grains are right too).
 Variables per contact c: the normal force f_c >= 0 and, with friction, the tangential force in the
 contact plane, |t_c| <= mu f_c (exact cones) — the single grain's layout, so the same samplers and
-kernels serve (``ensemble.ForceEnsemble``).
+kernels serve (``samplers``).
 
 Orientation: contact c joins grain a (in the cluster) and b (cluster grain, outside grain, or a
 wall), n_c is the unit vector from a's centre towards b (towards the wall), and the force on a is
@@ -33,10 +33,10 @@ from ..errors import InfeasibleContactsError, InvalidInputError, SamplerError
 from .cone import ForceCone
 from .contact_network import (balance_matrix, cluster_contacts, dem_cone_excess, dem_moment,
                               dem_variables, incidence, moment_rows, select_box, select_shells)
-from .ensemble import ForceEnsemble
 from .feasibility import slice_interior_point
 from .geometry import tangent_basis
 from .local_moves import LocalDirections, local_directions
+from .model import ForceModel
 from .null_projector import NullProjector
 from ..convex import inverse_sqrt
 from .sparse_centre import analytic_centre, block_matrix
@@ -50,7 +50,7 @@ DEM_CONE_TOLERANCE = 1e-2
 MAX_DENSE_VARIABLES = 12000
 
 
-class Cluster(ForceEnsemble):
+class Cluster(ForceModel):
     """A force network ensemble on grains of a packing; build it with :meth:`from_packing`."""
 
     @classmethod
@@ -64,7 +64,7 @@ class Cluster(ForceEnsemble):
 
         ``boundary``: 'free', 'stress' or 'fixed' (see the module docstring).
         ``basis``: 'dense' (an orthonormal null-space basis: every sampler), 'sparse' (a sparse
-        factorisation, ``null_projector``: the local sampler, ``sparse_sampler``, and Riemannian
+        factorisation, ``null_projector``: the local sampler, ``samplers.local``, and Riemannian
         HMC, ``rhmc``, which needs only the balance rows), or 'auto' (sparse above
         ``MAX_DENSE_VARIABLES`` force variables).
         ``drop_unbalanceable``: first remove, repeatedly, cluster grains whose own contacts cannot
@@ -182,7 +182,6 @@ class Cluster(ForceEnsemble):
         if basis == "sparse" or (basis == "auto" and a.shape[1] > MAX_DENSE_VARIABLES):
             self._build_sparse(a, c, tang[keep_c], cc.normal[keep_c], rhs, x_var_dem, t_max,
                                drop_pinned)
-            self._init_caches()
             self.setup_seconds = time.perf_counter() - t0
             return self
         dense = a.toarray()
@@ -199,7 +198,6 @@ class Cluster(ForceEnsemble):
         self.cone = ForceCone(cc.normal[keep_c], self.mu, tang[keep_c], dense, c, null, slice_null,
                               anchor=anchor, single=False)
         self.interior = self._interior(t_max, drop_pinned)
-        self._init_caches()
         self.setup_seconds = time.perf_counter() - t0
         return self
 
@@ -270,12 +268,10 @@ class Cluster(ForceEnsemble):
         return (f"Cluster(grains={self.n_grains}, contacts={self.cone.z}, mu={self.mu:g}, "
                 f"boundary={self.boundary}, dof={self.dof})")
 
-    def _package(self, x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck=0,
-                 attempts=None):
-        samples = super()._package(x, chains, seconds, setup, method, alpha, thin, steps, seed, stuck,
-                                   attempts)
-        samples.grain_pressure = (self._incidence @ samples.normal.T).T + self.fixed_pressure
-        return samples
+    def grain_pressures(self, normal) -> np.ndarray:
+        """Per sample and grain, p_i from the sampled normal forces (n, contacts): the incidence
+        of the free contacts plus the fixed boundary forces' share."""
+        return (self._incidence @ normal.T).T + self.fixed_pressure
 
 
 def _no_interior_hint(boundary, mu):

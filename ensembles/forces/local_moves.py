@@ -9,7 +9,7 @@ vectors do not span the whole null space (near-isostatic networks have extended 
 states: on a 175-grain cluster of the 55.5 Pa packing, radius-2 regions spanned 330 of 393
 dimensions), so the sampler always adds global directions as well: the dense rounded rows
 (``kernels.run_local_chain``) or, for clusters without a dense basis, Gaussians projected onto
-the null space (``sparse_sampler``); the local moves are extra mixing at a small cost, not a
+the null space (``samplers.local``); the local moves are extra mixing at a small cost, not a
 replacement.
 
 Each region's basis is rounded by the log-barrier Hessian at the cluster's interior point (the

@@ -1,6 +1,7 @@
 """Canonical force network ensemble of one grain: density exp(-alpha p) on its force cone.
 
-The samplers (exact, factorised, rounded, plain) are those of ``ensemble.ForceEnsemble``.
+A model (``model.ForceModel``): the grain's cone and interior point; ``grain.sample(...)`` runs
+one of the samplers of ``samplers`` (exact, factorised, rounded, plain).
 """
 from __future__ import annotations
 
@@ -9,14 +10,16 @@ import time
 
 from ..errors import InvalidInputError
 from .cone import build_cone
-from .ensemble import ForceEnsemble, ForceSamples, _check_positive
 from .feasibility import slice_interior_point
 from .geometry import validate_normals
+from .model import ForceModel
+from .samples import ForceSamples
+from .samplers import _positive
 
 __all__ = ["SingleGrain", "ForceSamples"]
 
 
-class SingleGrain(ForceEnsemble):
+class SingleGrain(ForceModel):
     """One grain with contact normals ``normals`` (z, d), friction ``mu`` and optional cap ``f_max``.
 
     Construction validates the normals (see ``geometry.validate_normals``: non-unit normals are
@@ -34,10 +37,9 @@ class SingleGrain(ForceEnsemble):
         if not math.isfinite(mu) or mu < 0:
             raise InvalidInputError(f"mu must be finite and >= 0 (0 = frictionless), got {mu!r}")
         self.mu = mu
-        self.f_max = _check_positive("f_max", f_max, allow_none=True)
+        self.f_max = None if f_max is None else _positive("f_max", f_max)
         self.cone = build_cone(self.normals, mu)
         self.interior = slice_interior_point(self.cone)
-        self._init_caches()
         self.setup_seconds = time.perf_counter() - t0
 
     def __repr__(self):

@@ -14,12 +14,12 @@ The geometry is the null-space projector's (``null_projector.NullProjector``): c
 y = S^-1 x with S block diagonal (one block per contact), directions w in y-space, x moves
 along S w, and the reflection at contact j uses the normal n = P E_j S_j grad g_j of the
 section, which needs only P's columns at contact j's variables: computed once per metric by a
-sparse solve per column at the contact's first reflection and cached (``CACHE_BYTES``), a
+sparse solve per column at the contact's first reflection and cached (``cache_bytes``), a
 reflection costs O(m) in a numba kernel (``ensembles.kernels.billiard``) instead of a pair of triangular
 solves (1184 grains: ~80 us against ~1.4 ms, benchmarks/RESULTS.md). S is where mixing is won or
 lost: at the analytic centre's Dikin metric, contacts whose typical force differs from their
 centre value by 20x (a 175-grain cluster) mix 10x slower than the rest. So during burn-in S is
-re-estimated ``ROUNDS`` times from the chain's own per-contact covariance (S_j = C_j^(1/2)),
+re-estimated ``rounds`` times from the chain's own per-contact covariance (S_j = C_j^(1/2)),
 then frozen (each estimate shrunk towards the previous metric): the kept samples come from a
 fixed, valid Markov chain.
 
@@ -34,59 +34,79 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InvalidInputError, SamplerError
-from .barrier import barrier, block_indices, block_matrix
-from .barrier_metric import constraint_rows
+from ...convex import inverse_sqrt
+from ...errors import InvalidInputError, SamplerError
+from ...kernels.billiard import DONE, NEED_COLUMNS, billiard_path, normal_dot, section_normal
+from ..barrier import barrier, block_indices, block_matrix
+from ..barrier_metric import constraint_rows
+from ..cone import to_force_units
+from ..null_projector import NullProjector
 from .chains import run_chains, signature
-from .cone import to_force_units
-from ..kernels.billiard import DONE, NEED_COLUMNS, billiard_path, normal_dot, section_normal
-from .null_projector import NullProjector
-from ..convex import inverse_sqrt
 
-#: Mean path length per step, in units of sqrt(dof) in the rounded coordinates (each contact's
-#: forces have unit covariance there).
-LENGTH = 5.0
-#: Re-roundings during burn-in (at equal intervals of its first 3/4; the last quarter runs with
-#: the final metric).
-ROUNDS = 3
-#: A re-rounding needs at least this many paths in its window (else the metric stays), and the
-#: previous metric enters its covariance as this many pseudo-samples: a window of a slowly moving
-#: chain can be nearly flat in some contact's block (whole interior, 25-path windows, no
-#: shrinkage: block eigenvalue ratios 1e-6, and a path trapped for 200000 reflections).
-MIN_WINDOW = 10
-#: A path with more reflections than this many times the burn-in's mean (at most
-#: MAX_REFLECTIONS_BURN) is refused.
-MAX_REFLECTION_FACTOR = 10
-#: In burn-in, a path with more reflections than this is refused, or (after 5 paths) than
-#: 2 x MAX_REFLECTION_FACTOR times the mean so far, if smaller (a trapped path would otherwise
-#: cost half an hour on a whole interior, where a reflection takes ~10 ms).
-MAX_REFLECTIONS_BURN = 200_000
-#: Bytes of projector columns (``BilliardChain._columns``) one chain keeps: m x w doubles per
-#: contact, m^2 doubles for all (0.66 GB at 1184 grains, ~5 GB for a packing's whole interior);
-#: contacts beyond the cap have their columns recomputed at every reflection. None: a quarter
-#: of the machine's physical memory (2 GiB where that is unknown).
-CACHE_BYTES = None
-#: With a cache too small for every contact, a contact gets a slot at its ADMIT_AFTER-th
-#: reflection under the metric (before that it reflects with one projection), so the slots go
-#: to the contacts hit most: reflections are concentrated (on 1184 grains the most-hit 18% of
-#: the contacts take 60% of them, 41% take 90%), and on the 8780-grain interior of
-#: P55.5_N20000, whose cache holds 18% of its contacts, first-come slots served only 39%.
-ADMIT_AFTER = 2
-#: A kept point whose residual |A x| / (|A| |x|) exceeds this is projected back onto the slice.
-RESTORE_ABOVE = 1e-11
+@dataclass(frozen=True)
+class BilliardOptions:
+    """Settings of the billiard walk (defaults measured on the reference packings).
 
+    - ``length``: mean path length per step in the rounded coordinates (each contact's forces
+      have unit covariance there); None: 5 sqrt(dof).
+    - ``rounds``: re-roundings during burn-in (at equal intervals of its first 3/4; the last
+      quarter runs with the final metric).
+    - ``min_window``: a re-rounding needs at least this many paths in its window (else the metric
+      stays), and the previous metric enters its covariance as this many pseudo-samples: a
+      window of a slowly moving chain can be nearly flat in some contact's block (whole
+      interior, 25-path windows, no shrinkage: block eigenvalue ratios 1e-6, and a path trapped
+      for 200000 reflections).
+    - ``max_reflection_factor``: after burn-in a path with more reflections than this many times
+      the burn-in's mean (at most ``max_reflections_burn``) is refused.
+    - ``max_reflections_burn``: in burn-in, a path with more reflections than this is refused,
+      or (after 5 paths) than 2 x ``max_reflection_factor`` times the mean so far, if smaller (a
+      trapped path would otherwise cost half an hour on a whole interior, ~10 ms a reflection).
+    - ``cache_bytes``: bytes of projector columns one chain keeps: m x w doubles per contact,
+      m^2 doubles for all (0.66 GB at 1184 grains, ~5 GB for a packing's whole interior);
+      contacts beyond the cap have their columns recomputed at every reflection. None: a
+      quarter of the machine's physical memory (2 GiB where that is unknown).
+    - ``admit_after``: with a cache too small for every contact, a contact gets a slot at its
+      ``admit_after``-th reflection under the metric (before that it reflects with one
+      projection), so the slots go to the contacts hit most: reflections are concentrated (on
+      1184 grains the most-hit 18% of the contacts take 60% of them, 41% take 90%), and on the
+      8780-grain interior of P55.5_N20000, whose cache holds 18% of its contacts, first-come
+      slots served only 39%.
+    - ``restore_above``: a kept point whose residual |A x| / (|A| |x|) exceeds this is projected
+      back onto the slice.
+    """
 
-def cache_limit() -> int:
-    """The column cache's size in bytes: ``CACHE_BYTES``, or a quarter of physical memory."""
-    if CACHE_BYTES is not None:
-        return int(CACHE_BYTES)
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 4
-    except (AttributeError, ValueError, OSError):
-        return 2 * 1024 ** 3
+    length: float | None = None
+    rounds: int = 3
+    min_window: int = 10
+    max_reflection_factor: float = 10
+    max_reflections_burn: int = 200_000
+    cache_bytes: int | None = None
+    admit_after: int = 2
+    restore_above: float = 1e-11
+
+    def __post_init__(self):
+        if self.length is not None and not (np.isfinite(self.length) and self.length > 0):
+            raise InvalidInputError(f"the billiard's path length must be finite and > 0, got "
+                                    f"{self.length!r}")
+        if self.cache_bytes is not None and not self.cache_bytes >= 0:
+            raise InvalidInputError(f"cache_bytes must be >= 0 (or None), got {self.cache_bytes!r}")
+        for name in ("rounds", "min_window", "max_reflections_burn", "admit_after"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < (0 if name == "rounds" else 1):
+                raise InvalidInputError(f"{name} must be a positive integer, got {v!r}")
+
+    def cache_limit(self) -> int:
+        """The column cache's size in bytes: ``cache_bytes``, or a quarter of physical memory."""
+        if self.cache_bytes is not None:
+            return int(self.cache_bytes)
+        try:
+            return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 4
+        except (AttributeError, ValueError, OSError):
+            return 2 * 1024 ** 3
 
 
 def _sqrt_blocks(cov, previous):
@@ -103,14 +123,15 @@ def _sqrt_blocks(cov, previous):
 class BilliardChain:
     """One chain: its point on the slice, its metric blocks (z, w, w) and counters."""
 
-    def __init__(self, cone, x, blocks, length, burn):
+    def __init__(self, cone, x, blocks, length, burn, options=None):
         self.cone = cone
+        self.options = options or BilliardOptions()
         self._idx = block_indices(cone)
         self.x = np.asarray(x, dtype=float).copy()
         self.length = float(length)
         self.burn = int(burn)
         self.trajectories = self.accepted = self.rejected = self.reflections = 0
-        self.max_reflections = MAX_REFLECTIONS_BURN
+        self.max_reflections = self.options.max_reflections_burn
         self._reset_window()       # reflections, paths, sum x_j, sum x_j x_j^T since the last rounding
         self._set_metric(blocks)
 
@@ -128,11 +149,11 @@ class BilliardChain:
         # the chain's state, so a resumed chain caches the same contacts and repeats the same
         # arithmetic; the OS commits a slot's memory when it is filled
         m, width = cone.m, self._idx.shape[1]
-        slots = int(min(cone.z, cache_limit() // (8 * m * width)))
+        slots = int(min(cone.z, self.options.cache_limit() // (8 * m * width)))
         self._cache = np.empty((max(slots, 1), m, width))
         self._pjj = np.empty((max(slots, 1), width, width))
         self._slots = slots
-        self._admit = 1 if slots == cone.z else ADMIT_AFTER
+        self._admit = 1 if slots == cone.z else self.options.admit_after
         self._misses = np.zeros(cone.z, dtype=np.int64)          # reflections without columns
         self._assigned = np.full(cone.z, -1, dtype=np.int64)     # slot of each contact, or -1
         self._slot_of = np.full(cone.z, -1, dtype=np.int64)      # filled slot, or -1 (the kernel's)
@@ -209,15 +230,16 @@ class BilliardChain:
             self.rejected += 1
         else:
             self.accepted += 1
-            if self.proj.residual(x) > RESTORE_ABOVE:
+            if self.proj.residual(x) > self.options.restore_above:
                 self.proj.restore(x)
             self.x = x / (self.cone.c @ x)
         if adapt:
             self._adapt(k)
             if self.trajectories >= 5:
                 mean_k = self.reflections / self.trajectories
-                self.max_reflections = int(min(MAX_REFLECTIONS_BURN,
-                                               max(1000, 2 * MAX_REFLECTION_FACTOR * mean_k)))
+                opt = self.options
+                self.max_reflections = int(min(opt.max_reflections_burn,
+                                               max(1000, 2 * opt.max_reflection_factor * mean_k)))
 
     def _adapt(self, k):
         """Collect this window's per-contact moments; re-round at the window's end."""
@@ -228,12 +250,13 @@ class BilliardChain:
         xb = self.x[self._idx]
         win[2] += xb
         win[3] += xb[:, :, None] * xb[:, None, :]
-        every = max(1, (3 * self.burn) // (4 * ROUNDS))
-        if t % every == 0 and t // every <= ROUNDS and win[1] >= MIN_WINDOW:
+        rounds, min_window = self.options.rounds, self.options.min_window
+        every = max(1, (3 * self.burn) // (4 * max(rounds, 1)))
+        if rounds and t % every == 0 and t // every <= rounds and win[1] >= min_window:
             mean = win[2] / win[1]
             cov = win[3] / win[1] - mean[:, :, None] * mean[:, None, :]
             prior = np.einsum("cij,ckj->cik", self.blocks, self.blocks)      # S_prev^2
-            cov = (win[1] * cov + MIN_WINDOW * prior) / (win[1] + MIN_WINDOW)
+            cov = (win[1] * cov + min_window * prior) / (win[1] + min_window)
             self._set_metric(_sqrt_blocks(cov, self.blocks))
             self._reset_window()
 
@@ -242,7 +265,9 @@ class BilliardChain:
         if not self.trajectories:          # no burn-in: the burn-in cap stays
             return
         mean_k = win[0] / win[1] if win[1] else self.reflections / self.trajectories
-        self.max_reflections = int(min(MAX_REFLECTIONS_BURN, max(1000, MAX_REFLECTION_FACTOR * mean_k)))
+        opt = self.options
+        self.max_reflections = int(min(opt.max_reflections_burn,
+                                       max(1000, opt.max_reflection_factor * mean_k)))
 
     _COUNTERS = ("trajectories", "accepted", "rejected", "reflections", "max_reflections")
 
@@ -282,10 +307,11 @@ def dikin_blocks(cone, x):
 
 
 def sample_billiard(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
-                    length=None, checkpoint=None):
+                    options=None, checkpoint=None):
     """Samples of a free-boundary cluster ``ens`` by the billiard walk (module docstring).
     Returns (stored points in force units, seconds, set-up seconds, reflections, refused paths,
     chain summaries). ``checkpoint``: see ``chains.run_chains``."""
+    options = options or BilliardOptions()
     cone = ens.cone
     if cone.affine:
         raise InvalidInputError("the billiard sampler runs on the slice of free-boundary clusters; "
@@ -296,14 +322,12 @@ def sample_billiard(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress
     setup = time.perf_counter() - t_setup
     thin = 1 if thin is None else int(thin)
     burn = max(40, (n // chains) // 5) if burn is None else int(burn)
-    ell = LENGTH * np.sqrt(ens.dof) if length is None else float(length)
-    if not (np.isfinite(ell) and ell > 0):
-        raise InvalidInputError(f"the billiard's path length must be finite and > 0, got {length!r}")
+    ell = 5.0 * np.sqrt(ens.dof) if options.length is None else float(options.length)
     sig = signature(ens, alpha, n, chains, chain_seeds, thin, burn, sampler="billiard", length=ell,
-                    rounds=ROUNDS, max_reflection_factor=MAX_REFLECTION_FACTOR)
+                    rounds=options.rounds, max_reflection_factor=options.max_reflection_factor)
 
     def make_chain(c):
-        return BilliardChain(cone, starts[c % 2], blocks, ell, burn * thin)
+        return BilliardChain(cone, starts[c % 2], blocks, ell, burn * thin, options)
     stored, seconds, summaries = run_chains(make_chain, cone.m, n, chains, chain_seeds, thin, burn,
                                             sig=sig, name=f"billiard dof={ens.dof}",
                                             progress=progress, checkpoint=checkpoint)

@@ -27,8 +27,8 @@ import numpy as np
 from scipy import sparse
 from tqdm.auto import tqdm
 
-from ..errors import InvalidInputError
-from ..provenance import versions
+from ...errors import InvalidInputError
+from ...provenance import versions
 
 #: Seconds between checkpoint writes.
 CHECKPOINT_SECONDS = 120.0

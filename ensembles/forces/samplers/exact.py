@@ -8,17 +8,16 @@ Worth it while the triangulation is small: low slice dimension (z close to d + 1
 """
 from __future__ import annotations
 
+import time
 from math import factorial
 
 import numpy as np
 from scipy.spatial import Delaunay, QhullError
 
-from ..errors import SamplerError
-from .cone import ForceCone
-from .rounding import slice_vertices
+from ...errors import SamplerError
+from ..cone import ForceCone
+from ..rounding import slice_vertices
 
-#: The exact sampler is used automatically up to this slice dimension (dof - 1).
-EXACT_MAX_DIM = 4
 _CHUNK = 1 << 16
 
 
@@ -85,3 +84,24 @@ def _unique_rows(v, tol=1e-12):
         if all(np.max(np.abs(row - v[j])) > tol for j in keep):
             keep.append(i)
     return v[keep]
+
+
+def triangulation(model) -> SliceTriangulation:
+    """The frictionless slice's triangulation, computed once per model; its time counts in
+    ``model.setup_seconds``."""
+    if "triangulation" not in model.cache:
+        t0 = time.perf_counter()
+        model.cache["triangulation"] = SliceTriangulation(model.cone)
+        model.setup_seconds += time.perf_counter() - t0
+    return model.cache["triangulation"]
+
+
+def sample(model, alpha, n, ss):
+    """n iid samples in force units: u uniform on the slice, p ~ Gamma(dof, 1/alpha).
+    Returns (points (n, m), seconds)."""
+    tri = triangulation(model)
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(ss)
+    x = tri.sample(n, rng)
+    x *= rng.gamma(model.dof, 1.0 / alpha, size=n)[:, None]
+    return x, time.perf_counter() - t0

@@ -1,4 +1,8 @@
-"""The local sampler without a dense null-space basis (clusters beyond ``MAX_DENSE_VARIABLES``).
+"""The local sampler: hit-and-run along sparse null vectors of each grain's neighbourhood.
+
+On a cluster with a dense null-space basis every sweep moves along the sparse local directions
+and then along the dense rounded rows (``hit_and_run``, one kernel call per chunk). Without a
+dense basis (clusters beyond ``cluster.MAX_DENSE_VARIABLES``):
 
 Each sweep moves along every sparse local direction (``local_moves``; kernel
 ``run_local_chain`` with no dense rows) and then along ``global_moves`` directions drawn by
@@ -17,16 +21,29 @@ on the set itself with density exp(-alpha p).
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from .cone import to_force_units
-from ..kernels.hit_and_run import run_chain, run_local_chain, seed_kernel_rng
+from ...errors import InvalidInputError
+from ...kernels.hit_and_run import run_chain, run_local_chain, seed_kernel_rng
+from ..cone import to_force_units
 
-#: Global (projected Gaussian) moves per sweep by default.
-GLOBAL_MOVES = 8
 _RESTORE_EVERY = 16
+
+
+@dataclass(frozen=True)
+class LocalOptions:
+    """``global_moves``: projected Gaussian moves per sweep on a cluster without a dense basis
+    (``basis='sparse'``); a dense cluster moves along its rounded rows instead."""
+
+    global_moves: int = 8
+
+    def __post_init__(self):
+        g = self.global_moves
+        if isinstance(g, bool) or int(g) != g or g < 1:
+            raise InvalidInputError(f"global_moves must be an integer >= 1, got {g!r}")
 
 
 def run_sparse_chain(x, local, projector, cone, rng, n_keep, sweeps, global_moves, rhs, out):
@@ -60,10 +77,11 @@ def run_sparse_chain(x, local, projector, cone, rng, n_keep, sweeps, global_move
     return stuck
 
 
-def sample_sparse(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, global_moves,
-                  total_pressure):
+def sample_sparse(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
+                  options=None):
     """Samples of a sparse cluster ``ens`` (a Cluster with ``projector``); see module docstring.
     Returns (stored points in force units, seconds, set-up seconds, steps, stuck)."""
+    global_moves = (options or LocalOptions()).global_moves
     cone, projector = ens.cone, ens.projector
     t_setup = time.perf_counter()
     local = ens.local_moves()

@@ -1,7 +1,7 @@
 """Riemannian Hamiltonian Monte Carlo on a cluster's cone, in the metric of its log barrier.
 
 Why: hit-and-run moves (local or projected) relax the extended self-stress modes diffusively: on
-1000+ grains the grains' shares p_i / P hardly move in 10^4 sweeps (benchmarks/RESULTS.md).
+1000+ grains the grains' shares p_i / P hardly move in 10^4 sweeps (records/benchmarks/RESULTS.md).
 Hamiltonian trajectories move every force coherently, and with the barrier's Hessian as metric
 each step adapts to the contacts close to their cone boundaries.
 
@@ -23,8 +23,8 @@ preconditioned with the factor at the step's start. Both pieces are symplectic a
 composition is symmetric, so a trajectory is reversible and volume preserving, and the
 Metropolis test on the exact H (log det K from the factor) makes the chain exact. A trajectory
 that leaves the cones or whose fixed point does not converge is rejected (counted in
-``rejected``). The step size adapts during burn-in only (to an acceptance of ``TARGET_ACCEPT``);
-the number of steps per trajectory is drawn uniformly around ``TRAJECTORY_TIME`` / step size.
+``rejected``). The step size adapts during burn-in only (to an acceptance of ``RHMCOptions.target_accept``);
+the number of steps per trajectory is drawn uniformly around its ``trajectory_time`` / step size.
 """
 from __future__ import annotations
 
@@ -32,25 +32,48 @@ import time
 
 import numpy as np
 
-from ..errors import SamplerError
-from .chains import run_chains, signature
-from .cone import to_force_units
-from .barrier_metric import CG_TOL, BarrierGeometry, CGNotConverged, constraint_rows
+from dataclasses import dataclass
 
-#: Integration time per trajectory (metric units). On a 175-grain cluster (dof 393), step 0.1:
-#: 10 steps gave share autocorrelation 0.77 between trajectories, 40 steps -0.47.
-TRAJECTORY_TIME = 3.0
-#: First step size; adapted during burn-in.
+from ...errors import InvalidInputError, SamplerError
+from ..barrier_metric import CG_TOL, BarrierGeometry, CGNotConverged, constraint_rows
+from ..cone import to_force_units
+from .chains import run_chains, signature
+
+@dataclass(frozen=True)
+class RHMCOptions:
+    """Settings of Riemannian HMC.
+
+    - ``trajectory_time``: integration time per trajectory (metric units). On a 175-grain
+      cluster (dof 393), step 0.1: 10 steps gave share autocorrelation 0.77 between
+      trajectories, 40 steps -0.47.
+    - ``step_size``: None: start at 0.1 and adapt during burn-in to an acceptance of
+      ``target_accept``; a number: that fixed step size, no adaptation.
+    - ``restore_above``: an accepted point whose constraint residual |E x - e| / (|E| |x|)
+      exceeds this is projected back onto the set (smallest correction in the metric; tests ask
+      for 1e-9).
+    """
+
+    trajectory_time: float = 3.0
+    step_size: float | None = None
+    target_accept: float = 0.7
+    restore_above: float = 1e-11
+
+    def __post_init__(self):
+        for name in ("trajectory_time", "step_size"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise InvalidInputError(f"{name} must be finite and > 0, got {v!r}")
+        if not 0 < self.target_accept < 1:
+            raise InvalidInputError(f"target_accept must lie in (0, 1), got {self.target_accept!r}")
+
+
+#: First step size when it adapts.
 STEP_SIZE = 0.1
-TARGET_ACCEPT = 0.7
 #: Fixed-point iterations of the implicit midpoint stop at this change of the step, relative
 #: (the trajectory is then reversible to ~1e-8 of its length: tests/test_rhmc.py).
 FIXED_POINT_TOL = 1e-8
 FIXED_POINT_ITERS = 60
 _ANDERSON = 5
-#: An accepted point whose constraint residual |E x - e| / (|E| |x|) exceeds this is projected
-#: back onto the set (smallest correction in the metric; tests ask for 1e-9).
-RESTORE_ABOVE = 1e-11
 
 
 def _midpoint_step(geo, pt, w, h):
@@ -134,7 +157,11 @@ def trajectory(geo, pt, w, h, steps):
 class RHMCChain:
     """One chain's state: a factorised point, the step size, counters."""
 
-    def __init__(self, geo, x, step_size=STEP_SIZE, trajectory_time=TRAJECTORY_TIME, adaptive=True):
+    def __init__(self, geo, x, options=None):
+        options = options or RHMCOptions()
+        self.options = options
+        step_size = STEP_SIZE if options.step_size is None else options.step_size
+        trajectory_time, adaptive = options.trajectory_time, options.step_size is None
         self.geo = geo
         self.adaptive = adaptive
         pt = geo.point(np.asarray(x, dtype=float).copy())
@@ -162,7 +189,7 @@ class RHMCChain:
         if rng.random() < accept_prob:
             self.accepted += 1
             self.pt = end
-            if geo.residual(end.x) > RESTORE_ABOVE:     # round-off and the CG residuals drift
+            if geo.residual(end.x) > self.options.restore_above:     # round-off and the CG residuals drift
                 restored = geo.restore(self.pt)
                 if restored is not None:
                     self.pt = restored
@@ -170,7 +197,7 @@ class RHMCChain:
             # Robbins-Monro on log h, averaged iterate used after burn-in
             self._adapt_t += 1
             t = self._adapt_t
-            log_h = np.log(self.h) + (accept_prob - TARGET_ACCEPT) / (t + 4) ** 0.6
+            log_h = np.log(self.h) + (accept_prob - self.options.target_accept) / (t + 4) ** 0.6
             self.h = float(np.exp(np.clip(log_h, np.log(1e-4), np.log(2.0))))
             self._log_h_avg += (log_h - self._log_h_avg) / t
         return self.pt.x
@@ -206,10 +233,11 @@ class RHMCChain:
 
 
 def sample_rhmc(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
-                step_size=None, trajectory_time=None, checkpoint=None):
+                options=None, checkpoint=None):
     """Samples of a cluster ``ens`` by RHMC (module docstring). Returns (stored points in force
     units, seconds, set-up seconds, integrator steps, rejected trajectories, chain summaries).
     ``checkpoint``: a file (.npz) the run saves itself to and resumes from (``chains.run_chains``)."""
+    options = options or RHMCOptions()
     cone = ens.cone
     t_setup = time.perf_counter()
     rows, e, q, starts = constraint_rows(ens)
@@ -219,13 +247,11 @@ def sample_rhmc(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, to
     setup = time.perf_counter() - t_setup
     thin = 1 if thin is None else int(thin)
     burn = max(20, (n // chains) // 10) if burn is None else int(burn)
-    h0 = STEP_SIZE if step_size is None else float(step_size)
-    t_traj = TRAJECTORY_TIME if trajectory_time is None else float(trajectory_time)
-    sig = signature(ens, alpha, n, chains, chain_seeds, thin, burn, step_size=step_size,
-                    trajectory_time=t_traj)
+    sig = signature(ens, alpha, n, chains, chain_seeds, thin, burn, step_size=options.step_size,
+                    trajectory_time=float(options.trajectory_time))
 
     def make_chain(c):
-        return RHMCChain(geo, starts[c % 2], h0, t_traj, adaptive=step_size is None)
+        return RHMCChain(geo, starts[c % 2], options)
     stored, seconds, summaries = run_chains(make_chain, cone.m, n, chains, chain_seeds, thin, burn,
                                             sig=sig, name=f"rhmc dof={ens.dof}", progress=progress,
                                             checkpoint=checkpoint)
