@@ -416,12 +416,14 @@ def _invoke(cmd0, ranks, deck, out, params, resume_file, record, progress, nice,
     follower = follower_cls(log, params, enabled=progress)
     old_term = signal.signal(signal.SIGTERM, _raise_exit) if _main_thread() else None
     insert_failed = False
+    noted = set()
     try:
         while proc.poll() is None:
             time.sleep(1.0)
             follower.update()
             _prune(out)
-            if follower.insertion.get("atoms") is not None and not insert_failed:
+            if follower.insertion.get("atoms") is not None and "insertion" not in noted:
+                noted.add("insertion")
                 try:  # (the deck stops itself too; this also guards older deck copies)
                     check_insertion(follower.insertion, int(params["N"]), ranks,
                                     float(params["ke_insert_tol"]))
@@ -429,6 +431,14 @@ def _invoke(cmd0, ranks, deck, out, params, resume_file, record, progress, nice,
                     insert_failed = True
                     proc.terminate()
                     proc.wait(timeout=60)
+                else:  # in run.json at once: a run killed later keeps it
+                    _note_stages(record, follower, params, ranks, ok=True)
+                    write_json_atomic(out / "run.json", record)
+            if follower.relaxed.get("step") == stage_steps(params)["s3"] and \
+                    "relaxed" not in noted:
+                noted.add("relaxed")
+                _note_stages(record, follower, params, ranks)
+                write_json_atomic(out / "run.json", record)
     except (KeyboardInterrupt, SystemExit):
         proc.terminate()  # the newest checkpoint is kept; the next run resumes from it
         proc.wait(timeout=60)
@@ -444,12 +454,7 @@ def _invoke(cmd0, ranks, deck, out, params, resume_file, record, progress, nice,
                     "returncode": proc.returncode, **follower.summary()})
         record["liggghts_version"] = follower.version or record.get("liggghts_version")
         record["timings"] = _timings(record)
-        if follower.insertion:
-            record["insertion"] = dict(follower.insertion, N=int(params["N"]), ranks=ranks,
-                                       ke_insert_tol=float(params["ke_insert_tol"]))
-        relaxed = follower.relaxed
-        if relaxed.get("step") == stage_steps(params)["s3"]:
-            record["relaxed_state"] = dict(relaxed, ranks=ranks)
+        _note_stages(record, follower, params, ranks)
         _prune(out)
     state = follower.state
     if state.get("status") == "insert_failed" or (insert_failed and state.get("status") is None):
@@ -472,6 +477,18 @@ def _invoke(cmd0, ranks, deck, out, params, resume_file, record, progress, nice,
     record["error"] = error
     write_json_atomic(out / "run.json", record)
     raise LiggghtsRunError(f"LIGGGHTS failed in {out}: {error} (log {log})")
+
+
+def _note_stages(record, follower, params, ranks, ok=None) -> None:
+    """Copy the end of stage 1 (``insertion``) and of stage 3 (``relaxed_state``) into the record."""
+    if follower.insertion:
+        prev = record.get("insertion") or {}
+        record["insertion"] = dict(follower.insertion, N=int(params["N"]), ranks=ranks,
+                                   ke_insert_tol=float(params["ke_insert_tol"]))
+        if ok is not None or "ok" in prev:
+            record["insertion"]["ok"] = ok if ok is not None else prev["ok"]
+    if follower.relaxed.get("step") == stage_steps(params)["s3"]:
+        record["relaxed_state"] = dict(follower.relaxed, ranks=ranks)
 
 
 def _timings(record) -> dict:
