@@ -15,10 +15,11 @@ from .reference import available, reference
 #: public name -> module (relative to this package) that defines it
 _LAZY = {
     "Packing": ".packing", "load": ".readers", "GrainTable": ".analysis", "analyse": ".analysis",
-    "summary": ".analysis_summary",
+    "summary": ".analysis_summary", "export_ovito": ".export",
 }
 
-__all__ = ["Packing", "load", "GrainTable", "analyse", "summary", "reference", "available"]
+__all__ = ["Packing", "load", "GrainTable", "analyse", "summary", "reference", "available",
+           "export_ovito"]
 
 
 def __getattr__(name):

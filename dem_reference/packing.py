@@ -15,8 +15,9 @@ class Packing:
     ``id_i`` exerted by ``id_j`` (so ``-force[c]`` acts on ``id_j``), split into ``force_normal`` and
     ``force_tangential``; ``contact_point[c]`` is the contact point. Wall contacts: ``wall_index[w]``
     (0..5 = xlo xhi ylo yhi zlo zhi), ``wall_grain[w]`` (atom id) and ``wall_force[w]`` (force on the
-    grain). ``box[a] = (lo, hi)`` is the wall position along axis a. ``meta`` holds provenance
-    (pressure, LIGGGHTS version, deck parameters, time step, ...).
+    grain). ``box[a] = (lo, hi)`` is the wall position along axis a, or the period along a
+    periodic axis (``periodic[a]`` True: no walls there, branch vectors by minimum image).
+    ``meta`` holds provenance (pressure, LIGGGHTS version, deck parameters, time step, ...).
     """
 
     ids: np.ndarray
@@ -32,6 +33,7 @@ class Packing:
     wall_force: np.ndarray
     box: np.ndarray
     meta: dict = field(default_factory=dict)
+    periodic: np.ndarray = field(default_factory=lambda: np.zeros(3, bool))
 
     @property
     def n_grains(self) -> int:
@@ -55,6 +57,12 @@ class Packing:
 
     @property
     def branch_vectors(self) -> np.ndarray:
-        """Vector from the centre of grain i to the centre of grain j, per contact (M, 3)."""
+        """Vector from the centre of grain i to the centre of grain j, per contact (M, 3); along
+        periodic axes the minimum image."""
         r = self.rows(self.pairs.ravel()).reshape(-1, 2)
-        return self.positions[r[:, 1]] - self.positions[r[:, 0]]
+        b = self.positions[r[:, 1]] - self.positions[r[:, 0]]
+        periodic = np.asarray(self.periodic, bool)
+        if periodic.any():
+            length = np.asarray(self.box, float)[:, 1] - np.asarray(self.box, float)[:, 0]
+            b[:, periodic] -= length[periodic] * np.round(b[:, periodic] / length[periodic])
+        return b

@@ -1,7 +1,7 @@
 """Command line: ``granular-ensembles`` / ``python -m ensembles``.
 
     granular-ensembles grain --z 8 --mu 0.5 --alpha 2 --samples 100000 --seed 1 --json OUT
-    granular-ensembles analyse DIR --out OUT     (per-grain table and summary with k-gamma fits)
+    granular-ensembles analyse RUN --out OUT     (per-grain table, summary, OVITO dumps of any run)
     granular-ensembles scan --out results/alpha_scan      (alpha^-1 scan)
     granular-ensembles reproduce --out results            (paper table from the shipped packings)
 
@@ -143,40 +143,67 @@ def format_fitted(s: dict) -> str:
     return "\n".join(lines)
 
 
+def _analyse_parser():
+    from dem_reference.analysis_summary import add_analysis_options
+    ap = argparse.ArgumentParser(prog="granular-ensembles analyse",
+                                 description="Analyse a DEM run (LIGGGHTS or LAMMPS, any deck): the "
+                                             "per-grain table (grains.csv), its summary with the "
+                                             "k-gamma fits (summary.json), and for OVITO the "
+                                             "per-grain results (grains.dump) and the contact "
+                                             "network with its forces (contacts.dump).")
+    ap.add_argument("dir", nargs="?", default=None,
+                    help="run folder (or a run directory holding final/), e.g. a shipped packing; "
+                         "its dumps are found by their headers (optional with --atoms and --pairs)")
+    ap.add_argument("--atoms", help="the atom dump (default: the one found in DIR)")
+    ap.add_argument("--pairs", help="the grain-grain contact dump (default: found in DIR)")
+    ap.add_argument("--walls", help="the wall/gran/local dump (default: found in DIR, if any)")
+    ap.add_argument("--deck", action="append",
+                    help="deck or log naming the local dumps' columns (repeatable; default: the "
+                         "ones found in DIR)")
+    ap.add_argument("--snapshot", type=int, default=-1,
+                    help="snapshot of the atom dump, by index (default -1: the last)")
+    ap.add_argument("--timestep", type=int, default=None,
+                    help="snapshot by timestep instead of --snapshot (default: not used)")
+    ap.add_argument("--out", required=True, help="output folder for grains.csv, summary.json, "
+                                                 "grains.dump, contacts.dump (created; required)")
+    add_analysis_options(ap)
+    return ap
+
+
 def cmd_analyse(argv) -> int:
-    """``granular-ensembles analyse DIR --out OUT``: OUT/grains.csv and OUT/summary.json."""
+    """``granular-ensembles analyse RUN --out OUT``: table, summary and OVITO dumps of a run."""
     import os
 
-    from dem_reference.analysis_summary import add_analysis_options, analysis_options
+    from dem_reference.analysis_summary import analysis_options
 
     from .errors import EnsembleError
-    ap = argparse.ArgumentParser(prog="granular-ensembles analyse",
-                                 description="Analyse a DEM run: the per-grain table (grains.csv) "
-                                             "and its summary with the k-gamma fits (summary.json).")
-    ap.add_argument("dir", help="run directory (or its final/ folder), e.g. a shipped packing")
-    ap.add_argument("--out", required=True, help="output folder for grains.csv and summary.json "
-                                                 "(created; required, no default)")
-    add_analysis_options(ap)
-    args = ap.parse_args(argv)
+    args = _analyse_parser().parse_args(argv)
     try:
         from dem_reference.analysis import analyse
+        from dem_reference.export import export_ovito
         from dem_reference.readers import load
 
         from .provenance import provenance, write_json_atomic
         from .stats.packing import summary_with_fits
-        packing = load(args.dir)
+        packing = load(args.dir, atoms=args.atoms, pairs=args.pairs, walls=args.walls,
+                       deck=args.deck, snapshot=args.snapshot, timestep=args.timestep)
         options = analysis_options(args)
         table = analyse(packing, **options)
         s = summary_with_fits(packing, table)
-        s["provenance"] = provenance(dir=str(args.dir), **options)
+        s["provenance"] = provenance(dir=str(args.dir), atoms=args.atoms, pairs=args.pairs,
+                                     walls=args.walls, deck=args.deck, step=packing.meta["step"],
+                                     **options)
         os.makedirs(args.out, exist_ok=True)
         table.to_csv(os.path.join(args.out, "grains.csv"))
         write_json_atomic(os.path.join(args.out, "summary.json"), s)
+        dumps = export_ovito(args.out, packing, table)
     except EnsembleError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(format_fitted(s))
-    print(f"wrote {os.path.join(args.out, 'grains.csv')} and {os.path.join(args.out, 'summary.json')}")
+    print(f"wrote {os.path.join(args.out, 'grains.csv')}, {os.path.join(args.out, 'summary.json')}, "
+          f"{dumps['grains']} and {dumps['contacts']} (open grains.dump in OVITO, colour by "
+          "pressure)")
     return 0
 
 

@@ -1,9 +1,12 @@
-"""Readers of LIGGGHTS dumps and dem_reference.load, on real output of a tiny LIGGGHTS run.
+"""Readers of LIGGGHTS dumps and dem_reference.load on our deck's final files.
 
-The run (150 grains, shortened stages, stopped by t_max while still compressing) is made once per
-session in a tmp dir; the bad-input cases are edited copies of its files.
+The reading tests run on a small synthetic packing written in decks/compress.in's layout
+(dem_reference.export.write_final; no LIGGGHTS needed); the bad-input cases are edited copies of
+its files. The tests marked ``liggghts`` read the output of a tiny real LIGGGHTS run (150 grains,
+shortened stages, stopped by t_max while still compressing), made once per session.
 """
 import gzip
+import json
 import shutil
 
 import numpy as np
@@ -12,12 +15,20 @@ import pytest
 import dem_reference
 from dem_reference import readers
 from dem_reference.errors import DumpFormatError
+from dem_reference.export import write_final
+from dem_reference.synthetic import synthetic_packing
 from ensembles.errors import EnsembleError
 
-pytestmark = pytest.mark.skipif(shutil.which("liggghts") is None,
-                                reason="liggghts not on PATH (apt-get install -y liggghts)")
+
+
+def needs_liggghts(test):
+    skip = pytest.mark.skipif(shutil.which("liggghts") is None,
+                              reason="liggghts not on PATH (apt-get install -y liggghts)")
+    return pytest.mark.liggghts(skip(test))
+
 
 TINY = {"t_grow": "0.02", "t_relax": "0.01", "I": "5e-3", "t_max": "0.6", "check_every": "1000"}
+N_SYNTH = 150
 
 
 @pytest.fixture(scope="session")
@@ -29,12 +40,23 @@ def run_dir(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="session")
+def own_dir(tmp_path_factory):
+    """A synthetic packing written as our deck writes a final state, with a run.json."""
+    pk = synthetic_packing(N_SYNTH, 0.5, seed=1)
+    pk.meta["step"] = 1000
+    pk.meta["atom_force"] = np.zeros((N_SYNTH, 3))
+    out = tmp_path_factory.mktemp("own") / "final"
+    write_final(out, pk, status="max_time", pressure=55.5)
+    (out / "run.json").write_text(json.dumps({"parameters": {"N": str(N_SYNTH), "mu_wall": "0.0"}}))
+    return out
+
+
 @pytest.fixture
-def final(run_dir, tmp_path):
-    """A writable copy of the run's final folder (plus run.json)."""
+def final(own_dir, tmp_path):
+    """A writable copy of the synthetic run's final folder (with its run.json)."""
     dst = tmp_path / "final"
-    shutil.copytree(run_dir / "final", dst)
-    shutil.copy(run_dir / "run.json", dst / "run.json")
+    shutil.copytree(own_dir, dst)
     return dst
 
 
@@ -42,6 +64,7 @@ def _lines(path):
     return path.read_text().splitlines(keepends=True)
 
 
+@needs_liggghts
 def test_atom_dump_by_name(run_dir):
     a = readers.read_atoms(run_dir / "final" / "atoms.dump")
     assert a["ids"].shape == (150,) and np.all(np.diff(a["ids"]) > 0)
@@ -49,7 +72,7 @@ def test_atom_dump_by_name(run_dir):
     assert a["f"].shape == (150, 3) and a["v"].shape == (150, 3)
 
 
-def test_columns_found_by_name_not_position(run_dir, final):
+def test_columns_found_by_name_not_position(own_dir, final):
     path = final / "atoms.dump"
     lines = _lines(path)
     k = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: ATOMS"))
@@ -60,17 +83,17 @@ def test_columns_found_by_name_not_position(run_dir, final):
         vals = lines[i].split()
         lines[i] = " ".join(vals[p] for p in perm) + "\n"
     path.write_text("".join(lines))
-    a, b = readers.read_atoms(path), readers.read_atoms(run_dir / "final" / "atoms.dump")
+    a, b = readers.read_atoms(path), readers.read_atoms(own_dir / "atoms.dump")
     assert np.array_equal(a["ids"], b["ids"]) and np.array_equal(a["positions"], b["positions"])
 
 
-def test_named_local_header_equals_compute_header(run_dir, final):
+def test_named_local_header_equals_compute_header(own_dir, final):
     path = final / "pairs.dump"
     lines = _lines(path)
     k = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: ENTRIES"))
     lines[k] = "ITEM: ENTRIES " + " ".join(readers.local_names("pair", readers.PAIR_KEYWORDS)) + "\n"
     path.write_text("".join(lines))
-    a, b = readers.read_pairs(path), readers.read_pairs(run_dir / "final" / "pairs.dump")
+    a, b = readers.read_pairs(path), readers.read_pairs(own_dir / "pairs.dump")
     assert np.array_equal(a["pairs"], b["pairs"]) and np.array_equal(a["force"], b["force"])
     assert len(a["pairs"]) > 0
 
@@ -82,7 +105,17 @@ def test_deck_computes_match_reader_layout():
     assert "compute wgl all wall/gran/local " + " ".join(readers.WALL_KEYWORDS) in deck
 
 
-def test_load_fills_packing(run_dir):
+def test_load_fills_packing(own_dir):
+    p = dem_reference.load(own_dir)
+    assert isinstance(p, dem_reference.Packing) and p.n_grains == N_SYNTH
+    assert p.pairs.shape == (p.n_contacts, 2) and p.force.shape == (p.n_contacts, 3)
+    assert p.wall_index.shape == p.wall_grain.shape == (len(p.wall_force),) and len(p.wall_force)
+    assert p.meta["pressure"] == 55.5 and p.meta["status"] == "max_time"
+    assert p.meta["frictionless_walls"] is True and p.meta["step"] == 1000
+
+
+@needs_liggghts
+def test_load_fills_liggghts_packing(run_dir):
     p = dem_reference.load(run_dir)
     q = dem_reference.load(run_dir / "final")
     assert isinstance(p, dem_reference.Packing) and p.n_grains == 150
@@ -99,13 +132,13 @@ def test_load_fills_packing(run_dir):
     assert p.meta["frictionless_walls"] is True
 
 
-def test_gzip_files(run_dir, final):
+def test_gzip_files(own_dir, final):
     for name in ("atoms.dump", "pairs.dump", "walls.dump", "walls.txt"):
         src = final / name
         with open(src, "rb") as fi, gzip.open(str(src) + ".gz", "wb") as fo:
             fo.write(fi.read())
         src.unlink()
-    p, q = dem_reference.load(final), dem_reference.load(run_dir)
+    p, q = dem_reference.load(final), dem_reference.load(own_dir)
     assert np.array_equal(p.positions, q.positions) and np.array_equal(p.force, q.force)
     assert np.array_equal(p.wall_force, q.wall_force)
 
@@ -191,7 +224,7 @@ def test_grain_outside_walls(final):
     path = final / "walls.txt"
     lines = _lines(path)
     row = lines[2].split()  # xlo: move the wall inwards by two diameters
-    row[1] = repr(float(row[1]) + 4 * 2.89e-3)
+    row[1] = repr(float(row[1]) + 4 * 1.0)  # the synthetic grains' diameter is 1
     lines[2] = " ".join(row) + "\n"
     path.write_text("".join(lines))
     with pytest.raises(DumpFormatError, match="outside the walls"):
