@@ -268,6 +268,11 @@ class Cluster(ForceModel):
         return (f"Cluster(grains={self.n_grains}, contacts={self.cone.z}, mu={self.mu:g}, "
                 f"boundary={self.boundary}, dof={self.dof})")
 
+    def moment_rows(self):
+        """Rows (6, m) of the boundary contacts' force moment (symmetric part) in the variables
+        (``contact_network.moment_rows``); free and stress boundaries."""
+        return moment_rows(self.contacts, self.cone.tangents, self.mu)
+
     def grain_pressures(self, normal) -> np.ndarray:
         """Per sample and grain, p_i from the sampled normal forces (n, contacts): the incidence
         of the free contacts plus the fixed boundary forces' share."""

@@ -55,7 +55,15 @@ class ForceModel:
                 "(ensembles.forces.samplers.options_class(method) names the class)")
         return sample(self, alpha, n, **options)
 
-    def method_for(self, method: str = "auto") -> str:
+    def method_for(self, method: str = "auto", constraints=None) -> str:
         """The sampler ``sample(method=method)`` runs on this model (``samplers.choose``)."""
         from .samplers import choose
-        return choose(self, method)
+        return choose(self, method, constraints)
+
+    def force_variables(self):
+        """The model's forces as cvxpy expressions (``conditioning.ForceVariables``), made once:
+        constraints on them condition ``sample(..., constraints=[...])``."""
+        if "variables" not in self.cache:
+            from .conditioning import ForceVariables
+            self.cache["variables"] = ForceVariables(self)
+        return self.cache["variables"]

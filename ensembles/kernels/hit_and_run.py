@@ -244,3 +244,75 @@ def first_hit(x, u, z, dm1, mu, last):
             best = hi
             hit = j
     return best, hit
+
+
+@njit(cache=True)
+def constraint_chord(x, u, G, h, soc_ptr, soc_a, soc_b, soc_c, soc_d, lo, hi):
+    """Intersect [lo, hi] with the chord of x + s u in {G x <= h} and in the cones
+    ||A_k x + b_k|| <= c_k . x + d_k (rows soc_ptr[k]:soc_ptr[k+1] of soc_a, soc_b): the same
+    quadratic and interval as a Coulomb cone (``cone.soc_interval``)."""
+    m = x.shape[0]
+    for i in range(G.shape[0]):
+        gx = 0.0
+        gu = 0.0
+        for a in range(m):
+            gx += G[i, a] * x[a]
+            gu += G[i, a] * u[a]
+        lo, hi = halfspace(h[i] - gx, -gu, lo, hi)
+    for k in range(soc_d.shape[0]):
+        sig = soc_d[k]
+        beta = 0.0
+        for a in range(m):
+            sig += soc_c[k, a] * x[a]
+            beta += soc_c[k, a] * u[a]
+        qa = beta * beta
+        qh = sig * beta
+        qc = sig * sig
+        for r in range(soc_ptr[k], soc_ptr[k + 1]):
+            rx = soc_b[r]
+            ru = 0.0
+            for a in range(m):
+                rx += soc_a[r, a] * x[a]
+                ru += soc_a[r, a] * u[a]
+            qa -= ru * ru
+            qh -= rx * ru
+            qc -= rx * rx
+        lo, hi = soc_interval(qa, qh, qc, sig, beta, lo, hi)
+    return lo, hi
+
+
+@njit(cache=True)
+def run_conditioned_chain(x, directions, rates, z, dm1, mu, G, h, soc_ptr, soc_a, soc_b, soc_c,
+                          soc_d, n_keep, thin, project, anchor, out):
+    """Hit-and-run (systematic scan over the rows of ``directions``) on the force cone cut by
+    the user's constraints (``constraint_chord``), density exp(-rate s) along each row; every
+    1024 moves x is projected back onto anchor + span(project). Returns zero-length chords."""
+    q, m = directions.shape
+    inverse = np.empty((q, z))
+    for i in range(q):
+        for j in range(z):
+            inverse[i, j] = 1.0 / directions[i, j] if directions[i, j] != 0.0 else INF
+    stuck = 0
+    steps = 0
+    i = -1
+    for it in range(n_keep):
+        for _ in range(thin):
+            i = i + 1 if i + 1 < q else 0
+            u = directions[i]
+            lo, hi = chord(x, u, inverse[i], z, dm1, mu, INF)
+            lo, hi = constraint_chord(x, u, G, h, soc_ptr, soc_a, soc_b, soc_c, soc_d, lo, hi)
+            if lo > 0.0:
+                lo = 0.0
+            if hi < 0.0:
+                hi = 0.0
+            s = chord_step(lo, hi, rates[i], np.random.random())
+            for a in range(m):
+                x[a] += s * u[a]
+            if hi - lo <= 0.0:
+                stuck += 1
+            steps += 1
+            if steps & 1023 == 0:
+                _reproject(x, project, anchor, np.zeros(0))
+        for a in range(m):
+            out[it, a] = x[a]
+    return stuck

@@ -12,6 +12,7 @@ in units where alpha = 1 (so force scales over many decades are alike):
 | ``local`` | ``local`` | small prescribed-boundary clusters; sparse clusters | sparse moves of each grain's neighbourhood, then dense rows (or projected Gaussians) |
 | ``billiard`` | ``billiard`` | free-boundary clusters | billiard walk on the slice, metric re-rounded in burn-in; p ~ Gamma(dof) |
 | ``rhmc`` | ``rhmc`` | prescribed boundaries, dof >= ``RHMC_MIN_DOF`` | Riemannian HMC in the barrier metric |
+| ``conditioned`` | ``conditioned`` | ``constraints=`` given | hit-and-run on the cone cut by cvxpy constraints (``forces.conditioning``) |
 
 The chain samplers (``billiard``, ``rhmc``) follow the chains protocol (``chains.run_chains``:
 a chain object with ``step``, ``end_adaptation``, ``state``/``restart`` and ``summary``; long
@@ -20,6 +21,7 @@ passed as ``sample(..., options=...)``.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -27,7 +29,8 @@ import numpy as np
 from ...errors import InvalidInputError
 from ..samples import ForceSamples, package
 
-METHODS = ("auto", "exact", "factorised", "rounded", "local", "rhmc", "billiard", "plain")
+METHODS = ("auto", "exact", "factorised", "rounded", "local", "rhmc", "billiard", "plain",
+           "conditioned")
 #: Clusters with prescribed boundary forces and at least this many force degrees of freedom (and
 #: every sparse-basis cluster) sample under 'auto' with rhmc: on 175 grains (dof 393) of the 55.5 Pa
 #: packing rhmc gave 1.6x the worst grain's share ESS/s of the local sampler and split R-hat <=
@@ -82,12 +85,21 @@ def _auto(model) -> str:
     return "exact" if single and not cone.frictional and model.dof - 1 <= EXACT_MAX_DIM else "factorised"
 
 
-def choose(model, method: str = "auto") -> str:
-    """The sampler ``sample(model, method=method)`` runs (resolves 'auto'; raises
-    InvalidInputError where ``sample`` would)."""
+def choose(model, method: str = "auto", constraints=None) -> str:
+    """The sampler ``sample(model, method=method, constraints=...)`` runs (resolves 'auto';
+    raises InvalidInputError where ``sample`` would)."""
     cone = model.cone
     if method not in METHODS:
         raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
+    if constraints or method == "conditioned":
+        if method not in ("auto", "conditioned") or not constraints:
+            raise InvalidInputError("constraints= runs the conditioned sampler (method='auto' or "
+                                    f"'conditioned', with a non-empty list); got method={method!r}")
+        if cone.sparse:
+            raise InvalidInputError("the conditioned sampler needs a dense null-space basis: "
+                                    "build the cluster with basis='dense' (up to "
+                                    "cluster.MAX_DENSE_VARIABLES force variables)")
+        return "conditioned"
     if method == "billiard" and cone.affine:
         raise InvalidInputError("the billiard sampler runs on the slice of free-boundary "
                                 "clusters; with prescribed boundary forces use method='rhmc'")
@@ -113,6 +125,19 @@ def choose(model, method: str = "auto") -> str:
     return method
 
 
+def model_conditions(model, constraints):
+    """The compiled constraints of ``model`` (``forces.conditioning``), its force cap f_max
+    (if any) added as f_c <= f_max."""
+    from ..conditioning import compile_constraints
+    cond = compile_constraints(model.force_variables(), list(constraints))
+    if model.f_max is None:
+        return cond
+    cap = np.zeros((model.z, model.cone.m))
+    cap[np.arange(model.z), np.arange(model.z)] = 1.0
+    return dataclasses.replace(cond, G=np.vstack([cond.G, cap]),
+                               h=np.concatenate([cond.h, np.full(model.z, model.f_max)]))
+
+
 def _positive(name, value):
     try:
         v = float(value)
@@ -131,6 +156,9 @@ def _check(model, method, n, chains, thin, burn, total_pressure, checkpoint, opt
     if (thin is not None and (int(thin) != thin or thin < 1)) or \
             (burn is not None and (int(burn) != burn or burn < 0)):
         raise InvalidInputError(f"thin must be >= 1 and burn >= 0 (integers), got thin={thin}, burn={burn}")
+    if method == "conditioned" and total_pressure is not None:
+        raise InvalidInputError("fixed total pressure with constraints: add it as a constraint "
+                                "(v.pressure == P) instead")
     if total_pressure is not None:
         total_pressure = _positive("total_pressure", total_pressure)
         if method not in ("factorised", "local", "rhmc", "billiard") or model.cone.affine:
@@ -154,7 +182,8 @@ def _check(model, method, n, chains, thin, burn, total_pressure, checkpoint, opt
 
 def sample(model, alpha, n, *, seed=None, chains: int = 1, progress: bool = False,
            method: str = "auto", thin: int | None = None, burn: int | None = None,
-           total_pressure: float | None = None, checkpoint=None, options=None) -> ForceSamples:
+           total_pressure: float | None = None, checkpoint=None, options=None,
+           constraints=None) -> ForceSamples:
     """Draw ``n`` samples of ``model`` (a SingleGrain or Cluster), split equally over
     ``chains``, at angoricity 1/``alpha``, with the sampler ``method`` (``choose``).
 
@@ -165,16 +194,24 @@ def sample(model, alpha, n, *, seed=None, chains: int = 1, progress: bool = Fals
     re-rounded). ``total_pressure``: microcanonical at fixed total p instead (cones without a cap
     or prescribed forces; alpha then only sets the chain's units). ``checkpoint``: billiard and
     rhmc, a file the run saves itself to every few minutes and resumes from. ``options``: the
-    sampler's own settings (``options_class(method)``). Same seed, same arguments: bitwise the
-    same samples.
+    sampler's own settings (``options_class(method)``). ``constraints``: cvxpy constraints on
+    ``model.force_variables()`` (``forces.conditioning``): the ensemble conditioned on them
+    (method 'conditioned'). Same seed, same arguments: bitwise the same samples.
     """
     alpha = _positive("alpha", alpha)
-    method = choose(model, method)
+    method = choose(model, method, constraints)
     total_pressure = _check(model, method, n, chains, thin, burn, total_pressure, checkpoint,
                             options)
     n, chains = int(n), int(chains)
     ss = np.random.SeedSequence(seed)
     setup_seed, *chain_seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(chains + 1)]
+    if method == "conditioned":
+        from . import conditioned
+        x, seconds, setup, thin, steps, stuck = conditioned.sample(
+            model, model_conditions(model, constraints), alpha, n, chains, setup_seed,
+            chain_seeds, thin, burn, progress)
+        return package(model, x, chains, seconds, model.setup_seconds + setup, method, alpha,
+                       thin, steps, seed, stuck)
     if method == "exact":
         from . import exact
         x, seconds = exact.sample(model, alpha, n, ss)
