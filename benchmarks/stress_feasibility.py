@@ -1,7 +1,7 @@
 """Whole-interior clusters with fixed boundary stress: does the feasible set have an interior?
 
 `OPENBLAS_NUM_THREADS=1 python benchmarks/stress_feasibility.py 13.9 27.8 55.5 111.1 222.2 --json
-benchmarks/results_stress_feasibility.json`: per shipped packing (wall pressure in Pa), the
+records/benchmarks/results_stress_feasibility.json`: per shipped packing (wall pressure in Pa), the
 interior non-rattler grains as one cluster with `boundary='stress'`; prints and writes dof and the
 interior point's margin t*, or the InfeasibleContactsError's t* (reported, not sampled).
 """

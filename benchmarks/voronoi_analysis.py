@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dem_reference.analysis import analyse  # noqa: E402
-from dem_reference.analysis_summary import summary  # noqa: E402
+from ensembles.stats.packing import summary_with_fits as summary  # noqa: E402 - stress, fits, sensitivity
 from dem_reference.synthetic import synthetic_packing  # noqa: E402
 
 

@@ -271,8 +271,11 @@ def format_summary(s: dict, sensitivity: bool = True) -> str:
         lines.append("contact p in sixths of the box (Pa): " + "; ".join(
             f"{k} " + " ".join(f"{v:.3g}" for v in prof[k]) for k in "xyz"))
     mid = s["stress"]["interior_midpoint"]
-    if mid:
+    if mid and mid.get("n_contacts"):
         lines.append(f"stress (interior, midpoint): p={mid['p']:.5g} q/p={mid['q_over_p']:.3g}")
+    elif mid is not None:
+        lines.append("stress (interior, midpoint): no contact midpoint lies in the interior (the "
+                     "packing is too small for its wall margin)")
     pf = s["packing_fraction"]
     if pf["interior_voronoi"] is not None:
         lines.append(f"interior phi: Voronoi {pf['interior_voronoi']:.4f}, box {pf['interior_box']:.4f}")

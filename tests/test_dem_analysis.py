@@ -491,3 +491,13 @@ def test_bad_input_errors():
         fit_packing(good, analyse(make_packing([[0.3, 0.5, 0.5]], 0.25, box)))
     with pytest.raises(InvalidInputError):
         synthetic_packing(1)
+
+
+def test_summary_text_of_a_packing_without_interior_contacts(small):
+    """300 grains: no contact midpoint lies 3 d inside the walls; the text says so (it used to
+    raise a TypeError formatting the interior q/p of no contacts)."""
+    from dem_reference.analysis_summary import format_summary, summary
+    s = summary(small, analyse(small))
+    assert s["stress"]["interior_midpoint"]["n_contacts"] == 0
+    assert s["stress"]["interior_midpoint"]["q_over_p"] is None
+    assert "no contact midpoint lies in the interior" in format_summary(s)

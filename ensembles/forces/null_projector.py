@@ -103,7 +103,7 @@ class NullProjector:
         # the rows at the large pivots (factorisation order, perm_r[i] = position of row i) are
         # independent and span the others. Solves: a Cholesky factor (CHOLMOD) of the independent
         # rows' normal matrix, positive definite, faster per solve than the LU factor
-        # (benchmarks/RESULTS.md). A dependent row's pivot is delta (1 + |a|^2): a row that needs
+        # (records/benchmarks/RESULTS.md). A dependent row's pivot is delta (1 + |a|^2): a row that needs
         # large coefficients a on the others (the whole interior at 222.2 Pa with fixed stress:
         # 1.5e-8, between pivots 5e-10 and 1.7e-6, no gap) passes the threshold; the factor is
         # singular, and the kept row with the smallest pivot is taken as dependent, up to

@@ -16,7 +16,7 @@ along S w, and the reflection at contact j uses the normal n = P E_j S_j grad g_
 section, which needs only P's columns at contact j's variables: computed once per metric by a
 sparse solve per column at the contact's first reflection and cached (``cache_bytes``), a
 reflection costs O(m) in a numba kernel (``ensembles.kernels.billiard``) instead of a pair of triangular
-solves (1184 grains: ~80 us against ~1.4 ms, benchmarks/RESULTS.md). S is where mixing is won or
+solves (1184 grains: ~80 us against ~1.4 ms, records/benchmarks/RESULTS.md). S is where mixing is won or
 lost: at the analytic centre's Dikin metric, contacts whose typical force differs from their
 centre value by 20x (a 175-grain cluster) mix 10x slower than the rest. So during burn-in S is
 re-estimated ``rounds`` times from the chain's own per-contact covariance (S_j = C_j^(1/2)),
@@ -26,7 +26,7 @@ fixed, valid Markov chain.
 Why billiards: Riemannian HMC in the barrier metric (``rhmc``) needs a sparse factorisation, a
 selected inverse and several CG solves per integrator step (0.6 s at 1184 grains, ~20 steps
 per trajectory); a reflection here is a pass over the cached columns once the cache is warm.
-Measured on the 55.5 Pa packing before the cache (benchmarks/RESULTS.md): on 175 grains 5-17x
+Measured on the 55.5 Pa packing before the cache (records/benchmarks/RESULTS.md): on 175 grains 5-17x
 rhmc's worst-grain and ~4x its median share ESS per second, on 1184 grains 2x both. Not for
 prescribed boundary forces (density exp(-alpha p) on an affine set: rhmc).
 """
