@@ -24,6 +24,7 @@ from ensembles.forces import SingleGrain, random_grain
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import fit_moments
 
+from .args import at_least
 from .farm import run_tasks
 
 
@@ -102,17 +103,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="granular-ensembles scan", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="results/alpha_scan", help="output folder (default: %(default)s)")
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+    ap.add_argument("--workers", type=at_least(1, "worker processes"), default=os.cpu_count() or 1,
                     help="local worker processes (default: the CPU count, here %(default)s)")
     ap.add_argument("--scheduler", default=None,
                     help="dask.distributed scheduler address, or 'local' for a LocalCluster "
                          "(default: none, a local process pool)")
-    ap.add_argument("--samples", type=int, default=20000, help="samples per task (default: %(default)s)")
+    ap.add_argument("--samples", type=at_least(1), default=20000, help="samples per task (default: %(default)s)")
     ap.add_argument("--quick", action="store_true",
                     help="a small grid (z = 4, 8; 3 alphas) (default: off, the full grid)")
     ap.add_argument("--clusters", action="store_true",
                     help="scan clusters of the shipped packings instead (studies.cluster_scan) (default: off)")
-    ap.add_argument("--shells", type=int, default=2,
+    ap.add_argument("--shells", type=at_least(1, "contact shells"), default=2,
                     help="cluster size in contact shells (--clusters) (default: %(default)s)")
     args = ap.parse_args(argv)
     if args.clusters:

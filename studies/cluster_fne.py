@@ -39,6 +39,7 @@ from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat
 
 from . import data, paper, plots
+from .args import at_least, packing_folder
 
 BATCHES = 10      # per chain, for the error of pooled per-class fits
 #: fewest inner grains of a contact class for its pooled fit, and for its histogram and the k_f(z) line
@@ -146,7 +147,7 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     mix = cl.mixing_values(s)      # shares p_i / P with free boundaries (see its docstring)
     ess = [_ess(s.per_chain(mix[:, j])) for j in np.flatnonzero(ok)]
     rhat = [split_rhat(s.per_chain(mix[:, j])) for j in np.flatnonzero(ok)] if chains > 1 else [np.nan]
-    res = {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "boundary": boundary,
+    res = {"folder": data.label(folder), "P_wall": pk.meta.get("pressure"), "boundary": boundary,
            "shells": shells, "grains": cl.n_grains, "inner_grains": int(ok.sum()),
            "contacts": cl.cone.z, "dof": cl.dof, "dropped": len(cl.dropped),
            "dem_residual": cl.dem_residual, "alpha": alpha, "samples": samples, "chains": chains,
@@ -169,7 +170,7 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
         res["alpha_matching_mean_p"] = alpha / scale
     lines = [c for c in sampled if sampled[c]["grains"] >= MIN_PLOT_GRAINS]
     if len(lines) >= 2:
-        from ensembles.joint.link import linear_fit
+        from ensembles.stats import linear_fit
         x = np.array(lines, float)
         res["k_f_of_z_sampled"] = linear_fit(x, np.array([sampled[c]["k"] for c in lines]),
                                              np.array([sampled[c]["k_err"] for c in lines])).as_dict()
@@ -224,17 +225,18 @@ def table_lines(results):
 
 
 def parser():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="granular-ensembles cluster", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="results/cluster", help="output folder (default: %(default)s)")
-    ap.add_argument("--packing", nargs="*", default=None,
+    ap.add_argument("--packing", nargs="*", default=None, type=packing_folder,
                     help="packing folders (default: every shipped reference packing)")
-    ap.add_argument("--shells", type=int, default=5,
+    ap.add_argument("--shells", type=at_least(1, "contact shells around the centre grain"), default=5,
                     help="contact shells around the centre grain (default: %(default)s)")
     ap.add_argument("--interior", action="store_true",
                     help="the whole interior (non-rattlers) as one cluster instead of shells (default: off)")
     ap.add_argument("--boundary", nargs="+", default=["free", "stress"],
                     help="boundary conditions to sample, each in turn (default: %(default)s)")
-    ap.add_argument("--samples", type=int, default=None,
+    ap.add_argument("--samples", type=at_least(1), default=None,
                     help=f"per cluster (default {LONG_SAMPLES} for rhmc and billiard, {LOCAL_SAMPLES} otherwise)")
     ap.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
     ap.add_argument("--method", default="auto", choices=("auto", "local", "rhmc", "billiard"),
@@ -282,7 +284,7 @@ def main(argv=None) -> int:
                                            method=args.method, burn=args.burn,
                                            checkpoint_dir=args.out, cache_bytes=cache_bytes))
             except InfeasibleContactsError as err:     # reported, not sampled
-                failed.append({"folder": str(folder), "boundary": b, "shells": shells,
+                failed.append({"folder": data.label(folder), "boundary": b, "shells": shells,
                                "error": str(err), "t_star": err.t_star})
                 print(f"{folder} {b}: {err}", flush=True)
         if results:

@@ -4,7 +4,9 @@
 
 Per packing (interior, non-rattler grains; p_i = sum of normal contact forces): global k-gamma
 fit of p; fits per contact number z by moments (Eq. 9), least squares and maximum likelihood;
-the law k_f = a z + b; alpha^-1 per class and alpha <p> against z; one-sample KS per class.
+the law k_f = a z + b (weighted, chi^2/dof, errors Birge-scaled); alpha^-1 per class (inverse-
+variance mean, the same) and alpha <p> against z; KS of every class against its moments fit, the
+p-value from a parametric bootstrap that refits each resample (studies.gof).
 Writes forces.json, forces.md and fig2_P*.png/pdf.
 """
 from __future__ import annotations
@@ -12,12 +14,11 @@ from __future__ import annotations
 import argparse
 import os
 
-from scipy import stats
-
 from ensembles.provenance import provenance, write_json_atomic
-from ensembles.stats import KGamma, fit_by_class, fit_moments
+from ensembles.stats import fit_by_class, fit_moments
 
-from . import data, paper, plots
+from . import data, gof, paper, plots
+from .args import at_least, packing_folder
 from .plots import class_histograms
 
 
@@ -29,22 +30,26 @@ def paper_record():
             "k_f_intercept": t("forces.k_f_of_z.intercept")}
 
 
-def analyse_forces(folder, min_count=100):
+def analyse_forces(folder, min_count=100, seed=0, ks_boot=gof.KS_BOOT):
     pk, table = data.analysed(folder)
     grains = table.select(interior=True, rattler=False)
     p, z = grains.pressure, grains.contacts
     g = fit_moments(p, 0.0)
     fits = fit_by_class(p, z, methods=("moments", "lsq", "mle"), min_count=min_count)
     line = fits.line("moments")
-    ainv, ainv_err = fits.weighted_theta("moments")
-    ks = {c: float(stats.kstest(p[z == c], KGamma(f.k, f.theta).cdf).pvalue)
-          for c, f in fits.fits["moments"].items()}
-    labels, mean_p = fits.labels("moments"), [float(p[z == c].mean()) for c in fits.labels("moments")]
-    return {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "n": len(grains),
+    ainv = fits.weighted_theta("moments")
+    labels = fits.labels("moments")
+    ks = {c: gof.kgamma_ks(p[z == c], 0.0, ks_boot, seed + int(c)) for c in labels}
+    mean_p = [float(p[z == c].mean()) for c in labels]
+    return {"folder": data.label(folder), "P_wall": pk.meta.get("pressure"), "n": len(grains),
             "global": {"k": g.k, "k_err": g.k_err, "alpha_inv": g.theta, "alpha_inv_err": g.theta_err},
-            "k_f_of_z": line.as_dict(), "alpha_inv_per_class": ainv, "alpha_inv_per_class_err": ainv_err,
-            "alpha_mean_p_per_z": {c: mp / ainv for c, mp in zip(labels, mean_p)},
-            "classes": fits.as_rows(), "ks_per_class_p": ks, "_fits": fits, "_p": p, "_z": z}
+            "k_f_of_z": line.as_dict(), "alpha_inv_per_class": ainv.value, "alpha_inv_per_class_err": ainv.err,
+            "alpha_inv_per_class_fit": {"chi2": ainv.chi2, "dof": ainv.dof, "birge": ainv.birge},
+            "alpha_mean_p_per_z": {c: mp / ainv.value for c, mp in zip(labels, mean_p)},
+            "ks_per_class_D": {c: t["D"] for c, t in ks.items()},
+            "ks_method": f"parametric bootstrap, {ks_boot} refitted resamples (seed {seed})",
+            "classes": fits.as_rows(), "ks_per_class_p": {c: t["p"] for c, t in ks.items()},
+            "_fits": fits, "_p": p, "_z": z}
 
 
 def figure(res, path_base):
@@ -80,27 +85,32 @@ CAPTION = ("Fig. 2 (DEM). Left: histograms (points) of the pressure per grain p 
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="granular-ensembles forces", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="results/forces", help="output folder (default: %(default)s)")
-    ap.add_argument("--packing", nargs="*", default=None,
+    ap.add_argument("--packing", nargs="*", default=None, type=packing_folder,
                     help="packing folders (default: every shipped reference packing)")
-    ap.add_argument("--min-count", type=int, default=100,
+    ap.add_argument("--min-count", type=at_least(3, "a class fit needs 3 grains"), default=100,
                     help="fewest grains for a contact class to be fitted (default: %(default)s)")
     args = ap.parse_args(argv)
     folders = data.folders(args.packing)
     os.makedirs(args.out, exist_ok=True)
     results = [analyse_forces(f, args.min_count) for f in folders]
     ref = paper_record()
-    lines = ["| P_wall | n | k | alpha^-1 (N) | k_f(z) slope | intercept | alpha^-1 per z (N) |",
-             "|---|---|---|---|---|---|---|",
-             f"| paper 55.5 | 80000 | {ref['k']} | {ref['alpha_inv_N']} | 0.63(9) | -0.5(3) | 0.0036(2) |"]
+    lines = ["| P_wall | n | k | alpha^-1 (N) | k_f(z) slope | intercept | chi^2/dof (k_f(z)) | "
+             "alpha^-1 per z (N) | chi^2/dof (alpha^-1 per z) | smallest per-class KS p |", "|" + "---|" * 10,
+             f"| paper 55.5 | 80000 | {ref['k']} | {ref['alpha_inv_N']} | 0.63(9) | -0.5(3) | - | 0.0036(2) | - | - |"]
     for res in results:
         figure(res, os.path.join(args.out, f"fig2_P{res['P_wall']}"))
-        g, ln = res["global"], res["k_f_of_z"]
+        g, ln, af = res["global"], res["k_f_of_z"], res["alpha_inv_per_class_fit"]
         lines.append(f"| {res['P_wall']} | {res['n']} | {g['k']:.2f}({g['k_err']:.2f}) | "
                      f"{g['alpha_inv']:.3e}({g['alpha_inv_err']:.1e}) | {ln['slope']:.3f}({ln['slope_err']:.3f}) | "
-                     f"{ln['intercept']:.2f}({ln['intercept_err']:.2f}) | "
-                     f"{res['alpha_inv_per_class']:.3e}({res['alpha_inv_per_class_err']:.1e}) |")
+                     f"{ln['intercept']:.2f}({ln['intercept_err']:.2f}) | {ln['chi2']:.1f}/{ln['dof']} | "
+                     f"{res['alpha_inv_per_class']:.3e}({res['alpha_inv_per_class_err']:.1e}) | "
+                     f"{af['chi2']:.1f}/{af['dof']} | {min(res['ks_per_class_p'].values()):.3g} |")
+    lines.append("(Errors of the weighted line and mean: Birge-scaled where chi^2/dof > 1. KS p-values: "
+                 f"parametric bootstrap refitting each of {gof.KS_BOOT} resamples; resolution "
+                 f"{1 / (gof.KS_BOOT + 1):.3f}.)")
     lines += plots.caption_lines("fig2_P*", CAPTION)
     with open(os.path.join(args.out, "forces.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")

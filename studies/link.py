@@ -5,9 +5,13 @@
 Per packing (interior, non-rattler grains): the joint distribution of faces s and contacts z, the
 mean s per z class with its error and the line s = a z + b; composed with k_v(s) (moments fits per
 face class, V_min = 1.325 v_grain) it gives k_v(z) = -M_v z + B, and k_f(z) = M_f z - D from the
-per-z pressure fits; M_v/M_f is the exponent of the equation of state (Eq. 14). Errors: first-order
-propagation of the fits, and a bootstrap over grains. Also the correlation of V_voro and p per
-grain (overall, and within z and s classes), which Eq. 11 assumes to vanish.
+per-z pressure fits; M_v/M_f is the exponent of the equation of state (Eq. 14). Every weighted
+line reports chi^2/dof and has its errors scaled by the Birge ratio where chi^2/dof > 1
+(ensembles.stats.linear_fit). Errors of M_v, B, M_f, D and M_v/M_f: the larger of the first-order
+propagation of those Birge-scaled lines and the bootstrap over grains (which carries the grains'
+sampling noise but not a misfit of the classes to a line). The bootstrap also gives the errors of
+S/N and of dS/dz (Eq. 13) under each reference choice of the entropy study. Also the correlation
+of V_voro and p per grain (overall, and within z and s classes), which Eq. 11 assumes to vanish.
 Writes link.json, link.md and fig3_P*.png/pdf.
 """
 from __future__ import annotations
@@ -19,14 +23,23 @@ import numpy as np
 
 from dem_reference.analysis import VMIN_OVER_VGRAIN
 from ensembles.joint import bootstrap, class_means, compose_kv_of_z, joint_counts, linear_fit
+from ensembles.errors import InvalidInputError
 from ensembles.joint.entropy import LAMBDA_OVER_D, entropy_per_grain, entropy_slope, reference_pressure
 from ensembles.provenance import provenance, write_json_atomic
-
-from ensembles.stats import fit_by_class
+from ensembles.stats import fit_by_class, fit_moments
 
 from . import data, paper, plots
+from .args import at_least, packing_folder
+from .eq13 import choice_labels, ds_dz_choices
 
-__all__ = ["VMIN_OVER_VGRAIN", "analyse_link", "entropy_statistic", "laws", "main", "paper_record"]
+__all__ = ["MIN_BOOT", "VMIN_OVER_VGRAIN", "analyse_link", "entropy_statistic", "laws", "main",
+           "paper_record"]
+
+#: fewest bootstrap replicates: the sd of n replicates is itself uncertain by ~1/sqrt(2(n-1)),
+#: 16% at 20 (an error bar known to worse than that is not worth a verdict); 1 gives NaN
+MIN_BOOT = 20
+ERROR_RULE = ("the larger of the first-order propagation of the Birge-scaled line fits and the "
+              "bootstrap sd over grains")
 
 
 def paper_record():
@@ -51,21 +64,44 @@ def laws(v, p, s, z, vmin, min_count, fits=False):
 
 
 def entropy_statistic(v, p, s, z, vmin, d3, min_count, iso_class=4):
-    """(M_v, B, M_f, D, S/N, dS/dz) of one (re)sample: S/N of Eq. 12 (and its slope, Eq. 13) at the mean z with chi and alpha^-1
-    the inverse-variance means over the classes (chi in d^3), Lambda = 0.301 d and p0 = e times
-    the alpha^-1 of the z = ``iso_class`` grains (as ``studies.entropy``)."""
+    """(M_v, B, M_f, D, S/N, dS/dz, dS/dz under each reference choice) of one (re)sample: S/N of
+    Eq. 12 (and its slope, Eq. 13) at the mean z with chi and alpha^-1 the inverse-variance means
+    over the classes (chi in d^3), Lambda = 0.301 d and p0 = e times the alpha^-1 of the
+    z = ``iso_class`` grains (as ``studies.entropy``); then dS/dz for every (Lambda, p0) of
+    ``studies.entropy.choice_labels`` (p0 also from the global fit of all the grains' p)."""
     m_v, b, m_f, d, *_, kv_fits, kf_fits = laws(v, p, s, z, vmin, min_count, fits=True)
-    chi = kv_fits.weighted_theta()[0] / d3
-    ainv = kf_fits.weighted_theta()[0]
+    chi = kv_fits.weighted_theta().value / d3
+    ainv = kf_fits.weighted_theta().value
     iso = kf_fits.fits["moments"].get(iso_class)
     if iso is None:
-        return np.array([m_v, b, m_f, d, np.nan, np.nan])
+        return np.array([m_v, b, m_f, d] + [np.nan] * (2 + len(choice_labels())))
     p0 = reference_pressure(iso.theta)
     s_n = float(entropy_per_grain(z.mean(), chi, ainv, m_v, b, m_f, d, LAMBDA_OVER_D, p0))
-    return np.array([m_v, b, m_f, d, s_n, float(entropy_slope(chi, ainv, m_v, m_f, LAMBDA_OVER_D, p0))])
+    grid = ds_dz_choices(chi, ainv, m_v, m_f, iso.theta, fit_moments(p, 0.0).theta)
+    return np.array([m_v, b, m_f, d, s_n, float(entropy_slope(chi, ainv, m_v, m_f, LAMBDA_OVER_D, p0)),
+                     *grid])
+
+
+def _first_order(m_v, m_f, kf, cov):
+    """First-order errors of M_v, B (composed k_v(s) and s(z)), M_f, D (k_f(z)) and M_v/M_f from
+    the lines' Birge-scaled covariances (the volume and force fits taken as independent)."""
+    e_v, e_f = float(np.sqrt(cov[0, 0])), kf.slope_err
+    return {"M_v": e_v, "B": float(np.sqrt(cov[1, 1])), "M_f": e_f, "D": kf.intercept_err,
+            "M_v_over_M_f": abs(m_v / m_f) * float(np.hypot(e_v / m_v, e_f / m_f))}
+
+
+def _boot_summary(reps, n_boot, seed):
+    sd = lambda a: float(np.nanstd(a, ddof=1))  # noqa: E731
+    return {"n_boot": n_boot, "sd": dict(zip(("M_v", "B", "M_f", "D"), reps[:, :4].std(axis=0, ddof=1).tolist())),
+            "M_v_over_M_f_sd": float(np.std(reps[:, 0] / reps[:, 2], ddof=1)),
+            "S_over_N_sd": sd(reps[:, 4]), "S_over_N_reps": reps[:, 4].tolist(), "dS_dz_sd": sd(reps[:, 5]),
+            "dS_dz_choices_sd": [sd(reps[:, 6 + i]) for i in range(len(choice_labels()))], "seed": seed}
 
 
 def analyse_link(folder, min_count=100, n_boot=200, seed=0):
+    if isinstance(n_boot, bool) or not isinstance(n_boot, (int, np.integer)) or n_boot < MIN_BOOT:
+        raise InvalidInputError(f"n_boot must be an int >= {MIN_BOOT} (the sd of fewer replicates is "
+                                f"uncertain by more than 16%), got {n_boot!r}")
     pk, t = data.analysed(folder)
     g = t.select(interior=True, rattler=False)
     v, p, s, z = g.volume, g.pressure, g.faces, g.contacts
@@ -73,6 +109,9 @@ def analyse_link(folder, min_count=100, n_boot=200, seed=0):
     m_v, b, m_f, d, s_line, kv, kf, cov = laws(v, p, s, z, vmin, min_count)
     d3 = (2 * float(np.mean(t.radius))) ** 3
     reps = bootstrap(lambda *a: entropy_statistic(*a, vmin, d3, min_count), [v, p, s, z], n_boot, seed)
+    boot = _boot_summary(reps, n_boot, seed)
+    first = _first_order(m_v, m_f, kf, cov)
+    boot_sd = {**boot["sd"], "M_v_over_M_f": boot["M_v_over_M_f_sd"]}
     sv, zv, table = joint_counts(s, z)
 
     def corr_within(cls):
@@ -83,16 +122,13 @@ def analyse_link(folder, min_count=100, n_boot=200, seed=0):
                 out[int(c)] = float(np.corrcoef(v[sel], p[sel])[0, 1])
         return out
 
-    return {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "n": len(g),
+    return {"folder": data.label(folder), "P_wall": pk.meta.get("pressure"), "n": len(g),
             "s_of_z": s_line.as_dict(), "k_v_of_s": kv.as_dict(), "k_f_of_z": kf.as_dict(),
-            "M_v": m_v, "B": b, "M_v_err": float(np.sqrt(cov[0, 0])), "B_err": float(np.sqrt(cov[1, 1])),
-            "M_f": m_f, "D": d, "M_f_err": kf.slope_err, "D_err": kf.intercept_err,
-            "M_v_over_M_f": m_v / m_f,
-            "bootstrap": {"n_boot": n_boot, "sd": dict(zip(("M_v", "B", "M_f", "D"), reps[:, :4].std(axis=0, ddof=1).tolist())),
-                          "M_v_over_M_f_sd": float(np.std(reps[:, 0] / reps[:, 2], ddof=1)),
-                          "S_over_N_sd": float(np.nanstd(reps[:, 4], ddof=1)),
-                          "S_over_N_reps": reps[:, 4].tolist(), "dS_dz_sd": float(np.nanstd(reps[:, 5], ddof=1)),
-                          "seed": seed},
+            "M_v": m_v, "B": b, "M_v_err": first["M_v"], "B_err": first["B"],
+            "M_f": m_f, "D": d, "M_f_err": first["M_f"], "D_err": first["D"],
+            "M_v_over_M_f": m_v / m_f, "M_v_over_M_f_err": first["M_v_over_M_f"],
+            "errors": {k: max(first[k], boot_sd[k]) for k in first}, "errors_rule": ERROR_RULE,
+            "bootstrap": boot,
             "corr_V_p": {"all": float(np.corrcoef(v, p)[0, 1]), "within_z": corr_within(z),
                          "within_s": corr_within(s)},
             "joint": {"s": sv.tolist(), "z": zv.tolist(), "counts": table.tolist()}}
@@ -132,30 +168,35 @@ CAPTION = ("Fig. 3. Left: number of interior non-rattler grains in each (contact
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="granular-ensembles link", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="results/link", help="output folder (default: %(default)s)")
-    ap.add_argument("--packing", nargs="*", default=None,
+    ap.add_argument("--packing", nargs="*", default=None, type=packing_folder,
                     help="packing folders (default: every shipped reference packing)")
-    ap.add_argument("--min-count", type=int, default=100,
+    ap.add_argument("--min-count", type=at_least(3, "a class fit needs 3 grains"), default=100,
                     help="fewest grains for a class (s or z) to enter the fits (default: %(default)s)")
-    ap.add_argument("--n-boot", type=int, default=200,
+    ap.add_argument("--n-boot", type=at_least(MIN_BOOT, "the sd of fewer replicates is uncertain by > 16%"),
+                    default=200,
                     help="bootstrap replicates over grains for the errors (default: %(default)s)")
     args = ap.parse_args(argv)
     folders = data.folders(args.packing)
     os.makedirs(args.out, exist_ok=True)
     results = [analyse_link(f, args.min_count, args.n_boot) for f in folders]
-    lines = ["| P_wall | s(z) slope | intercept | M_v | B | M_f | D | M_v/M_f | corr(V, p) |",
-             "|---|---|---|---|---|---|---|---|---|",
-             "| paper | -0.30(1) | 15.9(9) | 0.87(8) | 27(7) | 0.63(9) | 0.5(3) | 1.38 | 0 assumed |"]
+    lines = ["| P_wall | s(z) slope | intercept | chi^2/dof s(z) | chi^2/dof k_v(s) | chi^2/dof k_f(z) | "
+             "M_v | B | M_f | D | M_v/M_f | corr(V, p) |", "|" + "---|" * 12,
+             "| paper | -0.30(1) | 15.9(9) | - | - | - | 0.87(8) | 27(7) | 0.63(9) | 0.5(3) | 1.38 | 0 assumed |"]
+    chi2_dof = lambda ln: f"{ln['chi2']:.1f}/{ln['dof']}"  # noqa: E731
     for r in results:
         figure(r, os.path.join(args.out, f"fig3_P{r['P_wall']}"))
-        sz, bs = r["s_of_z"], r["bootstrap"]["sd"]
-        lines.append(f"| {r['P_wall']} | {sz['slope']:.3f}({sz['slope_err']:.3f}) | {sz['intercept']:.2f}({sz['intercept_err']:.2f}) | "
-                     f"{r['M_v']:.2f}({bs['M_v']:.2f}) | {r['B']:.1f}({bs['B']:.1f}) | {r['M_f']:.2f}({bs['M_f']:.2f}) | "
-                     f"{r['D']:.2f}({bs['D']:.2f}) | {r['M_v_over_M_f']:.2f}({r['bootstrap']['M_v_over_M_f_sd']:.2f}) | "
+        sz, e = r["s_of_z"], r["errors"]
+        lines.append(f"| {r['P_wall']} | {sz['slope']:.3f}({sz['slope_err']:.3f}) | "
+                     f"{sz['intercept']:.2f}({sz['intercept_err']:.2f}) | {chi2_dof(sz)} | {chi2_dof(r['k_v_of_s'])} | {chi2_dof(r['k_f_of_z'])} | "
+                     f"{r['M_v']:.2f}({e['M_v']:.2f}) | {r['B']:.1f}({e['B']:.1f}) | {r['M_f']:.2f}({e['M_f']:.2f}) | "
+                     f"{r['D']:.2f}({e['D']:.2f}) | {r['M_v_over_M_f']:.2f}({e['M_v_over_M_f']:.2f}) | "
                      f"{r['corr_V_p']['all']:.3f} |")
     with open(os.path.join(args.out, "link.md"), "w") as fh:
-        fh.write("\n".join(lines + ["(errors in parentheses: bootstrap over grains)"]
+        fh.write("\n".join(lines + [f"(errors in parentheses: lines Birge-scaled where chi^2/dof > 1; M_v ... "
+                                     f"M_v/M_f: {ERROR_RULE})"]
                            + plots.caption_lines("fig3_P*", CAPTION)) + "\n")
     write_json_atomic(os.path.join(args.out, "link.json"), {"packings": results, "paper": paper_record(),
                                                             "provenance": provenance(**vars(args))})

@@ -4,10 +4,13 @@
 
 Runs the volume (Fig. 1), pressure (Fig. 2) and s-z link (Fig. 3) studies on every shipped
 packing, then writes ``paper_table.csv`` / ``paper_table.md`` / ``reproduce.json``: each number
-the paper reports at P_wall = 55.5 Pa with its 1-sigma error, ours with ours, and whether they agree
-within 2 combined sigma. The entropy study (Fig. 4, Eqs. 12-14) runs on the same results; numbers
-that need several pressures (the entropy variation and the slope of Fig. 4) are computed over the
-shipped pressures, and listed as pending while only one is shipped.
+the paper reports at P_wall = 55.5 Pa with its 1-sigma error, ours with ours, the chi^2/dof of
+the weighted fits behind ours (their errors are Birge-scaled where chi^2/dof > 1), the distance in
+combined sigma and whether they agree within 2. The entropy study (Fig. 4, Eqs. 12-14) runs on
+the same results; numbers that need several pressures (the entropy variation and the slope of
+Fig. 4) are computed over the shipped pressures, and listed as pending while only one is shipped;
+the paper's relative entropy variation is compared only where it is defined (S/N of one sign,
+away from zero), else the row says why and gives the chi^2 of a constant S/N instead.
 """
 from __future__ import annotations
 
@@ -21,7 +24,8 @@ import dem_reference
 from ensembles.provenance import provenance, write_json_atomic
 
 from . import entropy, forces, link, paper, volumes
-from .results import EntropyResult, ForcesResult, LinkResult, Value, VolumesResult
+from .args import at_least
+from .results import EntropyResult, ForcesResult, LinkResult, Value, VolumesResult, fits_of
 
 #: the table's rows: quantity -> its dotted path in studies/paper_targets.json (studies.paper)
 ROWS = {
@@ -38,6 +42,10 @@ ROWS = {
     "Fig. 4 slope (log alpha^-1 vs log chi)": "entropy.eos_slope",
     "Eq. 5 A/d^3 (the paper's references)": "references_in_paper.eos_A_over_d3",
 }
+NOTE = ("Errors: 1 sigma. Every weighted line or mean behind a number of ours reports chi^2/dof, and "
+        "its error is multiplied by the Birge ratio sqrt(chi^2/dof) where that exceeds 1; M_v, B, M_f, "
+        "D and M_v/M_f take the larger of that propagated error and the bootstrap over grains. "
+        "Distance: |ours - paper| / sqrt(err_ours^2 + err_paper^2), a missing paper error counted as 0.")
 PENDING = ("entropy variation over pressures", "Fig. 4 slope (log alpha^-1 vs log chi)",
            "Eq. 5 A/d^3 (the paper's references)")
 
@@ -63,6 +71,12 @@ def ours(vol: VolumesResult, frc: ForcesResult, lnk: LinkResult):
 def agree(p, pe, o, oe):
     """Within 2 combined sigma (a missing paper error counts as 0)."""
     return abs(o - p) <= 2.0 * math.hypot(pe or 0.0, oe or 0.0)
+
+
+def n_sigma(p, pe, o, oe):
+    """|ours - paper| in combined sigma (a missing error counts as 0); None without any error."""
+    s = math.hypot(pe or 0.0, oe or 0.0)
+    return abs(o - p) / s if s > 0 else None
 
 
 def run_studies(out, n_boot):
@@ -95,38 +109,58 @@ def our_values(sub):
         mine["entropy variation over pressures"] = ent.variation
     eos = vol_json["eos"]
     if "A_over_d3" in eos:
-        mine["Eq. 5 A/d^3 (the paper's references)"] = Value.of(eos, "A_over_d3", "A_err")
+        mine["Eq. 5 A/d^3 (the paper's references)"] = Value.of(eos, "A_over_d3", "A_err",
+                                                                 fits_of(("A", eos)))
     if ent.fig4_slope is not None:
         mine["Fig. 4 slope (log alpha^-1 vs log chi)"] = ent.fig4_slope
     return at, mine, ent
 
 
+def _row(key, target, at, ours=None, note=""):
+    pv, pe = target.as_tuple()
+    ov, oe = (None, None) if ours is None else ours.as_tuple()
+    return {"quantity": key, "paper": pv, "paper_err": pe, "ours": ov, "ours_err": oe,
+            "chi2_dof": "" if ours is None else ours.chi2_text(), "P_wall": at,
+            "n_sigma": None if ov is None else n_sigma(pv, pe, ov, oe),
+            "agree_2sigma": None if ov is None or (oe is None and pe is None) else agree(pv, pe, ov, oe),
+            "note": note}
+
+
+def _variation_note(ent):
+    """Why the entropy variation row has no number of ours, and the test of a constant S/N."""
+    c = ent.constancy or {}
+    const = (f"; S/N constant? chi^2 {c['chi2']:.3g}/{c['ndof']} (p = {c['p_value']:.2g}), spread "
+             f"{c['spread']:.2f} per grain = {c['spread_per_dof']:.2f} per degree of freedom") if "chi2" in c else ""
+    return f"not defined: {ent.why_undefined}{const}"
+
+
 def table_rows(at, mine, ent):
-    """One row per paper number: ours beside it, agreement within 2 sigma, or why pending."""
+    """One row per paper number: ours beside it, chi^2/dof of our fits, the distance in sigma,
+    agreement within 2 sigma, or why there is no number of ours (pending, not defined)."""
     rows = []
+    pending = f"pending: needs all five pressures (shipped: {dem_reference.available()})"
     for key, target in paper_values().items():
-        pv, pe = target.as_tuple()
+        across = key in PENDING
+        where = "all" if across else at
         if key in mine:
-            ov, oe = mine[key].as_tuple()
-            across = key in PENDING
-            rows.append({"quantity": key, "paper": pv, "paper_err": pe, "ours": ov, "ours_err": oe,
-                         "P_wall": "all" if across else at,
-                         "agree_2sigma": None if oe is None and pe is None else agree(pv, pe, ov, oe),
-                         "note": f"across {ent.pressures} Pa" if across else ""})
+            rows.append(_row(key, target, where, mine[key], f"across {ent.pressures} Pa" if across else ""))
+        elif key == "entropy variation over pressures" and ent.why_undefined:
+            rows.append(_row(key, target, where, note=_variation_note(ent)))
         else:
-            rows.append({"quantity": key, "paper": pv, "paper_err": pe, "ours": None, "ours_err": None,
-                         "P_wall": None, "agree_2sigma": None,
-                         "note": f"pending: needs all five pressures (shipped: {dem_reference.available()})"})
+            rows.append(_row(key, target, None, note=pending))
     return rows
 
 
 def markdown(rows):
-    md = ["| quantity | paper | ours | agree (2 sigma) |", "|---|---|---|---|"]
+    md = ["| quantity | paper | ours | chi^2/dof of our fits | distance (sigma) | agree (2 sigma) | note |",
+          "|---|---|---|---|---|---|---|"]
     for r in rows:
         theirs = f"{r['paper']:.4g}" + (f" +- {r['paper_err']:.2g}" if r["paper_err"] else "")
-        mine_s = ("pending" if r["ours"] is None else f"{r['ours']:.4g}"
+        mine_s = ("-" if r["ours"] is None else f"{r['ours']:.4g}"
                   + (f" +- {r['ours_err']:.2g}" if r["ours_err"] is not None else ""))
-        md.append(f"| {r['quantity']} | {theirs} | {mine_s} | {'' if r['agree_2sigma'] is None else ('yes' if r['agree_2sigma'] else 'no')} |")
+        dist = "" if r["n_sigma"] is None else f"{r['n_sigma']:.1f}"
+        verdict = "" if r["agree_2sigma"] is None else ("yes" if r["agree_2sigma"] else "no")
+        md.append(f"| {r['quantity']} | {theirs} | {mine_s} | {r['chi2_dof']} | {dist} | {verdict} | {r['note']} |")
     return md
 
 
@@ -134,25 +168,26 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="granular-ensembles reproduce", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="results", help="output folder (default: %(default)s)")
-    ap.add_argument("--n-boot", type=int, default=200,
-                    help="bootstrap replicates of the link study (default: %(default)s)")
+    ap.add_argument("--n-boot", default=200,
+                    type=at_least(link.MIN_BOOT, "the sd of fewer replicates is uncertain by > 16%"),
+                    help=f"bootstrap replicates of the link study, >= {link.MIN_BOOT} (default: %(default)s)")
     args = ap.parse_args(argv)
     sub = run_studies(args.out, args.n_boot)
     at, mine, ent = our_values(sub)
     rows = table_rows(at, mine, ent)
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "paper_table.csv"), "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=["quantity", "paper", "paper_err", "ours", "ours_err",
-                                           "P_wall", "agree_2sigma", "note"])
+        w = csv.DictWriter(fh, fieldnames=["quantity", "paper", "paper_err", "ours", "ours_err", "chi2_dof",
+                                           "n_sigma", "P_wall", "agree_2sigma", "note"])
         w.writeheader()
         w.writerows(rows)
     md = markdown(rows)
     with open(os.path.join(args.out, "paper_table.md"), "w") as fh:
         fh.write(f"Shipped packings at P_wall = {dem_reference.available()} Pa; table at {at} Pa.\n\n")
-        fh.write("\n".join(md) + "\n")
+        fh.write("\n".join(md + ["", NOTE]) + "\n")
     write_json_atomic(os.path.join(args.out, "reproduce.json"),
                       {"rows": rows, "provenance": provenance(**vars(args))})
-    print("\n".join(md))
+    print("\n".join(md + ["", NOTE]))
     print(f"wrote {args.out}/paper_table.{{csv,md}}, reproduce.json and the figures under {args.out}/")
     return 0
 

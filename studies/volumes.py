@@ -4,11 +4,15 @@
 
 Per packing (interior, non-rattler grains): global k-gamma fit of V_voro; fits per face class s by
 moments (Eq. 4), least squares on the histogram and maximum likelihood, with error bars; the law
-k_v = a s + b; chi per class; one-sample KS of every fitted class and a two-sample KS of the
-global distribution against the fitted per-class mixture. V_min: fixed V_min = 1.325 v_grain (the
-paper's references) and fitted (3-parameter MLE of the global distribution), both reported.
-Across packings: chi against phi and the constant A of chi = A (1/phi - V_min/v_grain) (Eq. 5).
-The KS p-values (mixture and smallest per class) are against the sampler's draws.
+k_v = a s + b (weighted, chi^2/dof, errors Birge-scaled); chi per class (inverse-variance mean,
+the same); KS of every fitted class against its moments fit and of the pooled volumes against the
+count-weighted mixture of the class fits, each p-value from a parametric bootstrap that refits
+every resample (studies.gof; the location V_min held). V_min: fixed V_min = 1.325 v_grain (the
+paper's references) and fitted (3-parameter MLE of the global distribution, held fixed in the
+KS resamples), both reported. Across packings: chi against phi and the constant A of
+chi = A (1/phi - V_min/v_grain) (Eq. 5), a weighted mean of the packings' A with its chi^2/dof.
+(No KS of the DEM against the elementary-cell sampler: its draws are the fitted Gamma itself,
+k_v(s) exponential cells of mean chi, so such a test says nothing the fitted-law test does not.)
 Writes volumes.json, volumes.md and fig1.png/pdf.
 """
 from __future__ import annotations
@@ -18,14 +22,12 @@ import os
 import warnings
 
 import numpy as np
-from scipy import stats
-
 from dem_reference.analysis import VMIN_OVER_VGRAIN
 from ensembles.provenance import provenance, write_json_atomic
-from ensembles.stats import KGamma, fit_by_class, fit_mle, fit_moments
-from ensembles.volumes import VoronoiCellModel
+from ensembles.stats import fit_by_class, fit_mle, fit_moments, weighted_mean
 
-from . import data, paper, plots
+from . import data, gof, paper, plots
+from .args import at_least, packing_folder
 from .plots import class_histograms
 
 __all__ = ["VMIN_OVER_VGRAIN", "analyse_volumes", "equation_of_state", "main", "paper_record"]
@@ -39,7 +41,7 @@ def paper_record():
             "k_v_intercept": t("volumes.k_v_of_s.intercept"), "A_over_d3": t("references_in_paper.eos_A_over_d3")}
 
 
-def analyse_volumes(folder, min_count=100, seed=0):
+def analyse_volumes(folder, min_count=100, seed=0, ks_boot=gof.KS_BOOT):
     pk, table = data.analysed(folder)
     grains = table.select(interior=True, rattler=False)
     v, s = grains.volume, grains.faces
@@ -51,38 +53,28 @@ def analyse_volumes(folder, min_count=100, seed=0):
         free = fit_mle(v, loc=None)
     vmins["fitted"] = free.loc
     phi = float(np.sum(4.0 / 3.0 * np.pi * grains.radius ** 3) / np.sum(v))
-    out = {"folder": str(folder), "P_wall": pk.meta.get("pressure"), "n": len(grains), "phi": phi,
+    out = {"folder": data.label(folder), "P_wall": pk.meta.get("pressure"), "n": len(grains), "phi": phi,
            "d3": d3, "v_grain": vg, "by_vmin": {}}
     for name, vmin in vmins.items():
         g = fit_moments(v, vmin)
         fits = fit_by_class(v, s, methods=("moments", "lsq", "mle"), min_count=min_count, loc=vmin)
         line = fits.line("moments")
-        chi, chi_err = fits.weighted_theta("moments")
-        ks = {}
-        rng = np.random.default_rng(seed)
-        mix = []
-        ks2 = {}
-        for c in fits.labels("moments"):
-            f = fits.fits["moments"][c]
-            x = v[s == c]
-            ks[c] = float(stats.kstest(x, KGamma(f.k, f.theta, f.loc).cdf).pvalue)
-            # the elementary-cell sampler at the class's fit: k_v(s) cells of excess volume chi
-            # each, v_min = V_min / k_v(s) so that the location k_v v_min is the fixed V_min
-            model = VoronoiCellModel({int(c): f.k}, f.theta, f.loc / f.k)
-            draw = model.sample(np.full(len(x), int(c)), rng)
-            ks2[c] = float(stats.ks_2samp(x, draw).pvalue)
-            mix.append(draw)
-        fitted = np.isin(s, fits.labels("moments"))
+        chi = fits.weighted_theta("moments")
+        labels = fits.labels("moments")
+        ks = {c: gof.kgamma_ks(v[s == c], vmin, ks_boot, seed + int(c)) for c in labels}
+        fitted = np.isin(s, labels)
         out["by_vmin"][name] = {
             "V_min_over_v_grain": vmin / vg,
             "global": {"k_v": g.k, "k_err": g.k_err, "chi_over_d3": g.theta / d3, "chi_err": g.theta_err / d3},
-            "k_v_of_s": {"slope": line.slope, "slope_err": line.slope_err,
-                         "intercept": line.intercept, "intercept_err": line.intercept_err},
-            "chi_per_class_over_d3": chi / d3, "chi_per_class_err": chi_err / d3,
+            "k_v_of_s": line.as_dict(),
+            "chi_per_class_over_d3": chi.value / d3, "chi_per_class_err": chi.err / d3,
+            "chi_per_class_fit": {"chi2": chi.chi2, "dof": chi.dof, "birge": chi.birge},
             "classes": [dict(row, theta_over_d3=row.get("theta", np.nan) / d3) if row["method"] else row
                         for row in fits.as_rows()],
-            "ks_per_class_p": ks, "ks2_sampler_per_class_p": ks2,
-            "ks_mixture_p": float(stats.ks_2samp(v[fitted], np.concatenate(mix)).pvalue),
+            "ks_per_class_p": {c: t["p"] for c, t in ks.items()},
+            "ks_per_class_D": {c: t["D"] for c, t in ks.items()},
+            "ks_mixture_p": gof.kgamma_mixture_ks(v[fitted], s[fitted], vmin, ks_boot, seed)["p"],
+            "ks_method": f"parametric bootstrap, {ks_boot} refitted resamples (seed {seed})",
             "A_over_d3_from_eq5": (g.theta / d3) / (1.0 / phi - vmin / vg) if 1.0 / phi > vmin / vg else None,
         }
         out["by_vmin"][name]["_fits"] = fits
@@ -121,8 +113,9 @@ CAPTION = ("Fig. 1. Left: histograms (points) of the Voronoi volume of the inter
 
 def equation_of_state(results):
     """Eq. 5 across packings (V_min = 1.325 v_grain): per packing A = chi / (1/phi - V_min/v_grain)
-    from the global fit; one A through every packing (weighted, through the origin) and its chi^2,
-    which says whether a single A describes them."""
+    from the global fit; one A through every packing: the weighted line through the origin, which
+    is the inverse-variance mean of the packings' A (``weighted_mean``: its chi^2 says whether a
+    single A describes them, and its error is Birge-scaled when chi^2/dof > 1)."""
     rows = []
     for r in results:
         b = r["by_vmin"]["fixed"]["global"]
@@ -131,12 +124,8 @@ def equation_of_state(results):
                      "chi_err": b["chi_err"], "A_over_d3": b["chi_over_d3"] / x, "A_err": b["chi_err"] / x})
     out = {"rows": rows, "paper_A_over_d3": paper_record()["A_over_d3"]}
     if len(rows) >= 2:
-        x = np.array([r["x"] for r in rows])
-        y = np.array([r["chi_over_d3"] for r in rows])
-        w = 1.0 / np.array([r["chi_err"] for r in rows]) ** 2
-        a = float(np.sum(w * x * y) / np.sum(w * x * x))
-        out.update(A_over_d3=a, A_err=float(1.0 / np.sqrt(np.sum(w * x * x))),
-                   chi2=float(np.sum(w * (y - a * x) ** 2)), ndof=len(rows) - 1)
+        a = weighted_mean([r["A_over_d3"] for r in rows], [r["A_err"] for r in rows])
+        out.update(A_over_d3=a.value, A_err=a.err, chi2=a.chi2, ndof=a.dof, birge=a.birge)
     return out
 
 
@@ -148,35 +137,42 @@ def eos_lines(eos):
                      f"{r['A_over_d3']:.4f}({r['A_err']:.4f}) |")
     if "A_over_d3" in eos:
         lines.append(f"\nOne A through all packings: {eos['A_over_d3']:.4f}({eos['A_err']:.4f}) d^3, chi^2 = "
-                     f"{eos['chi2']:.2f} for {eos['ndof']} dof (paper: {eos['paper_A_over_d3']} d^3).")
+                     f"{eos['chi2']:.2f} for {eos['ndof']} dof (error x {eos['birge']:.2f}, the Birge ratio "
+                     f"where chi^2/dof > 1; paper: {eos['paper_A_over_d3']} d^3).")
     return lines
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="granular-ensembles volumes", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="results/volumes", help="output folder (default: %(default)s)")
-    ap.add_argument("--packing", nargs="*", default=None,
+    ap.add_argument("--packing", nargs="*", default=None, type=packing_folder,
                     help="packing folders (default: every shipped reference packing)")
-    ap.add_argument("--min-count", type=int, default=100,
+    ap.add_argument("--min-count", type=at_least(3, "a class fit needs 3 grains"), default=100,
                     help="fewest grains for a face class to be fitted (default: %(default)s)")
     args = ap.parse_args(argv)
     folders = data.folders(args.packing)
     os.makedirs(args.out, exist_ok=True)
     results = [analyse_volumes(f, args.min_count) for f in folders]
     ref = paper_record()
-    lines = ["| P_wall | V_min | n | phi | k_v | chi/d^3 | k_v(s) slope | intercept | chi/d^3 per s | "
-             "KS mixture p | smallest per-class KS p |",
-             "|---|---|---|---|---|---|---|---|---|---|---|",
-             f"| paper 55.5 | 1.325 | 80000 | - | {ref['k_v']} | {ref['chi_over_d3']} | 2.9(1) | -19(2) | 0.0085(4) | - | - |"]
+    lines = ["| P_wall | V_min | n | phi | k_v | chi/d^3 | k_v(s) slope | intercept | chi^2/dof (k_v(s)) | "
+             "chi/d^3 per s | chi^2/dof (chi per s) | KS mixture p | smallest per-class KS p |",
+             "|" + "---|" * 13,
+             f"| paper 55.5 | 1.325 | 80000 | - | {ref['k_v']} | {ref['chi_over_d3']} | 2.9(1) | -19(2) | - | "
+             "0.0085(4) | - | - | - |"]
     for res in results:
         figure(res, os.path.join(args.out, f"fig1_P{res['P_wall']}"))
         for name, b in res["by_vmin"].items():
-            g, ln = b["global"], b["k_v_of_s"]
+            g, ln, cf = b["global"], b["k_v_of_s"], b["chi_per_class_fit"]
             lines.append(f"| {res['P_wall']} | {name} ({b['V_min_over_v_grain']:.3f}) | {res['n']} | {res['phi']:.4f} | "
                          f"{g['k_v']:.2f}({g['k_err']:.2f}) | {g['chi_over_d3']:.4f}({g['chi_err']:.4f}) | "
                          f"{ln['slope']:.2f}({ln['slope_err']:.2f}) | {ln['intercept']:.1f}({ln['intercept_err']:.1f}) | "
-                         f"{b['chi_per_class_over_d3']:.4f}({b['chi_per_class_err']:.4f}) | {b['ks_mixture_p']:.3g} | "
-                         f"{min(b['ks2_sampler_per_class_p'].values()):.3g} |")
+                         f"{ln['chi2']:.1f}/{ln['dof']} | "
+                         f"{b['chi_per_class_over_d3']:.4f}({b['chi_per_class_err']:.4f}) | {cf['chi2']:.1f}/{cf['dof']} | "
+                         f"{b['ks_mixture_p']:.3g} | {min(b['ks_per_class_p'].values()):.3g} |")
+    lines.append("(Errors of the weighted line and mean: Birge-scaled where chi^2/dof > 1. KS p-values: "
+                 f"parametric bootstrap refitting each of {gof.KS_BOOT} resamples; resolution "
+                 f"{1 / (gof.KS_BOOT + 1):.3f}.)")
     eos = equation_of_state(results)
     lines += eos_lines(eos)
     lines += plots.caption_lines("fig1_P*", CAPTION)

@@ -96,3 +96,9 @@ def test_bootstrap_is_reproducible_with_a_seed():
     b = bootstrap(np.mean, [x], 50, seed=3)
     assert np.array_equal(a, b) and not np.array_equal(a, bootstrap(np.mean, [x], 50, seed=4))
     assert abs(a.std() - x.std() / 10) < 0.5 * x.std() / 10
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, True])
+def test_bootstrap_rejects_a_bad_number_of_replicates(bad):
+    with pytest.raises(InvalidInputError, match="n_boot must be an int >= 1"):
+        bootstrap(np.mean, [np.arange(10.0)], bad)

@@ -43,19 +43,77 @@ def test_entropy_per_packing_by_hand():
     assert r["volume_term"] + r["force_term"] == pytest.approx(expect, rel=1e-12)
 
 
-def test_fig4_slope_recovered_across_pressures_and_variation():
+def test_fig4_slope_recovered_across_pressures_pooled_and_per_packing():
     recs = [records(P, chi, ainv) for P, chi, ainv in
             [(13.9, 0.012, 3e-3), (55.5, 0.0103, 2.3e-3), (222.2, 0.009, 1.9e-3)]]
     res = entropy.analyse(*[[r[i] for r in recs] for i in range(3)])
-    assert len(res["fig4_points"]) == 12
-    assert res["fig4_slope"]["slope"] == pytest.approx(1.5, abs=1e-6)
-    s = np.array([r["S_over_N"] for r in res["per_packing"]])
-    assert res["variation"] == pytest.approx((s.max() - s.min()) / abs(s.mean()))
+    f = res["fig4_slope"]
+    assert len(res["fig4_points"]) == 12 and f["points"] == 12 and f["dof"] == 10
+    assert f["slope"] == pytest.approx(1.5, abs=1e-6) and f["chi2"] < 1e-9 and f["birge"] == 1.0
+    assert [r["P_wall"] for r in f["per_packing"]] == [13.9, 55.5, 222.2]
+    assert all(r["slope"] == pytest.approx(1.5, abs=1e-6) and r["points"] == 4 for r in f["per_packing"])
+    assert res["constancy"]["relative_variation"] is None          # no S/N errors in these records
+    assert "no bootstrap errors" in res["constancy"]["why_undefined"]
+
+
+def test_fig4_pooled_error_carries_the_scatter_between_packings():
+    """Offsets between the packings (each on its own line of slope 1.5) make chi^2/dof >> 1: the
+    pooled slope's error is the weights' error times the Birge ratio, which the points' own
+    bars do not show."""
+    recs = [records(P, chi, ainv) for P, chi, ainv in
+            [(13.9, 0.012, 3e-3), (55.5, 0.0103, 2.3e-3), (222.2, 0.009, 1.9e-3)]]
+    for i, (_, frc, _) in enumerate(recs):
+        for row in frc["classes"]:
+            row["theta"] *= (1.0, 1.3, 0.8)[i]                        # shift ln alpha^-1 per packing
+    f = entropy.analyse(*[[r[i] for r in recs] for i in range(3)])["fig4_slope"]
+    assert f["chi2"] / f["dof"] > 4 and f["birge"] == pytest.approx(np.sqrt(f["chi2"] / f["dof"]))
+    assert all(r["slope"] == pytest.approx(1.5, abs=1e-6) for r in f["per_packing"])
+
+
+def rows_with(s_over_n, errs, dof=20.0):
+    return [{"S_over_N": s, "S_over_N_err": e, "B": dof, "M_v": 0.0, "M_f": 0.0, "D": 0.0, "z_mean": 4.5}
+            for s, e in zip(s_over_n, errs)]
+
+
+def test_constancy_of_s_over_n_by_hand():
+    c = entropy.constancy(rows_with([10.0, 10.3, 9.9], [0.1, 0.1, 0.2]))
+    w = np.array([100.0, 100.0, 25.0])
+    mean = np.sum(w * [10.0, 10.3, 9.9]) / w.sum()
+    chi2 = float(np.sum(w * (np.array([10.0, 10.3, 9.9]) - mean) ** 2))
+    from scipy import stats
+    assert c["weighted_mean"] == pytest.approx(mean) and c["chi2"] == pytest.approx(chi2) and c["ndof"] == 2
+    assert c["p_value"] == pytest.approx(stats.chi2.sf(chi2, 2))
+    assert c["weighted_mean_err"] == pytest.approx(np.sqrt(chi2 / 2) / np.sqrt(w.sum()))   # Birge
+    assert c["spread"] == pytest.approx(0.4) and c["spread_per_dof"] == pytest.approx(0.4 / 20.0)
+    assert c["relative_variation"] == pytest.approx(0.4 / mean) and c["why_undefined"] is None
+
+
+@pytest.mark.parametrize("values, why", [([0.2, 1.1, -1.7], "changes sign"), ([0.1, 0.2, 0.15], "within 3 sigma")])
+def test_relative_variation_undefined_where_the_paper_comparison_is_not(values, why):
+    c = entropy.constancy(rows_with(values, [0.6, 0.6, 0.6]))
+    assert c["relative_variation"] is None and why in c["why_undefined"] and c["chi2"] >= 0
+    text = "\n".join(entropy.constancy_lines(c, 0.03))
+    assert "has no counterpart here" in text and "chi^2 =" in text
+
+
+def test_eq13_sensitivity_follows_its_derivatives():
+    """dS/dz under other references: +3 M_v ln(Lambda ratio), and M_f ln(alpha_glob / alpha_iso)
+    between the two p0 sources; the default choice is the study's dS/dz."""
+    vol, frc, lnk = records(55.5, 0.0103, 2.3e-3)
+    r = entropy.per_packing(vol, frc, lnk)
+    by = {(c["Lambda_over_d"], c["p0_from"]): c["dS_dz"] for c in r["dS_dz_choices"]}
+    assert len(by) == 6 and by[(0.301, "iso_class")] == pytest.approx(r["dS_dz"], rel=1e-12)
+    assert by[(0.4, "iso_class")] - by[(0.2, "iso_class")] == pytest.approx(3 * 0.8 * math.log(2.0))
+    a_iso, a_glob = frc["classes"][1]["theta"], frc["global"]["alpha_inv"]
+    assert by[(0.2, "iso_class")] - by[(0.2, "global")] == pytest.approx(1.0 * math.log(a_glob / a_iso))
+    res = entropy.analyse(*[[x] for x in (vol, frc, lnk)])
+    assert res["eq13_sensitivity"][0]["within_2.5_sigma"] is None            # no bootstrap errors
+    assert "Eq. 13 under other reference scales" in "\n".join(entropy.report(res))
 
 
 def test_one_packing_leaves_cross_pressure_numbers_empty():
     res = entropy.analyse(*[[x] for x in records(55.5, 0.0103, 2.3e-3)])
-    assert res["variation"] is None and res["fig4_slope"] is None
+    assert res["constancy"] is None and res["fig4_slope"] is None
     assert "needs >= 2 packings" in "\n".join(entropy.report(res))
 
 
@@ -72,15 +130,18 @@ def test_link_bootstrap_statistic_matches_the_entropy_study():
     from studies.data import analysed
     folder = dem_reference.reference(55.5)
     vol, frc = volumes.analyse_volumes(folder), forces.analyse_forces(folder)
-    lnk = link.analyse_link(folder, n_boot=3)
-    s_n = entropy.per_packing(vol, frc, lnk)["S_over_N"]
+    lnk = link.analyse_link(folder, n_boot=20)
+    row = entropy.per_packing(vol, frc, lnk)
+    s_n = row["S_over_N"]
     _, t = analysed(folder)
     g = t.select(interior=True, rattler=False)
     r = float(np.mean(t.radius))
     vmin = link.VMIN_OVER_VGRAIN * 4.0 / 3.0 * np.pi * r ** 3
     stat = link.entropy_statistic(g.volume, g.pressure, g.faces, g.contacts, vmin, (2 * r) ** 3, 100)
     assert stat[4] == pytest.approx(s_n, rel=1e-9)
-    assert len(lnk["bootstrap"]["S_over_N_reps"]) == 3 and lnk["bootstrap"]["S_over_N_sd"] > 0
+    assert stat[6:] == pytest.approx([c["dS_dz"] for c in row["dS_dz_choices"]], rel=1e-9)
+    assert len(lnk["bootstrap"]["S_over_N_reps"]) == 20 and lnk["bootstrap"]["S_over_N_sd"] > 0
+    assert all(c["dS_dz_err"] > 0 for c in row["dS_dz_choices"])
 
 
 def test_typed_results_from_records_and_a_missing_key():

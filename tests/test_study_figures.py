@@ -52,7 +52,7 @@ def test_fig1_and_fig2_labels_legends_and_log_density(figures, capsys):
 
 def test_fig3_has_a_colour_bar(figures):
     from studies import link
-    link.figure(link.analyse_link(dem_reference.reference(55.5), n_boot=2), "unused")
+    link.figure(link.analyse_link(dem_reference.reference(55.5), n_boot=20), "unused")
     (fig,) = figures
     bars = [a for a in fig.axes if a.get_label() == "<colorbar>"]
     assert len(bars) == 1 and bars[0].get_ylabel() == "grains per (z, s) cell"

@@ -54,7 +54,10 @@ def joint_counts(s, z):
 
 
 def bootstrap(statistic, arrays, n_boot: int = 1000, seed=None):
-    """Replicates of ``statistic(*arrays)`` over rows resampled with replacement (grains)."""
+    """Replicates of ``statistic(*arrays)`` over rows resampled with replacement (grains);
+    ``n_boot`` >= 1 (an error from the replicates' sd needs >= 2, and a stable one many more)."""
+    if isinstance(n_boot, bool) or not isinstance(n_boot, (int, np.integer)) or n_boot < 1:
+        raise InvalidInputError(f"n_boot must be an int >= 1, got {n_boot!r}")
     arrays = [np.asarray(a) for a in arrays]
     n = len(arrays[0])
     if any(len(a) != n for a in arrays):

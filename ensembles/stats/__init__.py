@@ -4,13 +4,14 @@ straight lines through them, and MCMC diagnostics. Imports nothing from joint, f
 from .classes import ClassFits, fit_by_class
 from .kgamma import KGamma, KGammaFit, SmallSampleWarning
 from .kgamma_fit import fit_kgamma, fit_lsq, fit_mle, fit_moments
-from .lines import LineFit, linear_fit
+from .lines import LineFit, WeightedMean, birge_ratio, linear_fit, weighted_mean
 from .mcmc import autocorr_time, ess, mcse, split_rhat, thin_by_tau
 from .packing import fit_packing, summary_with_fits
 
 __all__ = [
     "KGamma", "KGammaFit", "SmallSampleWarning", "ClassFits", "fit_by_class",
-    "fit_kgamma", "fit_lsq", "fit_mle", "fit_moments", "LineFit", "linear_fit",
+    "fit_kgamma", "fit_lsq", "fit_mle", "fit_moments",
+    "LineFit", "WeightedMean", "birge_ratio", "linear_fit", "weighted_mean",
     "fit_packing", "summary_with_fits",
     "autocorr_time", "ess", "mcse", "split_rhat", "thin_by_tau",
 ]

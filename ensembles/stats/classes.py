@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import FitError, InvalidInputError
 from .kgamma import KGammaFit, SmallSampleWarning
 from .kgamma_fit import fit_kgamma
-from .lines import linear_fit
+from .lines import linear_fit, weighted_mean
 
 
 @dataclass
@@ -39,15 +39,16 @@ class ClassFits:
         return np.array(labels, dtype=float), vals, errs
 
     def line(self, method="moments"):
-        """Weighted line k = a label + b through the fitted classes (a :class:`.lines.LineFit`)."""
+        """Weighted line k = a label + b through the fitted classes (a :class:`.lines.LineFit`,
+        errors Birge-scaled when the classes scatter beyond their errors)."""
         x, k, e = self.column(method, "k")
         return linear_fit(x, k, e)
 
     def weighted_theta(self, method="moments"):
-        """Inverse-variance mean of theta over the fitted classes and its standard error."""
+        """Inverse-variance mean of theta over the fitted classes (a :class:`.lines.WeightedMean`:
+        unpacks as value, error; the error carries the classes' scatter by the Birge ratio)."""
         _, t, e = self.column(method, "theta")
-        w = 1.0 / e ** 2
-        return float(np.sum(w * t) / np.sum(w)), float(1.0 / np.sqrt(np.sum(w)))
+        return weighted_mean(t, e)
 
     def as_rows(self):
         """One dict per (class, method) for CSV/JSON; unfitted classes with their count only."""
