@@ -79,7 +79,12 @@ def cmd_grain(args) -> int:
     from .forces import SingleGrain, random_grain
     from .provenance import provenance, write_json_atomic
     if args.normals:
-        normals = np.loadtxt(args.normals, ndmin=2)
+        try:
+            normals = np.loadtxt(args.normals, ndmin=2)
+        except (OSError, ValueError) as err:
+            print(f"error: cannot read --normals {args.normals}: {err} (a text file, one contact "
+                  "normal per row, d = 2 or 3 columns)", file=sys.stderr)
+            return 2
     else:
         normals = random_grain(args.z, args.d, mu=args.mu, rng=np.random.default_rng(args.seed))
     grain = SingleGrain(normals, mu=args.mu, f_max=args.f_max)

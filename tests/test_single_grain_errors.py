@@ -134,3 +134,13 @@ def test_sampler_options_validate_their_fields():
                         (lambda: RHMCOptions(target_accept=1.5), "target_accept must lie")):
         with pytest.raises(InvalidInputError, match=match):
             make()
+
+
+def test_cli_missing_or_unreadable_normals_file(tmp_path):
+    for path, text in ((tmp_path / "missing.txt", None), (tmp_path / "words.txt", "a b c\n")):
+        if text is not None:
+            path.write_text(text)
+        r = subprocess.run([sys.executable, "-m", "ensembles", "grain", "--normals", str(path)],
+                           capture_output=True, text=True)
+        assert r.returncode == 2, r.stderr
+        assert "cannot read --normals" in r.stderr and "Traceback" not in r.stderr
