@@ -3,6 +3,7 @@
 Reading tests edit files written from a synthetic packing (no binary needed); the tests marked
 ``liggghts`` / ``lammps`` make a tiny real run of a deck unlike decks/compress.in and load it.
 """
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -355,3 +356,48 @@ def test_lammps_granular_run(tmp_path, style):
     assert resid.max() < 1e-4 * np.abs(p.force).max()
     table = dem_reference.analyse(p, interior_diameters=0.5)
     assert len(table) == 396 and table.pressure.max() > 0
+
+
+# --------------------------------------------------------------------------- periodic clusters
+def _wrapped(pk, seed_row):
+    """The packing periodic along x and y: every position shifted so that grain ``seed_row``
+    sits 0.1 box lengths from the low faces, then wrapped into the box; contact points wrapped
+    on their own (odd ones one more box length along y), as a dump may write them."""
+    lo, length = pk.box[:, 0], pk.box[:, 1] - pk.box[:, 0]
+    periodic = np.array([True, True, False])
+    shift = periodic * (lo + 0.1 * length - pk.positions[seed_row])
+
+    def wrap(x):
+        return np.where(periodic, lo + np.mod(x - lo, length), x)
+    cp = wrap(pk.contact_point + shift)
+    cp[1::2, 1] += length[1]
+    return dataclasses.replace(pk, positions=wrap(pk.positions + shift), contact_point=cp,
+                               periodic=periodic)
+
+
+@pytest.mark.parametrize("boundary", ["free", "stress"])
+def test_cluster_of_a_periodic_packing_uses_minimum_images(packing, boundary):
+    from ensembles.errors import InfeasibleContactsError
+    from ensembles.forces import Cluster
+    from ensembles.forces.contact_network import dem_moment
+    lo, length = packing.box[:, 0], packing.box[:, 1] - packing.box[:, 0]
+    row = int(np.argmin(np.linalg.norm(packing.positions - (lo + length / 2), axis=1)))
+    seed = int(packing.ids[row])
+    q = _wrapped(packing, row)
+    a = Cluster.from_packing(packing, seed_grain=seed, shells=2, mu=0.5, boundary=boundary)
+    b = Cluster.from_packing(q, seed_grain=seed, shells=2, mu=0.5, boundary=boundary)
+    ca, cb = a.contacts, b.contacts
+    raw = np.abs(q.positions[q.rows(q.pairs[:, 1])] - q.positions[q.rows(q.pairs[:, 0])])
+    inside = np.isin(q.pairs, b.grain_ids).any(axis=1)
+    assert np.any(raw[inside, :2] > length[:2] / 2)       # the cluster has contacts across the box
+    assert np.array_equal(a.grain_ids, b.grain_ids) and np.array_equal(ca.a, cb.a)
+    for name in ("normal", "ra", "rb", "dem_force"):
+        assert np.allclose(getattr(ca, name), getattr(cb, name), rtol=0, atol=1e-12), name
+    # points: the unwrapped cluster, one rigid shift from the original's
+    assert np.ptp(cb.point - ca.point, axis=0).max() < 1e-12
+    assert np.allclose(dem_moment(cb), dem_moment(ca), rtol=1e-12, atol=1e-12)
+    assert b.dem_residual == pytest.approx(a.dem_residual, rel=1e-9) and b.dof == a.dof
+    # the same grains taken as not periodic: normals pos[j] - pos[i] across the box, no balance
+    with pytest.raises(InfeasibleContactsError):
+        Cluster.from_packing(dataclasses.replace(q, periodic=np.zeros(3, bool)), seed_grain=seed,
+                             shells=2, mu=0.5, boundary=boundary)

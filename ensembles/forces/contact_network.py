@@ -64,8 +64,85 @@ def select_box(packing, box) -> np.ndarray:
     return np.asarray(packing.ids)[inside]
 
 
+def _periodic_lengths(packing):
+    """Box lengths along the packing's periodic axes (NaN along the others), or None when no
+    axis is periodic (a packing without ``periodic`` has none)."""
+    periodic = np.asarray(getattr(packing, "periodic", np.zeros(3, bool)), bool)
+    if not periodic.any():
+        return None
+    box = np.asarray(packing.box, float)
+    return np.where(periodic, box[:, 1] - box[:, 0], np.nan)
+
+
+def _periodic_arms(centre, cp, branch, lengths):
+    """(normal, arm to the contact point from the grain at ``centre``, arm from the other grain)
+    of a contact whose minimum-image ``branch`` vector runs from the grain at ``centre`` to the
+    other: the contact point is taken at its image nearest the first grain, so both arms are
+    short whichever image the dump wrote it at."""
+    arm = cp - centre
+    axes = np.isfinite(lengths)
+    arm[axes] -= lengths[axes] * np.round(arm[axes] / lengths[axes])
+    return branch / np.linalg.norm(branch), arm, arm - branch
+
+
+def _image_offsets(n_grains, a, b, jump):
+    """Per cluster grain, the box-length shift that puts it at the image joined to its cluster
+    neighbours (grain b of contact c sits at ``jump[c]`` from where grain a's image sees it),
+    found by walking each connected part from its first grain. A part that wraps around a
+    periodic axis has no single image: its grains keep the one reached first."""
+    offset = np.full((n_grains, 3), np.nan)
+    neighbours = [[] for _ in range(n_grains)]
+    for c in np.flatnonzero(b >= 0):
+        neighbours[a[c]].append((b[c], jump[c]))
+        neighbours[b[c]].append((a[c], -jump[c]))
+    for start in range(n_grains):
+        if not np.isnan(offset[start, 0]):
+            continue
+        offset[start], stack = 0.0, [start]
+        while stack:
+            k = stack.pop()
+            for m, step in neighbours[k]:
+                if np.isnan(offset[m, 0]):
+                    offset[m] = offset[k] + step
+                    stack.append(m)
+    return offset
+
+
+def _grain_contacts(packing, index, image):
+    """Lists (a, b, normal, ra, rb, point, force, jump) of the grain-grain contacts touching the
+    cluster (``index``: atom id -> cluster row), oriented from the cluster grain; ``jump`` is
+    the periodic shift between b's stored position and its image beside a (zeros without
+    ``image``, the periodic box lengths)."""
+    pos = packing.positions
+    out = [[] for _ in range(8)]
+    prow = packing.rows(packing.pairs.ravel()).reshape(-1, 2) if packing.n_contacts else np.zeros((0, 2), int)
+    branch = packing.branch_vectors if image is not None else None
+    for c, (i, j) in enumerate(packing.pairs):
+        ka, kb = index.get(int(i), -1), index.get(int(j), -1)
+        if ka < 0 and kb < 0:
+            continue
+        ri, rj = prow[c]
+        f_on_i, sign = packing.force[c], 1.0
+        if ka < 0:                          # orient from the cluster grain
+            ka, kb, ri, rj, f_on_i, sign = kb, -1, rj, ri, -f_on_i, -1.0
+        cp, jump = packing.contact_point[c], np.zeros(3)
+        if image is None:
+            n = pos[rj] - pos[ri]
+            n /= np.linalg.norm(n)
+            arm_a, arm_b = cp - pos[ri], cp - pos[rj]
+        else:                               # across periodic boundaries: minimum images
+            n, arm_a, arm_b = _periodic_arms(pos[ri], cp, sign * branch[c], image)
+            cp, jump = pos[ri] + arm_a, pos[ri] + sign * branch[c] - pos[rj]
+        for lst, v in zip(out, (ka, kb, n, arm_a, arm_b if kb >= 0 else np.zeros(3), cp, f_on_i, jump)):
+            lst.append(v)
+    return out
+
+
 def cluster_contacts(packing, grain_ids) -> tuple[np.ndarray, ClusterContacts]:
-    """Cluster grain rows and the contacts touching them (grain-grain and wall)."""
+    """Cluster grain rows and the contacts touching them (grain-grain and wall). Along the
+    periodic axes of a periodic packing (``packing.periodic``) normals and arms are minimum
+    images, and the contact points lie beside the cluster's grains unwrapped into one image
+    (``_image_offsets``), so boundary moments see the cluster in one piece."""
     grain_ids = np.unique(np.asarray(grain_ids, dtype=np.int64))
     if grain_ids.size == 0:
         raise InvalidInputError("the cluster has no grains")
@@ -74,26 +151,8 @@ def cluster_contacts(packing, grain_ids) -> tuple[np.ndarray, ClusterContacts]:
         raise InvalidInputError("some cluster ids are not grain ids of this packing")
     index = {int(g): k for k, g in enumerate(grain_ids)}
     pos, rad = packing.positions, packing.radii
-    a, b, normal, ra, rb, point, force = [], [], [], [], [], [], []
-    prow = packing.rows(packing.pairs.ravel()).reshape(-1, 2) if packing.n_contacts else np.zeros((0, 2), int)
-    for c, (i, j) in enumerate(packing.pairs):
-        ka, kb = index.get(int(i), -1), index.get(int(j), -1)
-        if ka < 0 and kb < 0:
-            continue
-        ri, rj = prow[c]
-        f_on_i = packing.force[c]
-        if ka < 0:                          # orient from the cluster grain
-            ka, kb, ri, rj, f_on_i = kb, -1, rj, ri, -f_on_i
-        n = pos[rj] - pos[ri]
-        n /= np.linalg.norm(n)
-        cp = packing.contact_point[c]
-        a.append(ka)
-        b.append(kb)
-        normal.append(n)
-        ra.append(cp - pos[ri])
-        rb.append(cp - pos[rj] if kb >= 0 else np.zeros(3))
-        point.append(cp)
-        force.append(f_on_i)
+    image = _periodic_lengths(packing)
+    a, b, normal, ra, rb, point, force, jump = _grain_contacts(packing, index, image)
     for w, g, f in zip(packing.wall_index, packing.wall_grain, packing.wall_force):
         k = index.get(int(g), -1)
         if k < 0:
@@ -107,10 +166,13 @@ def cluster_contacts(packing, grain_ids) -> tuple[np.ndarray, ClusterContacts]:
         rb.append(np.zeros(3))
         point.append(pos[r] + rad[r] * n)
         force.append(f)
+        jump.append(np.zeros(3))
     if not a:
         raise InvalidInputError("the cluster's grains have no contacts")
-    a, b = np.array(a), np.array(b)
-    return rows, ClusterContacts(a, b, np.array(normal), np.array(ra), np.array(rb), np.array(point),
+    a, b, point = np.array(a), np.array(b), np.array(point)
+    if image is not None:
+        point = point + _image_offsets(len(rows), a, b, np.array(jump))[a]
+    return rows, ClusterContacts(a, b, np.array(normal), np.array(ra), np.array(rb), point,
                                  np.array(force), b < 0)
 
 
