@@ -14,6 +14,11 @@ variable (e.g. ``--set t_max=30 --set mu_wall=0.5``). After stage 1 the runner c
 grains were inserted at rest (kinetic energy 0); if not it stops with a message, or with
 ``--insert-ranks auto`` on several ranks redoes stages 1-3 on one rank. ``--insert-ranks 1`` runs
 stages 1-3 on one rank and the compression on R.
+
+A run that converges by the deck's criterion is checked against the quality gates of
+``dem_reference.gates`` (interior contact stress / P, its quarters along each axis, interior q/p);
+one that misses a gate ends as "converged_gates_failed: <gates>" (exit status 1; ``deck_status``
+keeps "converged"). ``status`` and ``analyse`` print the gates with PASS / FAIL.
 """
 from __future__ import annotations
 
@@ -75,12 +80,15 @@ def main(argv=None) -> int:
             follow.update()
             now = dict(follow.last_check, stage=STAGES.get(follow.state.get("stage")),
                        particle_steps_per_s=follow.summary()["particle_steps_per_s"])
-        print(json.dumps({"status": rec.get("status"), "pressure": rec.get("pressure"),
+        gates, origin = _gates_of(Path(args.dir), rec)
+        print(json.dumps({"status": rec.get("status"), "deck_status": rec.get("deck_status"),
+                          "pressure": rec.get("pressure"),
                           "grains": rec.get("grains"), "latest": now, "final": rec.get("final"),
                           "insertion": rec.get("insertion"),
                           "relaxed_state": rec.get("relaxed_state"),
                           "newest_checkpoint_step": ck[-1][0] if ck else None,
                           "timings": rec.get("timings")}, indent=1))
+        print(_format(gates, origin))
         return 0
 
     from .runner import run
@@ -97,9 +105,43 @@ def main(argv=None) -> int:
         print("interrupted: the run resumes from its newest checkpoint when started again",
               file=sys.stderr)
         return 130
-    print(json.dumps({"status": rec["status"], "final": rec.get("final"),
-                      "timings": rec.get("timings")}, indent=1))
+    print(json.dumps({"status": rec["status"], "deck_status": rec.get("deck_status"),
+                      "final": rec.get("final"), "timings": rec.get("timings")}, indent=1))
+    if rec.get("final"):
+        print(_format(rec["final"].get("gates"), "recorded in run.json",
+                      rec["final"].get("gates_error")))
+    if str(rec["status"]).startswith("converged_gates_"):
+        print(f"the run converged by the deck's criterion but is not a reference state: "
+              f"{rec['status']} (targets: dem_reference.gates; the final state is kept)",
+              file=sys.stderr)
     return 0 if rec["status"] in ("converged", "max_time", "stopped") else 1
+
+
+def _gates_of(folder, rec):
+    """The quality gates of a run: from run.json's final block, else computed now from its final
+    dumps (runs recorded before the gates existed); (None, why) if there is no final state."""
+    final = rec.get("final") or {}
+    if final.get("gates") is not None or final.get("gates_error"):
+        return final.get("gates"), ("recorded in run.json" if final.get("gates")
+                                    else f"not computed: {final['gates_error']}")
+    if not (folder / "final" / "walls.txt").exists() and not (folder / "walls.txt").exists() \
+            and not (folder / "walls.txt.gz").exists():
+        return None, "no final state yet"
+    from .errors import EnsembleError
+    from .gates import evaluate
+    from .readers import load
+    try:
+        return evaluate(load(folder), target=rec.get("pressure")), \
+            "computed now from the final dumps (not in run.json)"
+    except EnsembleError as err:
+        return None, f"cannot be computed: {err}"
+
+
+def _format(gates, origin, error=None) -> str:
+    from .gates import format_gates
+    if gates is None:
+        return f"quality gates: {'not computed: ' + error if error else origin}"
+    return format_gates(gates) + f"\n  ({origin})"
 
 
 if __name__ == "__main__":

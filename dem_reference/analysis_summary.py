@@ -37,11 +37,27 @@ def _invariants(sig):
             "asymmetry": float(np.linalg.norm(sig - sig.T) / (2 * norm)) if norm > 0 else 0.0}
 
 
+def _branches(packing, pr, pos, box):
+    """Branch vectors x_j - x_i per contact (minimum image along periodic axes) and branch
+    midpoints (wrapped into the box along periodic axes)."""
+    if not len(pr):
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    per = np.asarray(packing.periodic, bool)
+    if not per.any():
+        return pos[pr[:, 1]] - pos[pr[:, 0]], 0.5 * (pos[pr[:, 0]] + pos[pr[:, 1]])
+    bvec = np.asarray(packing.branch_vectors, float)
+    mid = pos[pr[:, 0]] + 0.5 * bvec
+    lo, length = box[per, 0], box[per, 1] - box[per, 0]
+    mid[:, per] = lo + np.mod(mid[:, per] - lo, length)
+    return bvec, mid
+
+
 def stress(packing: Packing, *, region=None, convention="midpoint", walls=True) -> dict:
     """Contact stress tensor sigma_ab = (1/V) sum_c F_a l_b, compression positive.
 
     Per grain-grain contact c: F = force on grain i (``packing.force``), l = x_i - x_j (branch
-    vector from j to i); this is the paper's 1/(2V) sum_ij f_ij,a r_ij,b over ordered pairs.
+    vector from j to i; the minimum image along periodic axes, midpoints wrapped into the box);
+    this is the paper's 1/(2V) sum_ij f_ij,a r_ij,b over ordered pairs.
     Per wall contact (``walls``): F = force on the grain, l = -(contact point - x_i) with the
     contact point x_i + r_i u (u the unit vector from the centre towards the wall; the wall dump
     has no contact point).
@@ -57,6 +73,7 @@ def stress(packing: Packing, *, region=None, convention="midpoint", walls=True) 
     pos = np.asarray(packing.positions, float)
     F = np.asarray(packing.force, float)
     box = np.asarray(packing.box, float)
+    bvec, mid = _branches(packing, pr, pos, box)
     if region is None:
         keep = np.ones(len(pr), bool)
         vol = float(np.prod(box[:, 1] - box[:, 0]))
@@ -65,7 +82,7 @@ def stress(packing: Packing, *, region=None, convention="midpoint", walls=True) 
         vol = float(np.prod(np.maximum(region[:, 1] - region[:, 0], 0.0)))
         inside = lambda y: np.all((y >= region[:, 0]) & (y <= region[:, 1]), axis=1)  # noqa: E731
         if convention == "midpoint":
-            keep = inside(0.5 * (pos[pr[:, 0]] + pos[pr[:, 1]])) if len(pr) else np.zeros(0, bool)
+            keep = inside(mid) if len(pr) else np.zeros(0, bool)
         elif convention == "both":
             keep = inside(pos[pr[:, 0]]) & inside(pos[pr[:, 1]]) if len(pr) else np.zeros(0, bool)
         else:
@@ -74,8 +91,7 @@ def stress(packing: Packing, *, region=None, convention="midpoint", walls=True) 
     if vol <= 0:
         raise AnalysisInputError("the stress region has no volume (interior margin larger than "
                                  "half the box?): lower interior_diameters")
-    lvec = pos[pr[keep, 0]] - pos[pr[keep, 1]]
-    sig = np.einsum("ca,cb->ab", F[keep], lvec)
+    sig = np.einsum("ca,cb->ab", F[keep], -bvec[keep])
     nw = 0
     if walls and len(packing.wall_grain):
         wr = _rows_of(packing, packing.wall_grain, "wall contacts")
@@ -91,12 +107,15 @@ def stress(packing: Packing, *, region=None, convention="midpoint", walls=True) 
     return out
 
 
-def stress_profile(packing: Packing, bins: int = 6) -> dict:
-    """Mean stress p (Pa) of the grain-grain contacts in ``bins`` equal slabs of the box along
-    each axis (midpoint convention, walls left out): {"x": [...], "y": [...], "z": [...]}. A
-    packing compressed evenly from six walls has a symmetric profile; a graded one (the N = 20000
-    packing: 39 to 71 Pa along x) shows it here. The slabs' mean is the box's contact p exactly."""
-    box = np.asarray(packing.box, float)
+def stress_profile(packing: Packing, bins: int = 6, region=None) -> dict:
+    """Mean stress p (Pa) of the grain-grain contacts in ``bins`` equal slabs of the box (or of
+    the (3, 2) box ``region``, e.g. the interior) along each axis (midpoint convention, walls left
+    out): {"x": [...], "y": [...], "z": [...]}. A packing compressed evenly from six walls has a
+    symmetric profile; a graded one (the N = 20000 packing: 39 to 71 Pa along x) shows it here.
+    The slabs' mean is the contact p of the box (of ``region``) exactly."""
+    box = np.asarray(packing.box if region is None else region, float)
+    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 1:
+        raise AnalysisInputError(f"bins must be an int >= 1, got {bins!r}")
     out = {}
     for a, name in enumerate("xyz"):
         edges = np.linspace(box[a, 0], box[a, 1], bins + 1)
@@ -136,6 +155,9 @@ DEFINITIONS = {
                             "(rattlers included)",
     "phi_interior_box": "sum of the volumes of the grains whose centre is interior / interior "
                         "region volume",
+    "gates": "dem_reference.gates: contacts with branch midpoint >= 3 d from the walls (fixed, "
+             "whatever interior_diameters): p / P_target, p in quarters along each axis over "
+             "their mean, q/p with shear; targets and sources in that module",
 }
 
 
@@ -228,6 +250,7 @@ def summary(packing: Packing, table: GrainTable) -> dict:
     v_int = float(np.prod(np.maximum(ibox[:, 1] - ibox[:, 0], 0.0)))
     p_wall = packing.meta.get("pressure")
     st = _stress_block(packing, ibox, v_int)
+    from .gates import evaluate  # (gates reads this module's stress functions)
     grains = _grains(packing, table, v_int)
     return {
         "format": FORMAT,
@@ -250,6 +273,7 @@ def summary(packing: Packing, table: GrainTable) -> dict:
                            "interior_midpoint": st["interior_midpoint"]["p"] / p_wall
                            if st["interior_midpoint"] else None} if p_wall else None),
         "wall_stress": packing.meta.get("wall_stress"),
+        "gates": evaluate(packing),
         "packing_fraction": grains["packing_fraction"],
         "contacts": grains["contacts"],
         "faces": grains["faces"],
@@ -276,6 +300,9 @@ def format_summary(s: dict, sensitivity: bool = True) -> str:
     elif mid is not None:
         lines.append("stress (interior, midpoint): no contact midpoint lies in the interior (the "
                      "packing is too small for its wall margin)")
+    if "gates" in s:
+        from .gates import format_gates
+        lines.append(format_gates(s["gates"]))
     pf = s["packing_fraction"]
     if pf["interior_voronoi"] is not None:
         lines.append(f"interior phi: Voronoi {pf['interior_voronoi']:.4f}, box {pf['interior_box']:.4f}")

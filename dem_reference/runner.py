@@ -19,6 +19,12 @@ stage 3 (``relaxed_state``). ``insert_ranks``: stages 1-3 on that many ranks and
 ``ranks``; ``"auto"`` (default) uses ``ranks`` and, if the check fails on several ranks, redoes
 stages 1-3 on one rank (the failed insertion's restart files are renamed ``*.rejected``).
 
+Quality gates (issue 18): at the end, ``final.gates`` holds ``dem_reference.gates`` measured on
+the final dumps (interior contact stress / P, its quarters along each axis, interior q/p with
+shear). A run the deck calls converged that misses a gate gets the status
+``converged_gates_failed: <gates>`` (``converged_gates_unchecked: ...`` if they cannot be computed);
+``deck_status`` keeps the deck's own result, and such a run is not resumed again.
+
 Paths in run.json are relative to the run directory (LIGGGHTS runs in it): the deck
 (``compress.in``), logs, restart files and a source run (``../P55.5``); executables by name.
 
@@ -264,6 +270,7 @@ def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overri
     ``ranks``. ``"auto"``: ``ranks``, and if the insertion check fails on several ranks, stages
     1-3 are redone on one rank. A number: that many, and a failed check raises LiggghtsRunError.
     """
+    from .gates import deck_converged
     from .progress import LogFollower  # local import keeps tqdm optional for readers
 
     ranks = _ranks_arg(ranks, "ranks")
@@ -275,8 +282,8 @@ def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overri
         (out / sub).mkdir(parents=True, exist_ok=True)
     rec_path = out / "run.json"
     record = json.loads(rec_path.read_text()) if rec_path.exists() else None
-    if record and record.get("status") == "converged" and not overrides:
-        return record
+    if record and deck_converged(record) and not overrides:
+        return record  # (converged by the deck: its gates, passed or not, are in record["final"])
     src_rec, src_file = None, None
     if source is not None:
         source = Path(source).resolve()
@@ -382,11 +389,23 @@ def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overri
     finally:
         lock.unlink(missing_ok=True)
         write_json_atomic(rec_path, record)
-    record.pop("final", None)
-    if record["status"] in ("converged", "max_time"):
-        record["final"] = _final_summary(out, record)
+    _finish(out, record)
     write_json_atomic(rec_path, record)
     return record
+
+
+def _finish(out: Path, record) -> None:
+    """The final block of a run that ended by the deck's criterion or its t_max, with the quality
+    gates; a deck-converged run that misses a gate gets the status naming it (``gated_status``),
+    the deck's own result stays in ``deck_status``."""
+    from .gates import gated_status
+    record.pop("final", None)
+    record.pop("deck_status", None)
+    if record["status"] in ("converged", "max_time"):
+        record["final"] = _final_summary(out, record)
+        record["deck_status"] = record["status"]
+        record["status"] = gated_status(record["status"], record["final"].get("gates"),
+                                        record["final"].get("gates_error"))
 
 
 def _invoke(cmd0, ranks, deck, out, params, resume_file, record, progress, nice,
@@ -521,10 +540,19 @@ def _final_summary(out: Path, record) -> dict:
     try:
         from .analysis_summary import stress
         from .readers import load
-        full = stress(load(out))
+        packing = load(out)
+        full = stress(packing)
         out_["q_over_p_full"] = full["q_over_p"]
         out_["max_shear_over_p"] = full["max_shear_over_p"]
     except Exception as err:       # noqa: BLE001 - a summary must not lose the run record
-        out_["q_over_p_full"] = None
-        out_["q_over_p_full_error"] = f"{type(err).__name__}: {err}"
+        out_["q_over_p_full"] = out_["gates"] = None
+        out_["q_over_p_full_error"] = out_["gates_error"] = f"{type(err).__name__}: {err}"
+        return out_
+    # the quality gates from the interior contacts (dem_reference.gates): stress / P_target,
+    # quarters along each axis, q/p with shear
+    try:
+        from .gates import evaluate
+        out_["gates"] = evaluate(packing, target=float(record["pressure"]))
+    except Exception as err:       # noqa: BLE001 - as above: the record is kept, the status says so
+        out_["gates"], out_["gates_error"] = None, f"{type(err).__name__}: {err}"
     return out_

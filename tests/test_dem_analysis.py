@@ -501,3 +501,50 @@ def test_summary_text_of_a_packing_without_interior_contacts(small):
     assert s["stress"]["interior_midpoint"]["n_contacts"] == 0
     assert s["stress"]["interior_midpoint"]["q_over_p"] is None
     assert "no contact midpoint lies in the interior" in format_summary(s)
+
+
+def test_summary_carries_the_quality_gates(medium):
+    """summary() holds dem_reference.gates' block (interior contacts, quarters, q/p) and the text
+    prints each gate with PASS / FAIL / n/a (this packing has no target pressure)."""
+    from dem_reference.analysis_summary import format_summary
+    s = summary(medium, analyse(medium))
+    g = s["gates"]
+    json.dumps(g)
+    assert set(g["gates"]) == {"interior_stress", "quarters", "q_over_p"}
+    assert g["unchecked"] == ["interior_stress"] and g["measured"]["n_grains"] == 3000
+    mid = s["stress"]["interior_midpoint"]
+    assert g["measured"]["p_interior_Pa"] == pytest.approx(mid["p"])   # same 3 d interior
+    assert g["measured"]["q_over_p"] == pytest.approx(mid["q_over_p"])
+    text = format_summary(s)
+    assert "quality gates" in text and "n/a  interior_stress" in text
+
+
+def test_stress_profile_of_a_region(medium):
+    """stress_profile over a region (the gates' quarters): the slabs' mean is the region's p."""
+    from dem_reference.analysis_summary import stress_profile
+    box = np.asarray(medium.box, float)
+    region = box + np.array([[3.0, -3.0]] * 3)
+    prof = stress_profile(medium, bins=4, region=region)
+    p = stress(medium, region=region)["p"]
+    for k in "xyz":
+        assert len(prof[k]) == 4 and np.mean(prof[k]) == pytest.approx(p, rel=1e-9)
+    for bad in (0, 1.5, True):
+        with pytest.raises(AnalysisInputError, match="bins"):
+            stress_profile(medium, bins=bad)
+
+
+def test_stress_across_a_periodic_boundary():
+    """A contact across the periodic x boundary: branch vector by the minimum image and midpoint
+    wrapped into the box, so the stress equals that of the same pair inside the box."""
+    import dataclasses
+    box = [[0, 4], [0, 4], [0, 4]]
+    f = [[-1.0, 0, 0]]  # on grain 1 (at the high side), pushed to -x: away from grain 2 across x = 4
+    across = dataclasses.replace(make_packing([[3.85, 2, 2], [0.05, 2, 2]], 0.15, box, [[1, 2]], f),
+                                 periodic=np.array([True, False, False]))
+    inside = make_packing([[1.9, 2, 2], [2.1, 2, 2]], 0.15, box, [[1, 2]], f)
+    a, b = stress(across, walls=False), stress(inside, walls=False)
+    assert np.allclose(a["tensor"], b["tensor"]) and a["p"] == pytest.approx(0.2 / 64 / 3)
+    near_hi = np.array([[3.9, 4.0], [0, 4], [0, 4]])    # the midpoint: x = 3.95
+    near_lo = np.array([[0.0, 0.1], [0, 4], [0, 4]])
+    assert stress(across, region=near_hi)["n_contacts"] == 1
+    assert stress(across, region=near_lo)["n_contacts"] == 0
