@@ -1,13 +1,14 @@
 """Command line: ``granular-ensembles`` / ``python -m ensembles``.
 
     granular-ensembles grain --z 8 --mu 0.5 --alpha 2 --samples 100000 --seed 1 --json OUT
-    granular-ensembles analyse RUN --out OUT     (per-grain table, summary, OVITO dumps of any run)
+    granular-ensembles analyse RUN --out OUT     (per-grain table, summary, OVITO dumps, Fig. 1-3)
     granular-ensembles scan --out results/alpha_scan      (alpha^-1 scan)
     granular-ensembles reproduce --out results            (paper table from the shipped packings)
 
-The study commands (scan, reproduce, ...) are not part of the library: installed packages declare
-them as entry points of the group ``granular_ensembles.commands`` (``name = "module:main"``,
-``main(argv) -> int``), and this command lists and runs whatever is declared there.
+The study commands (analyse, scan, reproduce, ...) are not part of the library: installed
+packages declare them as entry points of the group ``granular_ensembles.commands`` (``name =
+"module:main"``, ``main(argv) -> int``), and this command lists and runs whatever is declared
+there.
 """
 from __future__ import annotations
 
@@ -121,103 +122,9 @@ def _add_grain(sub) -> None:
     g.set_defaults(func=cmd_grain)
 
 
-# --------------------------------------------------------------------------- analyse
-def _fmt_fit(f, key):
-    mo = f.get("moments", {})
-    if "error" in mo:
-        return f"n={f['n']} ({mo['error']})"
-    ml = f.get("mle", {})
-    s = f"n={f['n']} moments k={mo['k']:.3g}±{mo['k_err']:.2g} {key}={mo[key]:.4g}"
-    if "k" in ml:
-        s += f"; MLE k={ml['k']:.3g} {key}={ml[key]:.4g}"
-    return s
-
-
-def format_fitted(s: dict) -> str:
-    """The descriptive lines of ``dem_reference``, then the fits and the rattler-rule table."""
-    from dem_reference.analysis_summary import format_summary
-    lines = [format_summary(s, sensitivity=False),
-             "volumes:  " + _fmt_fit(s["fits"]["volume"], "chi_over_d3"),
-             "pressure: " + _fmt_fit(s["fits"]["pressure"], "alpha_inv"),
-             "rattler rule sensitivity (pressure, moments):"]
-    for row in s["rattler_sensitivity"]:
-        mo = row["pressure"].get("moments", {})
-        fit = (f"k={mo['k']:.3g} alpha^-1={mo['alpha_inv']:.4g}" if "k" in mo
-               else mo.get("error", ""))
-        lines.append(f"  {row['rule']:15s} n={row['n']:6d} z={row['mean_contacts'] or 0:.3f} {fit}")
-    return "\n".join(lines)
-
-
-def _analyse_parser():
-    from dem_reference.analysis_summary import add_analysis_options
-    ap = argparse.ArgumentParser(prog="granular-ensembles analyse",
-                                 description="Analyse a DEM run (LIGGGHTS or LAMMPS, any deck): the "
-                                             "per-grain table (grains.csv), its summary with the "
-                                             "k-gamma fits (summary.json), and for OVITO the "
-                                             "per-grain results (grains.dump) and the contact "
-                                             "network with its forces (contacts.dump).")
-    ap.add_argument("dir", nargs="?", default=None,
-                    help="run folder (or a run directory holding final/), e.g. a shipped packing; "
-                         "its dumps are found by their headers (optional with --atoms and --pairs)")
-    ap.add_argument("--atoms", help="the atom dump (default: the one found in DIR)")
-    ap.add_argument("--pairs", help="the grain-grain contact dump (default: found in DIR)")
-    ap.add_argument("--walls", help="the wall/gran/local dump (default: found in DIR, if any)")
-    ap.add_argument("--deck", action="append",
-                    help="deck or log naming the local dumps' columns (repeatable; default: the "
-                         "ones found in DIR)")
-    ap.add_argument("--snapshot", type=int, default=-1,
-                    help="snapshot of the atom dump, by index (default -1: the last)")
-    ap.add_argument("--timestep", type=int, default=None,
-                    help="snapshot by timestep instead of --snapshot (default: not used)")
-    ap.add_argument("--out", required=True, help="output folder for grains.csv, summary.json, "
-                                                 "grains.dump, contacts.dump (created; required)")
-    add_analysis_options(ap)
-    return ap
-
-
-def cmd_analyse(argv) -> int:
-    """``granular-ensembles analyse RUN --out OUT``: table, summary and OVITO dumps of a run."""
-    import os
-
-    from dem_reference.analysis_summary import analysis_options
-
-    from .errors import EnsembleError
-    args = _analyse_parser().parse_args(argv)
-    try:
-        from dem_reference.analysis import analyse
-        from dem_reference.export import export_ovito
-        from dem_reference.readers import load
-
-        from .provenance import provenance, write_json_atomic
-        from .stats.packing import summary_with_fits
-        packing = load(args.dir, atoms=args.atoms, pairs=args.pairs, walls=args.walls,
-                       deck=args.deck, snapshot=args.snapshot, timestep=args.timestep)
-        options = analysis_options(args)
-        table = analyse(packing, **options)
-        s = summary_with_fits(packing, table)
-        s["provenance"] = provenance(dir=str(args.dir), atoms=args.atoms, pairs=args.pairs,
-                                     walls=args.walls, deck=args.deck, step=packing.meta["step"],
-                                     **options)
-        os.makedirs(args.out, exist_ok=True)
-        table.to_csv(os.path.join(args.out, "grains.csv"))
-        write_json_atomic(os.path.join(args.out, "summary.json"), s)
-        dumps = export_ovito(args.out, packing, table)
-    except EnsembleError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print(format_fitted(s))
-    print(f"wrote {os.path.join(args.out, 'grains.csv')}, {os.path.join(args.out, 'summary.json')}, "
-          f"{dumps['grains']} and {dumps['contacts']} (open grains.dump in OVITO, colour by "
-          "pressure)")
-    return 0
-
-
 # --------------------------------------------------------------------------- main
-#: subcommands with their own parser, run before the top-level one is built (keeps --help light)
-OWN_PARSER = {"analyse": (cmd_analyse, "analyse a DEM run: per-grain table and summary with "
-                                       "k-gamma fits (see its --help)")}
 #: the library's own subcommands; an entry point of the same name is ignored
-BUILTIN = ("grain", *OWN_PARSER)
+BUILTIN = ("grain",)
 
 
 def build_parser(commands=None) -> argparse.ArgumentParser:
@@ -226,8 +133,6 @@ def build_parser(commands=None) -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_grain(sub)
-    for name, (_, text) in OWN_PARSER.items():
-        sub.add_parser(name, help=text, add_help=False)
     for name, ep in sorted(commands.items()):
         if name not in BUILTIN:
             sub.add_parser(name, help=_summary_line(ep), add_help=False)
@@ -236,8 +141,6 @@ def build_parser(commands=None) -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in OWN_PARSER:
-        return OWN_PARSER[argv[0]][0](argv[1:])
     commands = plugin_commands()
     if argv and argv[0] in commands and argv[0] not in BUILTIN:
         return commands[argv[0]].load()(argv[1:])
