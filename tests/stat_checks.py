@@ -1,19 +1,32 @@
-"""Assertions with tolerances from the Monte Carlo standard error (ESS-based), 5 sigma by default."""
+"""Assertions with tolerances from the Monte Carlo standard error, 5 sigma by default.
+
+The standard error of a multi-chain run is the larger of the ESS-based one and the spread of the
+chains' means (``mcse_between_chains``): a slow mode that each chain explores only in part hides
+from the ESS but not from the between-chain spread.
+"""
 from __future__ import annotations
 
 import numpy as np
 
-from ensembles.stats import ess
+from ensembles.stats.mcmc import ess, mcse_between_chains
 
 NSIG = 5.0
 
 
 def chain_mean_se(values: np.ndarray, chains: int = 1):
-    """Mean and its MCSE for per-sample values of a (possibly multi-chain) run."""
+    """Mean and its MCSE for per-sample values of a (possibly multi-chain) run: the larger of
+    sd / sqrt(ESS) and (chains > 1) the between-chain standard error. A constant series has
+    se 0 (only an exact match passes)."""
     v = np.asarray(values, float).reshape(chains, -1)
     if np.ptp(v) == 0:
         return float(v.mean()), 0.0
-    return float(v.mean()), float(v.std(ddof=1) / np.sqrt(ess(v)))
+    if np.any(np.ptp(v, axis=1) == 0):     # a stuck chain beside moving ones: no ESS estimate
+        se = np.inf
+    else:
+        se = float(v.std(ddof=1) / np.sqrt(ess(v)))
+    if chains > 1:
+        se = max(se, mcse_between_chains(v))
+    return float(v.mean()), se
 
 
 def assert_mean(values, expected, expected_se=0.0, chains=1, nsig=NSIG, what="mean"):
@@ -44,12 +57,32 @@ def assert_same_law(chain_values, reference, chains=1, levels=(0.1, 0.25, 0.5, 0
                     what=f"{what} P(<= q{lev})")
 
 
-def assert_cluster_law(a, b, grains=(), contacts=(), chains=2, reference_chains=2):
-    """Two cluster runs (ForceSamples) in the same law: chosen grains' pressures p_i and contacts'
-    slice ratios f_j / p, each by ``assert_same_law`` against the chain ``b``."""
+def grain_shares(s) -> np.ndarray:
+    """Per-grain shares p_i / P of a cluster run (P the total): slice quantities, which a
+    sampler drawing P ~ Gamma(dof) apart from the slice cannot get right for free."""
+    return s.grain_pressure / s.pressure[:, None]
+
+
+def assert_cluster_law(a, b, grains=(), contacts=(), chains=2, reference_chains=2, shares=True):
+    """Two cluster runs (ForceSamples) in the same law, by ``assert_same_law`` against the chain
+    ``b``: chosen grains' shares p_i / P (``shares``; with prescribed boundaries, where P is
+    not drawn apart, give shares=False for p_i itself) and contacts' slice ratios f_j / P."""
     for g in grains:
-        assert_same_law(a.grain_pressure[:, g], b.grain_pressure[:, g], chains=chains,
-                        reference_iid=False, reference_chains=reference_chains, what=f"p of grain {g}")
+        va, vb = (grain_shares(a), grain_shares(b)) if shares else (a.grain_pressure, b.grain_pressure)
+        assert_same_law(va[:, g], vb[:, g], chains=chains, reference_iid=False,
+                        reference_chains=reference_chains,
+                        what=f"{'p_i/P' if shares else 'p_i'} of grain {g}")
     for k in contacts:
         assert_same_law(a.ratios[:, k], b.ratios[:, k], chains=chains, reference_iid=False,
                         reference_chains=reference_chains, what=f"f_{k}/p")
+
+
+def assert_prescribed_law(s, contacts, grain_ref, contact_ref, chains, contact_columns=None,
+                          what="prescribed"):
+    """A prescribed-boundary run (ForceSamples) against exact reference draws: every grain's
+    pressure p_i (``grain_ref``: (n_ref, grains)) and the chosen contacts' normal forces f_c
+    (``contact_ref``: (n_ref, contacts) in the run's contact order), mean and quantiles."""
+    for g in range(grain_ref.shape[1]):
+        assert_same_law(s.grain_pressure[:, g], grain_ref[:, g], chains=chains, what=f"{what} p_{g}")
+    for k in contacts:
+        assert_same_law(s.normal[:, k], contact_ref[:, k], chains=chains, what=f"{what} f_{k}")

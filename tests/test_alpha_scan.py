@@ -38,11 +38,14 @@ def test_pool_and_dask_equal_serial(tmp_path):
 
 
 def test_capped_k_leaves_dof_at_large_angoricity(tmp_path):
-    """With f_max = 1, k-hat/dof departs from 1 at alpha^-1 = 10 but not at 1e-3 (no cap: never)."""
-    tasks = make_tasks(z_values=(6,), mus=(0.0,), caps=(None, 1.0), alpha_inv=(1e-3, 10.0),
+    """With f_max = 1 (the rounded chain moves p with the forces), k-hat/dof departs from 1 at
+    alpha^-1 = 10 but not at 1e-3. (Without a cap p is drawn from Gamma(dof): not tested.)"""
+    tasks = make_tasks(z_values=(6,), mus=(0.0,), caps=(1.0,), alpha_inv=(1e-3, 10.0),
                        geometries=1, samples=20000)
     res = {(r["task"]["f_max"], r["task"]["alpha_inv"]): r for r in run_tasks(run_task, tasks, tmp_path, progress=False)}
+    assert len(res) == 2
     for key, r in res.items():
+        assert r["method"] == "rounded"
         dev = abs(r["k_hat"] - r["dof"]) / r["k_err"]
         if key == (1.0, 10.0):
             assert dev > 10
@@ -50,9 +53,10 @@ def test_capped_k_leaves_dof_at_large_angoricity(tmp_path):
             assert dev < 5
 
 
-def test_cluster_scan_free_boundary_is_scale_invariant(tmp_path):
-    """Clusters of every shipped packing: free boundaries give k(total p) = dof at every alpha^-1;
-    fixed boundary stress pins the total pressure whatever alpha."""
+def test_cluster_scan_stress_boundary_pins_total_pressure(tmp_path):
+    """Clusters of every shipped packing: fixed boundary stress pins the total pressure whatever
+    alpha (virial; a chain off the affine set breaks it). Free boundaries draw the total p from
+    Gamma(dof) apart from the slice, so their k(total p) is not tested here."""
     import csv
 
     from studies.alpha_scan import main
@@ -67,8 +71,6 @@ def test_cluster_scan_free_boundary_is_scale_invariant(tmp_path):
         free = [r for r in mine if r["boundary"] == "free"]
         stress = sorted((r for r in mine if r["boundary"] == "stress"), key=lambda r: float(r["factor"]))
         assert len(free) == 3 and len(stress) == 3
-        for r in free:
-            assert abs(float(r["k_total_over_dof"]) - 1.0) < 5 * float(r["k_total_err"])
         for r in stress:                     # total p pinned by the boundary stress (virial):
             assert float(r["k_total_over_dof"]) > 1e4      # relative spread < 1e-2 / sqrt(dof)
     assert (tmp_path / "cluster_scan.png").stat().st_size > 0

@@ -13,7 +13,7 @@ from ensembles.forces.samplers import billiard, chains
 from ensembles.forces.samplers.hit_and_run import HitAndRunOptions
 from ensembles.forces.barrier_metric import constraint_rows
 from ensembles.kernels.hit_and_run import first_hit
-from stat_checks import assert_cluster_law, assert_mean
+from stat_checks import assert_cluster_law
 from test_cluster import fcc_ball, two_grains
 
 
@@ -48,8 +48,8 @@ def short_burn():
 
 @pytest.mark.parametrize("mu,n", [(0.5, 2000), pytest.param(0.0, 3000, marks=pytest.mark.slow)])
 def test_billiard_same_law_as_dense_factorised(mu, n):
-    """4 fcc grains, free boundaries: per-grain p and slice ratios f_j / p against the dense
-    factorised chain; the total p is Gamma(dof); no path refused."""
+    """4 fcc grains, free boundaries: per-grain shares p_i / P and slice ratios f_j / P against
+    the dense factorised chain (P ~ Gamma(dof) is drawn apart: not tested); no path refused."""
     kw = dict(grains=[1, 2, 3, 4], mu=mu)
     cl = Cluster.from_packing(fcc_ball(), basis="sparse", **kw)
     dense = Cluster.from_packing(fcc_ball(), basis="dense", **kw)
@@ -57,7 +57,6 @@ def test_billiard_same_law_as_dense_factorised(mu, n):
     b = dense.sample(1.0, 20000, seed=6, chains=2, method="factorised")
     assert a.method == "billiard" and cl.dof == dense.dof
     assert all(c["rejected"] == 0 and c["reflections_per_step"] > 1 for c in a.ess["billiard_chains"])
-    assert_mean(a.pressure, cl.dof, chains=2, what="total p")
     assert_cluster_law(a, b, grains=(0, 2), contacts=(0, 5))
 
 

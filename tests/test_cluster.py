@@ -8,7 +8,8 @@ from dem_reference.packing import Packing
 from ensembles.errors import InfeasibleContactsError, InvalidInputError
 from ensembles.forces.samplers.hit_and_run import HitAndRunOptions
 from ensembles.forces import Cluster, SingleGrain, random_grain
-from stat_checks import assert_mean, assert_same_law
+from reference import ClusterReference
+from stat_checks import assert_cluster_law, assert_mean, assert_prescribed_law, assert_same_law
 
 R = 0.5
 
@@ -71,15 +72,16 @@ def _rot_to_x(v):
 @pytest.mark.parametrize("method", ["rounded", "auto"])
 @pytest.mark.parametrize("mu", [0.0, 0.5])
 def test_one_grain_cluster_equals_single_grain(mu, method):
-    """Against SingleGrain's sampler: the rounded chain (p not factorised) and the cluster's
-    default sampler."""
+    """Against SingleGrain's sampler: the rounded chain (p not factorised: its Gamma law is
+    tested) and the cluster's default sampler (the billiard, p drawn apart), on f_j / p."""
     n = random_grain(6, 3, mu=mu, rng=np.random.default_rng(3))
     cl = Cluster.from_packing(star(n), grains=[1], mu=mu)
     g = SingleGrain(n, mu=mu)
     assert cl.dof == g.dof
     a = cl.sample(1.0, 20000, seed=1, chains=2, method=method)
     b = g.sample(1.0, 20000, seed=2, chains=2)
-    assert_mean(a.pressure, g.dof, chains=2)
+    if a.method == "rounded":
+        assert_mean(a.pressure, g.dof, chains=2)
     for j in range(6):
         assert_same_law(a.ratios[:, j], b.ratios[:, j], chains=2, reference_iid=False, reference_chains=2)
     np.testing.assert_allclose(a.grain_pressure[:, 0], a.pressure, rtol=1e-12)
@@ -114,10 +116,12 @@ def test_two_grain_cluster_against_lp_rejection():
     x = x0 + y @ basis.T
     ref = x[np.all(x >= 0, axis=1)][:30000]
     s = cl.sample(1.0, 40000, seed=3, chains=2)
-    assert_mean(s.pressure, cl.dof, chains=2, what="total p")
     u = s.normal / s.pressure[:, None]
     for c in (0, 1, 5):
         assert_same_law(u[:, c], ref[:, c], chains=2, what=f"f_{c}/p")
+    # grain 1's share p_1 / P: the shared contact and its 4 outside ones (P = 1 on the slice)
+    assert_same_law(s.grain_pressure[:, 0] / s.pressure, ref[:, :5].sum(axis=1), chains=2,
+                    what="p_1/P")
 
 
 def test_total_pressure_gamma_frictional_two_grains():
@@ -135,7 +139,7 @@ def test_total_pressure_gamma_frictional_two_grains():
 def test_isostatic_two_grain_cluster():
     """Frictionless, each grain with the shared contact and 3 outside ones: 7 forces, 6 balance
     rows, dof 1; the unique balanced network (null vector of independently written rows) fixes
-    every ratio f_c / p, and alpha p ~ Gamma(1)."""
+    every ratio f_c / p (p ~ Gamma(1) is drawn apart: not tested)."""
     pk = two_grains(9, outside=3)
     cl = Cluster.from_packing(pk, grains=[1, 2], mu=0.0)
     assert cl.dof == 1 and len(cl.dropped) == 0
@@ -151,7 +155,7 @@ def test_isostatic_two_grain_cluster():
     s = cl.sample(2.0, 4000, seed=1, chains=2)
     np.testing.assert_allclose(s.normal / s.pressure[:, None], np.broadcast_to(ref, s.normal.shape),
                                atol=1e-9)
-    assert_mean(2.0 * s.pressure, 1.0, chains=2)
+    assert s.ess["min_f_over_p"] == s.n         # determined, not stuck
 
 
 def _with_dem_forces(pk, cl, sample_row):
@@ -162,6 +166,83 @@ def _with_dem_forces(pk, cl, sample_row):
     n_pairs = len(pk.pairs)
     return Packing(pk.ids, pk.positions, pk.radii, pk.pairs, force[:n_pairs], -f[:n_pairs, None] * cc.normal[:n_pairs],
                    t[:n_pairs], pk.contact_point, pk.wall_index, pk.wall_grain, pk.wall_force, pk.box, {})
+
+
+def with_contact_points(pk, points):
+    """The packing with other contact points (torque arms; ``make_packing`` puts them midway)."""
+    return Packing(pk.ids, pk.positions, pk.radii, pk.pairs, pk.force, pk.force, pk.force * 0,
+                   np.asarray(points, float), pk.wall_index, pk.wall_grain, pk.wall_force, pk.box, {})
+
+
+def balanced(pk, grains, mu, seed=1):
+    """``pk`` with "DEM" forces: one free-boundary sample of the cluster (balanced exactly)."""
+    free = Cluster.from_packing(pk, grains=grains, mu=mu)
+    s = free.sample(1.0, 100, seed=seed, method="rounded")
+    t = s.tangential[-1] if mu > 0 else np.zeros(s.normal.shape[1:] + (3,))
+    return _with_dem_forces(pk, free, (s.normal[-1], t))
+
+
+# Prescribed boundaries on equal touching spheres pin the total pressure (virial: sum of f times
+# branch length is fixed by the boundary's forces or stress), so exp(-alpha P) would be flat on
+# the affine set. These cases vary the arms so that alpha P spreads by ~3-5 and the tilt counts.
+def stress_star():
+    """One frictional grain (z = 5, dof 3) with boundary stress, contact points 0.6-1.4 R from
+    its centre along the normals; alpha P spans ~3 on the set."""
+    n = random_grain(5, 3, mu=0.5, rng=np.random.default_rng(3))
+    arms = np.random.default_rng(4).uniform(0.3, 0.7, 5)
+    pk = make_packing(np.vstack([[0, 0, 0], 2 * R * n]), [(1, k + 2) for k in range(5)])
+    return balanced(with_contact_points(pk, arms[:, None] * n), [1], 0.5), [1], 0.5, "stress", 10.0
+
+
+def fixed_ball():
+    """13 fcc grains, centres jittered by 0.06 R (branch lengths differ), frictionless, fixed
+    boundary forces: dof 3; alpha P spans ~5 on the set."""
+    pk = fcc_ball()
+    pos = pk.positions + 0.03 * np.random.default_rng(2).standard_normal(pk.positions.shape)
+    grains = list(range(1, 14))
+    return balanced(make_packing(pos, pk.pairs), grains, 0.0), grains, 0.0, "fixed", 1000.0
+
+
+PRESCRIBED = {"stress": stress_star, "fixed": fixed_ball}
+
+
+def prescribed_reference(case, n=20000, seed=0):
+    """(packing, grains, mu, boundary, alpha) of a PRESCRIBED case and exact draws of its law
+    from ``reference.ClusterReference``: grain pressures and normal forces by packing pair."""
+    pk, grains, mu, boundary, alpha = PRESCRIBED[case]()
+    ref = ClusterReference(pk, grains, mu, boundary, alpha)
+    x = ref.sample(n, np.random.default_rng(seed))
+    return (pk, grains, mu, boundary, alpha), ref, x
+
+
+def check_prescribed(cl, s, pk, ref, x, chains, what):
+    """``s`` (a run on ``cl``) against the reference draws: every grain's p_i and every sampled
+    contact's f_c (matched to the packing's pairs by contact point)."""
+    cc = cl.contacts
+    keep = ~cc.boundary if cl.boundary == "fixed" else np.ones(len(cc.a), bool)
+    points = np.asarray(pk.contact_point)[ref.pairs]
+    col = [int(np.argmin(np.linalg.norm(points - p, axis=1))) for p in cc.point[keep]]
+    assert len(set(col)) == len(col) == s.normal.shape[1]
+    order = [ref.grain_of[r] for r in pk.rows(cl.grain_ids)]
+    assert_prescribed_law(s, range(len(col)), ref.grain_pressures(x)[:, order],
+                          x[:, :ref.z][:, col], chains, what=what)
+
+
+@pytest.fixture(scope="module", params=sorted(PRESCRIBED))
+def prescribed(request):
+    return prescribed_reference(request.param)
+
+
+@pytest.mark.parametrize("method", ["rounded", "local"])
+def test_prescribed_boundary_law_against_rejection(prescribed, method):
+    """Stress and fixed boundaries (dense basis): the rounded chain on the affine set and the
+    local sampler against exact rejection draws of exp(-alpha P) on the set: every grain's p_i
+    and every contact's f_c."""
+    (pk, grains, mu, boundary, alpha), ref, x = prescribed
+    cl = Cluster.from_packing(pk, grains=grains, mu=mu, boundary=boundary, basis="dense")
+    assert cl.dof == ref.basis.shape[1] == 3
+    s = cl.sample(alpha, 20000, seed=2, chains=4, method=method)
+    check_prescribed(cl, s, pk, ref, x, 4, f"{boundary} {method}")
 
 
 @pytest.mark.parametrize("boundary", ["stress", "fixed"])
@@ -209,7 +290,7 @@ def test_frictionless_model_on_a_frictional_packing():
 def test_local_moves_same_law_as_dense_factorised_chain(mu):
     """4 fcc grains (a centre and 3 neighbours) with free boundaries: the local-move sampler
     (sparse null vectors of each grain's own contacts + rounded rows) and the dense factorised
-    chain agree on per-grain pressures and slice ratios. (On the 13-grain ball the dense chains
+    chain agree on per-grain shares p_i / P and slice ratios. (On the 13-grain ball the dense chains
     reach ESS 3-80 in 20000 samples, local moves ~1800: no reference there.)"""
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=mu)
     cl.local_radius = 0        # radius 1 would cover the whole 4-grain cluster
@@ -218,13 +299,8 @@ def test_local_moves_same_law_as_dense_factorised_chain(mu):
     a = cl.sample(1.0, 20000, seed=5, chains=2, method="local")
     b = cl.sample(1.0, 20000, seed=6, chains=2, method="factorised")
     assert a.method == "local"
-    assert_mean(a.pressure, cl.dof, chains=2, what="total p")
-    for g in (0, 2):      # the centre grain, and one of its neighbours
-        assert_same_law(a.grain_pressure[:, g], b.grain_pressure[:, g], chains=2, reference_iid=False,
-                        reference_chains=2, what=f"p of grain {g}")
-    for c in (0, 7):
-        assert_same_law(a.ratios[:, c], b.ratios[:, c], chains=2, reference_iid=False,
-                        reference_chains=2, what=f"f_{c}/p")
+    # the centre grain and one of its neighbours, two contacts
+    assert_cluster_law(a, b, grains=(0, 2), contacts=(0, 7))
 
 
 def test_local_method_is_for_clusters():
@@ -258,7 +334,7 @@ def test_grains_left_with_too_few_contacts_are_removed_and_listed():
 
 def test_isostatic_grain_dof_one():
     """z = d + 1 frictionless contacts: an isostatic grain, dof 1; the force ratios are fixed
-    (the unique balanced network) and total p ~ Gamma(1) = exponential."""
+    (the unique balanced network): ESS n, determined (p ~ Gamma(1) is drawn apart)."""
     n = random_grain(4, 3, rng=np.random.default_rng(11))
     cl = Cluster.from_packing(star(n), grains=[1], mu=0.0)
     assert cl.dof == 1
@@ -266,7 +342,7 @@ def test_isostatic_grain_dof_one():
     ref = null_space(n.T)[:, 0]
     ref = ref / ref.sum()
     np.testing.assert_allclose(s.ratios, np.broadcast_to(ref, s.ratios.shape), atol=1e-9)
-    assert_mean(2.0 * s.pressure, 1.0, chains=2)
+    assert s.ess["f1_over_p"] == s.ess["min_f_over_p"] == s.n
 
 
 def test_microcanonical_fixed_total_pressure():

@@ -9,8 +9,8 @@ from ensembles.forces import Cluster
 from ensembles.forces import cluster as cluster_module
 from ensembles.forces import null_projector
 from ensembles.forces.null_projector import DEPENDENT_PIVOT, NullProjector
-from stat_checks import assert_cluster_law, assert_mean
-from test_cluster import _with_dem_forces, fcc_ball, two_grains
+from stat_checks import assert_cluster_law
+from test_cluster import _with_dem_forces, check_prescribed, fcc_ball, prescribed, two_grains  # noqa: F401
 
 
 def _centre_grain(p):
@@ -99,7 +99,8 @@ def test_projector_solves_blocks_of_columns_as_single_ones_and_refuses_indefinit
 @pytest.mark.parametrize("mu", [0.0, 0.5])
 def test_sparse_local_same_law_as_dense_factorised(mu):
     """4 fcc grains, free boundaries (the dense local test's cluster): sparse local moves plus
-    projected Gaussian moves against the dense factorised chain, per-grain p and slice ratios."""
+    projected Gaussian moves against the dense factorised chain, per-grain shares p_i / P and
+    slice ratios (P ~ Gamma(dof) is drawn apart: not tested)."""
     kw = dict(grains=[1, 2, 3, 4], mu=mu)
     sp = Cluster.from_packing(fcc_ball(), basis="sparse", **kw)
     sp.local_radius = 0
@@ -109,7 +110,6 @@ def test_sparse_local_same_law_as_dense_factorised(mu):
     a = sp.sample(1.0, 80000, seed=5, chains=2, method="local")
     b = dense.sample(1.0, 20000, seed=6, chains=2, method="factorised")
     assert a.method == "local" and sp.dof == dense.dof
-    assert_mean(a.pressure, sp.dof, chains=2, what="total p")
     assert_cluster_law(a, b, grains=(0, 2), contacts=(0, 7))
 
 
@@ -122,6 +122,15 @@ def test_sparse_global_moves_alone_same_law():
                   options=LocalOptions(global_moves=4))
     b = dense.sample(1.0, 20000, seed=2, chains=2, method="factorised")
     assert_cluster_law(a, b, grains=(0,), contacts=(0, 4))
+
+
+def test_sparse_local_prescribed_boundary_law_against_rejection(prescribed):
+    """Stress and fixed boundaries: the sparse local sampler (projected Gaussian moves on the
+    affine set) against exact rejection draws of exp(-alpha P): every p_i and f_c."""
+    (pk, grains, mu, boundary, alpha), ref, x = prescribed
+    cl = Cluster.from_packing(pk, grains=grains, mu=mu, boundary=boundary, basis="sparse")
+    s = cl.sample(alpha, 8000, seed=2, chains=4, method="local")
+    check_prescribed(cl, s, pk, ref, x, 4, f"sparse local {boundary}")
 
 
 @pytest.mark.parametrize("boundary", ["stress", "fixed"])
@@ -247,3 +256,24 @@ def test_chain_start_outside_the_cones_is_refused(monkeypatch):
     monkeypatch.setattr(barrier_metric, "analytic_centre", outside)
     with pytest.raises(SamplerError, match="analytic centre is off its constraint set"):
         barrier_metric.constraint_rows(cl)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("boundary", ["stress", "fixed"])
+def test_prescribed_samplers_agree_on_a_mid_size_cluster(boundary):
+    """13 jittered fcc grains, mu = 0.5 (dof 36 fixed, more with stress): too many dimensions for
+    rejection, so the dense rounded chain and the sparse local sampler are checked against each
+    other on every grain's p_i and on contacts' f_c quantiles, 4 independent chains each: the
+    tolerance takes the larger of the ESS-based and the between-chain errors."""
+    from test_cluster import balanced, make_packing
+    pk = fcc_ball()
+    pos = pk.positions + 0.03 * np.random.default_rng(2).standard_normal(pk.positions.shape)
+    grains = list(range(1, 14))
+    pk = balanced(make_packing(pos, pk.pairs), grains, 0.5)
+    kw = dict(grains=grains, mu=0.5, boundary=boundary)
+    dense = Cluster.from_packing(pk, basis="dense", **kw)
+    sp = Cluster.from_packing(pk, basis="sparse", **kw)
+    a = dense.sample(300.0, 40000, seed=1, chains=4, method="rounded")
+    b = sp.sample(300.0, 40000, seed=2, chains=4, method="local")
+    assert_cluster_law(a, b, grains=range(13), contacts=(0, 5, 11, 20, 30), chains=4,
+                       reference_chains=4, shares=False)

@@ -13,8 +13,8 @@ from ensembles.forces.samplers import chains, rhmc
 from ensembles.forces.samplers.hit_and_run import HitAndRunOptions
 from ensembles.forces.barrier import barrier, barrier_contraction, block_indices, inverse_hessian
 from ensembles.kernels.ldl import ldl_solve, selected_inverse, supernodes
-from stat_checks import assert_cluster_law, assert_mean
-from test_cluster import _with_dem_forces, fcc_ball, two_grains
+from stat_checks import assert_cluster_law
+from test_cluster import _with_dem_forces, check_prescribed, fcc_ball, prescribed, two_grains  # noqa: F401
 
 
 def _spd(n, seed, dense_row=True):
@@ -132,8 +132,8 @@ def short_trajectories():
 
 @pytest.mark.parametrize("mu,n", [(0.5, 1600), pytest.param(0.0, 3000, marks=pytest.mark.slow)])
 def test_rhmc_same_law_as_dense_factorised(mu, n, short_trajectories):
-    """4 fcc grains, free boundaries: per-grain p and slice ratios f_j / p against the dense
-    factorised chain; the total p is Gamma(dof)."""
+    """4 fcc grains, free boundaries: per-grain shares p_i / P and slice ratios f_j / P against
+    the dense factorised chain (P ~ Gamma(dof) is drawn apart: not tested)."""
     kw = dict(grains=[1, 2, 3, 4], mu=mu)
     cl = Cluster.from_packing(fcc_ball(), basis="sparse", **kw)
     dense = Cluster.from_packing(fcc_ball(), basis="dense", **kw)
@@ -141,7 +141,6 @@ def test_rhmc_same_law_as_dense_factorised(mu, n, short_trajectories):
     b = dense.sample(1.0, 20000, seed=6, chains=2, method="factorised")
     assert a.method == "rhmc" and cl.dof == dense.dof
     assert all(0.5 < c["acceptance"] <= 1.0 for c in a.ess["rhmc_chains"])
-    assert_mean(a.pressure, cl.dof, chains=2, what="total p")
     assert_cluster_law(a, b, grains=(0, 2), contacts=(0, 5))
 
 
@@ -152,6 +151,16 @@ def test_rhmc_two_grains_dense_basis(short_trajectories):
     a = cl.sample(1.0, 3000, seed=1, chains=2, method="rhmc", options=short_trajectories)
     b = cl.sample(1.0, 20000, seed=2, chains=2, method="factorised")
     assert_cluster_law(a, b, contacts=(0, 4))
+
+
+@pytest.mark.slow
+def test_rhmc_prescribed_boundary_law_against_rejection(prescribed, short_trajectories):
+    """Stress and fixed boundaries (dof 3): RHMC against exact rejection draws of exp(-alpha P)
+    on the affine set, every p_i and f_c (slow: ~0.06 s per trajectory here)."""
+    (pk, grains, mu, boundary, alpha), ref, x = prescribed
+    cl = Cluster.from_packing(pk, grains=grains, mu=mu, boundary=boundary, basis="sparse")
+    s = cl.sample(alpha, 2000, seed=2, chains=4, method="rhmc", options=short_trajectories)
+    check_prescribed(cl, s, pk, ref, x, 4, f"rhmc {boundary}")
 
 
 @pytest.mark.parametrize("boundary", ["stress", "fixed"])

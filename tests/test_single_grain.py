@@ -15,6 +15,9 @@ from reference import SliceReference
 from stat_checks import assert_mean, assert_same_law
 
 CHAIN_METHODS = ["factorised", "rounded", "plain"]
+#: Samplers that move p with the forces (the exact and factorised ones draw p ~ Gamma(dof)
+#: apart from the slice: their p tests numpy's Gamma generator, not them).
+CONE_CHAINS = ("rounded", "plain")
 
 
 def grain(z, d, seed, mu=0.0):
@@ -22,7 +25,8 @@ def grain(z, d, seed, mu=0.0):
 
 
 def check_gamma_moments(s, k, what=""):
-    """E[alpha p] = k and E[(alpha p)^2] = k (k + 1)."""
+    """E[alpha p] = k and E[(alpha p)^2] = k (k + 1), for a cone chain (``CONE_CHAINS``)."""
+    assert s.method in CONE_CHAINS, f"{s.method} draws p from Gamma(dof): test its slice instead"
     ap = s.alpha * s.pressure
     assert_mean(ap, k, chains=s.chains, what=f"{what} E[alpha p]")
     assert_mean(ap ** 2, k * (k + 1), chains=s.chains, what=f"{what} E[(alpha p)^2]")
@@ -190,7 +194,8 @@ def test_near_degenerate_segment(method):
     g = SingleGrain(n)
     assert 0.5e-6 < g.t_star * 5 < 2e-6
     s = g.sample(1.0, 20000, seed=1, method=method, chains=2)
-    check_gamma_moments(s, g.dof)
+    if method in CONE_CHAINS:
+        check_gamma_moments(s, g.dof)
     ref = SliceReference(n)
     for j in range(5):
         lo, hi = ref.interval(j)
@@ -207,7 +212,8 @@ def test_near_degenerate_polygon(method, tz):
     n = near_degenerate_grain(6, 3, tz, rng=np.random.default_rng(5))
     g = SingleGrain(n)
     s = g.sample(1.0, 40000, seed=2, method=method, chains=2)
-    check_gamma_moments(s, g.dof)
+    if method in CONE_CHAINS:
+        check_gamma_moments(s, g.dof)
     check_slice(s, SliceReference(n), what=f"t*z={tz}")
 
 
@@ -230,7 +236,8 @@ def test_nearly_coplanar_contacts():
     g = SingleGrain(n)
     for method in ("factorised", "rounded"):
         s = g.sample(1.0, 40000, seed=3, method=method, chains=2)
-        check_gamma_moments(s, g.dof, method)
+        if method in CONE_CHAINS:
+            check_gamma_moments(s, g.dof, method)
         check_slice(s, SliceReference(n), what=method)
 
 
@@ -240,7 +247,8 @@ def test_extreme_friction(mu):
     g = SingleGrain(n, mu=mu)
     for method in ("factorised", "rounded"):
         s = g.sample(1.0, 40000, seed=4, method=method, chains=2)
-        check_gamma_moments(s, g.dof, method)
+        if method in CONE_CHAINS:
+            check_gamma_moments(s, g.dof, method)
         check_slice(s, SliceReference(n, mu=mu), what=f"{method} mu={mu}")
 
 
@@ -266,7 +274,6 @@ def test_z12_steric_frictionless():
     n = grain(12, 3, 81)
     g = SingleGrain(n)
     s = g.sample(1.0, 60000, seed=7, chains=2)
-    check_gamma_moments(s, g.dof)
     check_slice(s, SliceReference(n), n_ref=20000)
     r = g.sample(1.0, 30000, seed=8, method="rounded", chains=2)
     check_gamma_moments(r, g.dof, "rounded")
@@ -304,3 +311,110 @@ def test_chains_agree_split_rhat():
     s = g.sample(1.0, 40000, seed=1, chains=4)
     assert split_rhat(s.per_chain(s.ratios[:, 0])) < 1.01
     assert s.ess["f1_over_p"] > 1000
+
+
+# --- ESS of stuck and of determined series -----------------------------------------------------
+
+def test_stuck_series_reports_zero_ess():
+    """A chain that never moved has no effective draw: ESS 0 (it used to report n), also when
+    only one of the chains is stuck; the pressure drawn apart keeps its own ESS."""
+    from ensembles.forces.samples import summary_ess
+    s = SingleGrain(grain(6, 3, 1)).sample(1.0, 400, seed=1, method="rounded", chains=2)
+    moving = summary_ess(s)
+    assert min(moving["pressure"], moving["f1_over_p"], moving["min_f_over_p"]) > 20
+    s.normal = np.broadcast_to(s.normal[0], s.normal.shape).copy()          # every chain stuck
+    s.pressure = s.normal.sum(axis=1)
+    assert summary_ess(s) == {"pressure": 0.0, "f1_over_p": 0.0, "min_f_over_p": 0.0}
+    t = SingleGrain(grain(6, 3, 1)).sample(1.0, 400, seed=1, method="factorised", chains=2)
+    t.normal[200:] = t.normal[200] / t.pressure[200] * t.pressure[200:, None]  # chain 1 stuck on the slice
+    assert np.ptp(t.ratios[200:, 0]) > 0                      # f_j / p moves by round-off only
+    one = summary_ess(t)
+    assert one["pressure"] > 20 and one["f1_over_p"] == 0.0 and one["min_f_over_p"] == 0.0
+
+
+def test_one_point_slice_reports_n_exact_draws():
+    """dof 1 (an isostatic grain): the slice is one point, f_j / p is the law itself (constant to
+    round-off, not stuck): ESS n; the same series without the model's word is not trusted."""
+    from ensembles.forces.samples import series_ess
+    g = SingleGrain(grain(4, 3, 11))
+    assert g.dof == 1
+    s = g.sample(1.0, 2000, seed=1, chains=2)
+    assert s.ess["f1_over_p"] == s.ess["min_f_over_p"] == s.n
+    assert 0.5 * s.n < s.ess["pressure"] < 2 * s.n            # iid exact draws of p
+    exact = np.full((2, 1000), 0.25)
+    assert series_ess(exact, determined=True) == 2000.0 and series_ess(exact) == 0.0
+    assert series_ess(np.ones((1, 3))) == 0.0                  # too short for an estimate
+
+
+def test_between_chain_error():
+    """The spread of the chain (or batch) means, beside the ESS-based error: its definition,
+    agreement with it on iid draws, the larger of the two in the shared assertions, typed
+    errors for bad input."""
+    from ensembles.errors import InvalidInputError
+    from ensembles.stats.mcmc import mcse, mcse_between_chains
+    from stat_checks import chain_mean_se
+    rng = np.random.default_rng(1)
+    x = np.array([-1.0, 1.0, -1.0, 1.0])[:, None] + 0.1 * rng.standard_normal((4, 5000))
+    between = mcse_between_chains(x)
+    assert between == pytest.approx(np.std(x.mean(axis=1), ddof=1) / 2)
+    assert mcse_between_chains(x, batches=2) == pytest.approx(
+        np.std(x.reshape(8, 2500).mean(axis=1), ddof=1) / np.sqrt(8))
+    assert chain_mean_se(x.ravel(), chains=4)[1] == max(between, mcse(x))
+    iid = rng.standard_normal((4, 5000))
+    assert 0.3 < mcse_between_chains(iid, batches=10) / mcse(iid) < 3     # iid: the two agree
+    for bad, match in (((np.ones(10),), "shape \\(chains, n\\)"), ((np.ones((1, 10)),), "at least 2 chains"),
+                       ((np.ones((2, 10)), 0), "batches must be an integer"),
+                       ((np.ones((2, 3)), 4), "at least 4 draws"),
+                       ((np.full((2, 10), np.nan),), "NaN or inf")):
+        with pytest.raises(InvalidInputError, match=match):
+            mcse_between_chains(*bad)
+
+
+# --- exact sampler: pulling triangulation of higher-dimensional slices -------------------------
+
+@pytest.mark.parametrize("z,seed", [(8, 48), (9, 49), (10, 50), (10, 1)])
+def test_pulling_triangulation_has_the_slice_volume(z, seed):
+    """The pulling triangulation (combinatorial, no qhull) tiles the same polytope as qhull's
+    Delaunay triangulation: the same total volume, every simplex inside (its vertices are slice
+    vertices) and of positive volume. z = 10, seed 1 has vertices with more than q zeros
+    (a non-simple polytope: their faces' dimensions come from ranks)."""
+    from math import factorial
+
+    from scipy.spatial import Delaunay
+
+    from ensembles.forces.rounding import slice_vertices
+    from ensembles.forces.samplers.exact import _unique_rows, pulling_triangulation
+    g = SingleGrain(grain(z, 3, seed))
+    q = g.dof - 1
+    verts = _unique_rows(slice_vertices(g.cone))
+    w = (verts - verts.mean(axis=0)) @ g.cone.slice_null
+    assert (seed == 1) == bool(np.any((verts <= 1e-12).sum(axis=1) > q))
+    pulled = pulling_triangulation(verts, q, w)
+    assert pulled is not None and pulled.shape[1] == q + 1
+
+    def volumes(simplices):
+        return np.abs(np.linalg.det(w[simplices[:, 1:]] - w[simplices[:, :1]])) / factorial(q)
+    vp = volumes(pulled)
+    assert np.all(vp > 0)
+    assert np.isclose(vp.sum(), volumes(Delaunay(w).simplices).sum(), rtol=1e-10, atol=0)
+
+
+def test_pulling_triangulation_of_a_simplex_and_without_coordinates():
+    """A simplex is its own triangulation; a vertex with more than q zeros and no coordinates
+    to take ranks from: None (the caller uses qhull)."""
+    from ensembles.forces.samplers.exact import pulling_triangulation
+    assert np.array_equal(pulling_triangulation(np.eye(3), 2), [[0, 1, 2]])
+    verts = np.array([[0.5, 0.5, 0.0, 0.0], [0.0, 0.5, 0.5, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    assert pulling_triangulation(verts, 2) is None
+
+
+@pytest.mark.parametrize("z,seed", [(10, 3), (10, 1), (12, 81)])
+def test_exact_pulled_slice_vs_rejection(z, seed):
+    """The exact sampler on a pulled triangulation (slice dimension 6 and 8) against rejection
+    samples of the slice: every f_j / p; its samples are independent (ESS ~ n)."""
+    n = grain(z, 3, seed)
+    s = SingleGrain(n).sample(1.0, 40000, seed=4, method="exact", chains=2)
+    from ensembles.forces.samplers.exact import triangulation
+    assert triangulation(SingleGrain(n)).method == "pulling"
+    check_slice(s, SliceReference(n), n_ref=20000, what=f"exact z={z}")
+    assert s.ess["min_f_over_p"] > 0.8 * s.n

@@ -7,6 +7,7 @@ grows (sup CDF distance -> 0.2306 / C); two classes of fixed total volume are in
 Dirichlets. Tolerances: 5 standard errors (MCSE from the multi-chain ESS for hit-and-run) and
 KS p-values against the two-sided 5 sigma level. Seeds are fixed.
 """
+import dataclasses
 import math
 import warnings
 
@@ -277,6 +278,24 @@ def test_single_point_constraint_set():
     assert cs.dim == 0
     s = cs.sample(8, seed=1, method="hit-and-run", chains=2)
     assert np.allclose(s.volumes, [0.7, 1.1, 1.2], rtol=1e-12)
+    assert s.steps == 0 and s.ess["min_cell"] == s.n        # determined: n exact draws
+
+
+def test_stuck_chain_reports_zero_ess_and_fixed_cells_n():
+    """ESS of cells (``summarise_ess``): a chain that never moved reports 0, not n; a cell fixed
+    by the constraints (a class of one cell) while the others move reports n."""
+    from ensembles.volumes.samples import summarise_ess
+    labels = np.r_[0, np.ones(8)]
+    cs = ConstrainedSimplex(9, 9 * V_MIN + 2.0, V_MIN, classes=labels,
+                            class_volumes={0: V_MIN + 0.3, 1: 8 * V_MIN + 1.7})
+    s = cs.sample(400, seed=2, method="hit-and-run", chains=2)
+    # cell 0 is constant, yet the smallest ESS is the moving cells': it counted as n draws
+    assert np.ptp(s.excess[:, 0]) == 0 and 20 < s.ess["min_cell"] < s.n
+    stuck = dataclasses.replace(s, excess=np.broadcast_to(s.excess[0], s.excess.shape).copy())
+    assert summarise_ess(stuck) == {"min_cell": 0.0}
+    half = s.excess.copy()
+    half[200:] = half[200]                                           # chain 1 stuck
+    assert summarise_ess(dataclasses.replace(s, excess=half)) == {"min_cell": 0.0}
 
 
 # --------------------------------------------------------------------------- thermodynamics

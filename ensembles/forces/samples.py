@@ -57,19 +57,51 @@ def package(model, x, chains, seconds, setup, method, alpha, thin, steps, seed, 
     grain_pressure = getattr(model, "grain_pressures", None)
     if grain_pressure is not None:
         samples.grain_pressure = grain_pressure(samples.normal)
-    samples.ess = summary_ess(samples)
+    samples.ess = summary_ess(samples, point_slice=model.dof == 1 and not cone.affine)
     samples.ess["stuck_fraction"] = stuck / max(steps if attempts is None else attempts, 1)
     return samples
 
 
-def summary_ess(s: ForceSamples) -> dict:
-    """ESS of p, of u = f_1/p, and the smallest over all f_j/p (multi-chain estimator)."""
-    def one(v):
-        try:
-            return float(_ess(s.per_chain(v)))
-        except InvalidInputError:      # a constant: determined exactly (e.g. a one-point slice)
-            return float(v.shape[0])
+#: A chain whose spread is at most this, relative to its size, is constant: round-off, not
+#: motion (a factorised chain stuck on its slice stores p u with u fixed, and f_j / p then
+#: varies by ~1e-16; dof 1 gives f_j / p = (p u_j) / sum(p u) likewise).
+CONSTANT_RTOL = 1e-12
+
+
+def _constant(v) -> bool:
+    return bool(np.ptp(v) <= CONSTANT_RTOL * max(float(np.abs(v).max()), 1e-300))
+
+
+def series_ess(values: np.ndarray, determined: bool = False) -> float:
+    """Multi-chain ESS of per-chain values (chains, n).
+
+    A constant chain (to CONSTANT_RTOL) has no ESS estimate. Where the model says the value is
+    determined (``determined``: a one-point slice, where the constant is the law itself), a
+    constant series counts as n exact draws. Otherwise a chain that never changed is stuck:
+    ESS 0 (no effective draw: every MCSE from it is infinite and any ESS threshold fails; 0
+    rather than NaN keeps min() over series meaningful), not n as the catch-all used to report.
+    Fewer than 4 draws per chain: no estimate either, 0.
+    """
+    v = np.atleast_2d(np.asarray(values, float))
+    if determined and _constant(v):
+        return float(v.size)
+    if any(_constant(chain) for chain in v):
+        return 0.0
+    try:
+        return float(_ess(v))
+    except InvalidInputError:      # too short (fewer than 4 draws per chain): no estimate
+        return 0.0
+
+
+def summary_ess(s: ForceSamples, point_slice: bool = False) -> dict:
+    """ESS of p, of u = f_1/p, and the smallest over all f_j/p (multi-chain estimator).
+
+    ``point_slice``: the slice {p = 1} is one point (free boundaries, dof 1), so every f_j/p is
+    determined and reports n; otherwise a stuck series reports 0 (``series_ess``)."""
     ratios = s.ratios
-    out = {"pressure": one(s.pressure), "f1_over_p": one(ratios[:, 0])}
-    out["min_f_over_p"] = min(one(ratios[:, j]) for j in range(ratios.shape[1]))
+
+    def one(v, determined=False):
+        return series_ess(s.per_chain(v), determined)
+    out = {"pressure": one(s.pressure), "f1_over_p": one(ratios[:, 0], point_slice)}
+    out["min_f_over_p"] = min(one(ratios[:, j], point_slice) for j in range(ratios.shape[1]))
     return out

@@ -15,7 +15,7 @@ import numpy as np
 
 from ensembles.errors import InvalidInputError
 
-__all__ = ["autocorr_time", "ess", "mcse", "split_rhat", "thin_by_tau"]
+__all__ = ["autocorr_time", "ess", "mcse", "mcse_between_chains", "split_rhat", "thin_by_tau"]
 
 
 def _as_chains(x):
@@ -84,6 +84,40 @@ def mcse(x, stat="mean"):
         sq = (chains - chains.mean()) ** 2
         return float(math.sqrt(sq.var(ddof=1) / ess(sq)))
     raise InvalidInputError(f"stat must be 'mean' or 'var', got {stat!r}")
+
+
+def mcse_between_chains(x, batches=1):
+    """Standard error of the mean from the spread of independent chains' means (batch means
+    over chains): sd(batch means) / sqrt(chains * batches), each chain cut into ``batches``
+    contiguous batches (default: one batch per chain).
+
+    It sees what a single chain's autocorrelation cannot: a slow mode that every chain samples
+    only in part (on prescribed-boundary clusters the ESS-based error was ~3x smaller than the
+    spread between independent runs). With few chains it is itself noisy (chains * batches - 1
+    degrees of freedom): use the larger of it and ``mcse``. Needs at least 2 batches in all.
+    Constant chains are accepted here (a stuck run gives spread 0 only if all chains are stuck
+    at the same value; ``mcse`` refuses them).
+    """
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"x must be an array of numbers ({exc})") from None
+    if arr.ndim != 2:
+        raise InvalidInputError(f"x must have shape (chains, n), got {np.shape(x)}")
+    if not np.isfinite(arr).all():
+        raise InvalidInputError("x contains NaN or inf; drop the non-finite draws")
+    if isinstance(batches, bool) or int(batches) != batches or batches < 1:
+        raise InvalidInputError(f"batches must be an integer >= 1, got {batches!r}")
+    m, n = arr.shape
+    batches = int(batches)
+    if m * batches < 2:
+        raise InvalidInputError("the between-chain error needs at least 2 chains (or batches); "
+                                f"got {m} chain(s) and batches={batches}")
+    if n < batches:
+        raise InvalidInputError(f"each chain needs at least {batches} draws for {batches} batches, got {n}")
+    size = n // batches
+    means = arr[:, : size * batches].reshape(m * batches, size).mean(axis=1)
+    return float(means.std(ddof=1) / math.sqrt(means.size))
 
 
 def split_rhat(x):

@@ -45,13 +45,23 @@ class CellSamples:
 
 
 def summarise_ess(s: CellSamples) -> dict:
-    """Smallest multi-chain ESS over (up to ESS_CELLS evenly spaced) cells; constants count as n."""
+    """Smallest multi-chain ESS over (up to ESS_CELLS evenly spaced) cells.
+
+    A cell constant in every chain at one value is fixed by the constraints (a class of one
+    cell, or a one-point set: no step taken) when the run moved at all or took no step: it
+    counts as n exact draws. Any other constant chain is stuck: ESS 0, not n."""
     cells = np.unique(np.linspace(0, s.excess.shape[1] - 1, min(ESS_CELLS, s.excess.shape[1])).astype(int))
+    moved = s.steps == 0 or bool(np.any(np.ptp(s.excess, axis=0) > 0))
     values = []
     for i in cells:
         v = s.per_chain(s.excess[:, i])
-        try:
-            values.append(float(_ess(v)))
-        except InvalidInputError:                      # constant (a fixed cell) or too short
+        if moved and np.ptp(v) == 0:                   # fixed by the constraints
             values.append(float(s.n))
+        elif np.any(np.ptp(v, axis=1) == 0):           # a chain that never moved
+            values.append(0.0)
+        else:
+            try:
+                values.append(float(_ess(v)))
+            except InvalidInputError:                  # too short for an estimate
+                values.append(0.0)
     return {"min_cell": min(values) if values else math.nan}

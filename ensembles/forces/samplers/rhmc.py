@@ -20,10 +20,27 @@ exact gradient q + tr(Q_j dg_j/dx) / 2, from the contacts' diagonal blocks Q_j o
 inverse of K's factor, ``ensembles.kernels.ldl``); the kinetic step is the implicit midpoint rule, solved
 by fixed-point iteration, each iteration's K(midpoint) system by conjugate gradients
 preconditioned with the factor at the step's start. Both pieces are symplectic and the
-composition is symmetric, so a trajectory is reversible and volume preserving, and the
-Metropolis test on the exact H (log det K from the factor) makes the chain exact. A trajectory
-that leaves the cones or whose fixed point does not converge is rejected (counted in
-``rejected``). The step size adapts during burn-in only (to an acceptance of ``RHMCOptions.target_accept``);
+composition is symmetric, so the exact flow of the scheme is reversible and volume preserving,
+and the Metropolis test on the exact H (log det K from the factor) would make the chain exact.
+
+What the code does is close to that, not exactly it (no exactness is claimed):
+- the implicit midpoint is solved to FIXED_POINT_TOL (1e-8, relative change of the step), so a
+  trajectory is reversible only to that tolerance: integrated back from its end with -w, 13
+  trajectories on 13 fcc grains (mu = 0.5, 1.5 time units) returned to within 4.5e-9 (median)
+  and 2e-8 (max) of the path length, with |dH + dH_back| <= 1e-6;
+- a trajectory that leaves the cones or whose fixed point does not converge is rejected
+  (counted in ``rejected``) without the reverse check (integrating back and rejecting unless
+  it returns to the start), so where failures are not symmetric between a trajectory and its
+  reverse, detailed balance holds only approximately. Such rejections are common at the adapted
+  step: 7-16% of trajectories on the dof-3 prescribed-boundary test clusters (step 0.33-0.40),
+  11 of 12 at step 0.3 against none at 0.1 on the 13 fcc grains.
+The reverse check would cost a second trajectory each time (measured: 0.80 s back for 0.63 s
+forward, 2.3x per trajectory) and is not done. What stands in its place is the law checked
+against independent references: the slice ratios and grain shares against the dense factorised
+chain (free boundaries) and every p_i and f_c against exact rejection draws of exp(-alpha P) on
+two dof-3 affine sets (tests/test_rhmc.py), to 5 Monte Carlo standard errors.
+
+The step size adapts during burn-in only (to an acceptance of ``RHMCOptions.target_accept``);
 the number of steps per trajectory is drawn uniformly around its ``trajectory_time`` / step size.
 """
 from __future__ import annotations
@@ -70,7 +87,7 @@ class RHMCOptions:
 #: First step size when it adapts.
 STEP_SIZE = 0.1
 #: Fixed-point iterations of the implicit midpoint stop at this change of the step, relative
-#: (the trajectory is then reversible to ~1e-8 of its length: tests/test_rhmc.py).
+#: (the trajectory is then reversible to ~1e-8 of its length, not exactly: module docstring).
 FIXED_POINT_TOL = 1e-8
 FIXED_POINT_ITERS = 60
 _ANDERSON = 5
