@@ -59,7 +59,8 @@ def _balance(p):
 @needs_liggghts
 def test_resumed_run_reaches_static_state(tiny):
     out, rec = tiny
-    assert rec["status"] == "converged"
+    assert rec["deck_status"] == "converged"
+    assert rec["status"].startswith("converged_gates_failed") and "gates" in rec["final"]  # no 3 d interior at 300 grains
     invs = rec["invocations"]
     assert [i["status"] for i in invs] == ["stopped", "max_time", "converged"]
     assert invs[0]["stages"] == [1, 2] and invs[0]["resume_file"] is None
@@ -147,7 +148,7 @@ def test_bad_newest_checkpoint_is_skipped(tiny, tmp_path):
     (copy / "restart" / f"ckpt.{step + 1000}.restart").write_bytes(data[: len(data) // 2])
     rec = run(N, P, copy, overrides=dict(SHORT, t_max="8.5"), progress=False, nice=10)
     assert rec["invocations"][-2]["status"] == "bad_restart"
-    assert rec["status"] == "converged"
+    assert rec["deck_status"] == "converged" and rec["status"].startswith("converged")
     assert (copy / "restart" / f"ckpt.{step + 1000}.restart.bad").exists()
 
 
@@ -165,7 +166,7 @@ def test_other_pressure_from_relaxed_state(tiny, tmp_path):
     from dem_reference.runner import run
     out, first = tiny
     rec = run(N, 111.1, tmp_path / "P111", source=out, progress=False, nice=10)
-    assert rec["status"] == "converged" and rec["source"]["restart"].endswith("relaxed.restart")
+    assert rec["deck_status"] == "converged" and rec["source"]["restart"].endswith("relaxed.restart")
     assert rec["parameters"]["I"] == "5e-3" and rec["parameters"]["seed1"] == \
         first["parameters"]["seed1"]
     assert abs(rec["final"]["p_walls_Pa"] / 111.1 - 1) < 1e-2
@@ -189,7 +190,7 @@ def test_two_ranks_resume_and_output(tiny, tmp_path):
     copy = tmp_path / "run"
     shutil.copytree(out, copy)
     rec = run(N, P, copy, ranks=2, overrides=dict(SHORT, t_max="8.5"), progress=False, nice=10)
-    assert rec["status"] == "converged" and rec["invocations"][-1]["ranks"] == 2
+    assert rec["deck_status"] == "converged" and rec["invocations"][-1]["ranks"] == 2
     assert rec["invocations"][-1]["per_stage"]["compress"]["ranks"] == 2
     p = dem_reference.load(copy)  # no duplicate contacts across the two subdomains
     rel, _, _ = _consistency(p, skip_sliding=False)

@@ -5,7 +5,7 @@ from .classes import ClassFits, fit_by_class
 from .kgamma import KGamma, KGammaFit, SmallSampleWarning
 from .kgamma_fit import fit_kgamma, fit_lsq, fit_mle, fit_moments
 from .lines import LineFit, WeightedMean, birge_ratio, linear_fit, weighted_mean
-from .mcmc import autocorr_time, ess, mcse, split_rhat, thin_by_tau
+from .mcmc import autocorr_time, ess, mcse, mcse_between_chains, split_rhat, thin_by_tau
 from .packing import fit_packing, summary_with_fits
 
 __all__ = [
@@ -13,5 +13,5 @@ __all__ = [
     "fit_kgamma", "fit_lsq", "fit_mle", "fit_moments",
     "LineFit", "WeightedMean", "birge_ratio", "linear_fit", "weighted_mean",
     "fit_packing", "summary_with_fits",
-    "autocorr_time", "ess", "mcse", "split_rhat", "thin_by_tau",
+    "autocorr_time", "ess", "mcse", "mcse_between_chains", "split_rhat", "thin_by_tau",
 ]

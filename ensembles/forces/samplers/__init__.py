@@ -1,7 +1,8 @@
 """Samplers of the force network ensemble: one module each, one entry point, one rule for 'auto'.
 
-Every sampler draws each move exactly from the density exp(-alpha p) along its line or path,
-in units where alpha = 1 (so force scales over many decades are alike):
+Every hit-and-run and billiard move is drawn exactly from the density exp(-alpha p) along its
+line or path (rhmc: an implicit integrator solved to 1e-8 with a Metropolis test, approximately
+exact; see its module), in units where alpha = 1 (so force scales over many decades are alike):
 
 | method | module | for | what |
 |---|---|---|---|
