@@ -366,3 +366,15 @@ def test_no_warnings_on_clean_fit():
         for m in METHODS:
             fit = fit_kgamma(x, m)        # any warning raises here
             assert np.isfinite(fit.k) and np.isfinite(fit.k_err)
+
+
+def test_weighted_line_with_a_zero_variance_point_is_a_fit_error():
+    """A class whose values are all equal (variance ~0) makes the normal equations singular to
+    machine precision: a FitError, not numpy's LinAlgError or a line through that point only."""
+    from ensembles.errors import FitError
+    from ensembles.stats import linear_fit
+    x = np.array([4.0, 5.0, 6.0, 7.0])
+    y = np.array([1.0, 2.1, 2.9, 4.2])
+    with pytest.raises(FitError, match="singular"):
+        linear_fit(x, y, np.array([1e-12, 0.1, 0.1, 0.1]))
+    assert linear_fit(x, y, np.array([0.1, 0.1, 0.2, 0.1])).slope == pytest.approx(1.0, abs=0.2)

@@ -147,5 +147,14 @@ def linear_fit(x, y, yerr=None, xerr=None, iters: int = 50) -> LineFit:
 def _weighted(a, y, var):
     """(beta, covariance) of the weighted least-squares line with point variances ``var``."""
     w = 1.0 / var
-    cov = np.linalg.inv(a.T @ (w[:, None] * a))
+    normal = a.T @ (w[:, None] * a)
+    try:
+        cov = np.linalg.inv(normal)
+    except np.linalg.LinAlgError:
+        raise FitError("the weighted line fit is singular (points with zero variance or one "
+                       "distinct x value); give the classes' spread or more classes") from None
+    if not np.all(np.isfinite(cov)) or np.linalg.cond(normal) > 1e14:
+        raise FitError("the weighted line fit is singular to machine precision (weights over "
+                       f"{w.max() / w.min():.2g} apart: a class with ~zero variance); give the "
+                       "classes' spread or drop that class") from None
     return cov @ a.T @ (w * y), cov
