@@ -1,13 +1,18 @@
 """Speed against error of the single-grain samplers, side by side with hopsy, in one process.
 
-    python benchmarks/single_grain.py [--samples N] [--json OUT]
+    python benchmarks/single_grain.py [--samples N] [--json OUT] [--cases SUBSTR ...]
 
 Per case (frictionless z = 6, 8, 12 typical and near-degenerate, frictional z = 4, 6) and per
-variant: hit-and-run steps/s, ESS/s of p and of u = f_1/p, set-up time per grain (median over
-several grains of the same kind, after a warm-up so numba's one-off loading is excluded), and the
-error of k-hat (moments) against the exact dof in units of its standard error. hopsy (optional)
-is run on the same grain: rounded slice, uniform coordinate hit-and-run, p drawn from Gamma; its
-best thinning is kept. Ratios between rows are what to read: the machines are shared and noisy.
+variant: hit-and-run steps/s, ESS/s of p and of u = f_1/p over the sampling time, ESS_u per
+second of set-up + sampling on this grain (each variant on a fresh model, so its set-up is its
+own: construction + rounding or triangulation), the wall time of the whole sample() call (which
+also computes the ESS summary), set-up time per grain (median over several grains of the same
+kind, after a warm-up so numba's one-off loading is excluded), and the error of k-hat (moments)
+against the exact dof in units of its standard error. hopsy (optional) is run on the same grain:
+rounded slice, uniform coordinate hit-and-run, p drawn from Gamma; its best thinning (by ESS_u
+per second of set-up + sampling) is kept. The ratio columns divide by hopsy's: set-up + sampling
+("vs hopsy", the goal's measure) and sampling alone. Ratios between rows are what to read: the
+machines are shared and noisy. The row marked "auto" is the sampler ``method='auto'`` runs.
 """
 from __future__ import annotations
 
@@ -35,6 +40,9 @@ CASES = [  # name, z, d, mu, t* z of a near-degenerate grain (None: typical rand
     ("z=4 mu=0.5", 4, 3, 0.5, None), ("z=6 mu=0.5", 6, 3, 0.5, None),
 ]
 VARIANTS = ("plain", "rounded", "factorised", "exact")
+#: The exact sampler is benchmarked up to this slice dimension (z = 12 frictionless: 8; its
+#: pulling triangulation takes ~0.2 s there, qhull's Delaunay took 7-10 s).
+EXACT_MAX_DIM = 8
 
 
 def make_grain(z, d, mu, tz, seed):
@@ -64,11 +72,18 @@ def khat_error(p, dof, ess_p):
     return (fit.k - dof) / (fit.k_err * math.sqrt(len(p) / max(ess_p, 1.0)))
 
 
-def run_ours(g, method, n):
+def run_ours(normals, mu, method, n):
+    """One variant on a fresh model of these normals: its set-up is its own."""
+    g = SingleGrain(normals, mu=mu)
+    t0 = time.perf_counter()
     s = g.sample(1.0, n, seed=1, method=method)
+    call = time.perf_counter() - t0
+    total = s.seconds + s.setup_seconds
     return {"steps_per_s": s.steps / s.seconds if s.steps else float("nan"),
             "ess_p_per_s": s.ess["pressure"] / s.seconds, "ess_u_per_s": s.ess["f1_over_p"] / s.seconds,
-            "k_err_sigma": khat_error(s.pressure, g.dof, s.ess["pressure"]), "seconds": s.seconds}
+            "ess_u_per_s_total": s.ess["f1_over_p"] / total, "ess_u": s.ess["f1_over_p"],
+            "k_err_sigma": khat_error(s.pressure, g.dof, s.ess["pressure"]), "seconds": s.seconds,
+            "grain_setup_s": s.setup_seconds, "call_s": call}
 
 
 def run_hopsy(g, n):
@@ -93,9 +108,10 @@ def run_hopsy(g, n):
         dt = time.perf_counter() - t0
         u = states[0][:, 0]
         row = {"steps_per_s": n * thinning / dt, "ess_p_per_s": ess(p) / dt, "ess_u_per_s": ess(u) / dt,
-               "k_err_sigma": khat_error(p, g.dof, ess(p)), "seconds": dt,
-               "setup_ms": 1e3 * setup, "thinning": thinning}
-        if best is None or row["ess_u_per_s"] > best["ess_u_per_s"]:
+               "ess_u_per_s_total": ess(u) / (dt + setup), "ess_u": ess(u),
+               "k_err_sigma": khat_error(p, g.dof, ess(p)), "seconds": dt, "grain_setup_s": setup,
+               "setup_ms": 1e3 * setup, "thinning": thinning, "call_s": float("nan")}
+        if best is None or row["ess_u_per_s_total"] > best["ess_u_per_s_total"]:
             best = row
     return best
 
@@ -104,36 +120,48 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--samples", type=int, default=200_000)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--cases", nargs="*", default=None,
+                    help="run only the cases whose name contains one of these strings")
+    ap.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=VARIANTS)
     args = ap.parse_args(argv)
     warm = SingleGrain(random_grain(6, 3, mu=0.5, rng=0), mu=0.5)
     for m in ("factorised", "rounded", "plain"):
         warm.sample(1.0, 1000, seed=0, method=m)            # numba load, outside the timings
     SingleGrain(random_grain(6, 3, rng=0)).sample(1.0, 1000, seed=0)
+    SingleGrain(random_grain(10, 3, rng=0)).sample(1.0, 1000, seed=0, method="exact")
     rows = []
-    header = ("| case | dof | t* z | variant | steps/s | ESS_p/s | ESS_u/s | set-up ms | "
-              "k-hat err (sigma) | ESS_u/s vs hopsy |")
+    header = ("| case | dof | t* z | variant | steps/s | ESS_p/s | ESS_u/s | ESS_u/s set-up incl. | "
+              "grain set-up ms | call s | set-up ms (median) | k-hat err (sigma) | "
+              "vs hopsy (set-up incl.) | vs hopsy (sampling) |")
     print(header)
-    print("|" + "---|" * 10)
-    for name, z, d, mu, tz in CASES:
-        g = SingleGrain(make_grain(z, d, mu, tz, 7), mu=mu)
+    print("|" + "---|" * 14)
+    cases = [c for c in CASES if args.cases is None or any(k in c[0] for k in args.cases)]
+    for name, z, d, mu, tz in cases:
+        normals = make_grain(z, d, mu, tz, 7)
+        g = SingleGrain(normals, mu=mu)
+        auto = g.method_for("auto")
         res = {}
-        for method in VARIANTS:
-            if method == "exact" and (mu > 0 or g.dof - 1 > 6):
+        for method in args.variants:
+            if method == "exact" and (mu > 0 or g.dof - 1 > EXACT_MAX_DIM):
                 continue
-            r = run_ours(g, method, args.samples)
+            r = run_ours(normals, mu, method, args.samples)
             r["setup_ms"] = setup_ms(z, d, mu, tz, method)
             res[method] = r
         h = run_hopsy(g, args.samples)
         if h is not None:
             res["hopsy"] = h
         for method, r in res.items():
-            ratio = (f"{r['ess_u_per_s'] / h['ess_u_per_s']:.1f}x" if h is not None else "n/a")
+            ratio = (f"{r['ess_u_per_s_total'] / h['ess_u_per_s_total']:.1f}x" if h is not None else "n/a")
+            ratio_s = (f"{r['ess_u_per_s'] / h['ess_u_per_s']:.1f}x" if h is not None else "n/a")
             steps = "-" if not np.isfinite(r["steps_per_s"]) else f"{r['steps_per_s']:.3g}"
-            print(f"| {name} | {g.dof} | {g.t_star * z:.2g} | {method} | {steps} | "
-                  f"{r['ess_p_per_s']:.3g} | {r['ess_u_per_s']:.3g} | {r['setup_ms']:.2f} | "
-                  f"{r['k_err_sigma']:+.1f} | {ratio} |", flush=True)
+            label = method + (" (auto)" if method == auto else "")
+            call = "-" if not np.isfinite(r["call_s"]) else f"{r['call_s']:.2f}"
+            print(f"| {name} | {g.dof} | {g.t_star * z:.2g} | {label} | {steps} | "
+                  f"{r['ess_p_per_s']:.3g} | {r['ess_u_per_s']:.3g} | {r['ess_u_per_s_total']:.3g} | "
+                  f"{1e3 * r['grain_setup_s']:.1f} | {call} | {r['setup_ms']:.2f} | "
+                  f"{r['k_err_sigma']:+.1f} | {ratio} | {ratio_s} |", flush=True)
             rows.append({"case": name, "z": z, "d": d, "mu": mu, "dof": g.dof, "t_star_z": g.t_star * z,
-                         "variant": method, **r})
+                         "variant": method, "auto": method == auto, **r})
     if args.json:
         write_json_atomic(args.json, {"rows": rows, "provenance": provenance(**vars(args),
                                       hopsy=None if hopsy is None else hopsy.__version__)})

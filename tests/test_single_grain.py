@@ -408,7 +408,8 @@ def test_pulling_triangulation_of_a_simplex_and_without_coordinates():
     assert pulling_triangulation(verts, 2) is None
 
 
-@pytest.mark.parametrize("z,seed", [(10, 3), (10, 1), (12, 81)])
+@pytest.mark.parametrize("z,seed", [(10, 3), (10, 1),
+                                    pytest.param(12, 81, marks=pytest.mark.slow)])
 def test_exact_pulled_slice_vs_rejection(z, seed):
     """The exact sampler on a pulled triangulation (slice dimension 6 and 8) against rejection
     samples of the slice: every f_j / p; its samples are independent (ESS ~ n)."""

@@ -316,3 +316,74 @@ def run_conditioned_chain(x, directions, rates, z, dm1, mu, G, h, soc_ptr, soc_a
         for a in range(m):
             out[it, a] = x[a]
     return stuck
+
+
+@njit(cache=True)
+def run_slice_chain(x, directions, z, dm1, mu, n_keep, thin, project, pweights, scale, out):
+    """run_chain() specialised to the factorised sampler's moves: uniform (rate 0) along the
+    rows of ``directions`` in turn (systematic scan), no cap. Per row it precomputes what depends
+    on the row alone: 1 / u_j (frictionless) or the cone quadratic's a_j = mu^2 u_j^2 - |du_t,j|^2
+    (frictional), so a move costs the h, c of each contact, its roots and the update of x. The
+    same arithmetic in the same order and the same random numbers as run_chain(coordinate=True,
+    rates = 0, fmax = inf): bitwise the same chain. Stored points are multiplied by ``scale[it]``
+    (the factorised sampler's pressures) when ``scale`` is not empty. Returns the number of
+    zero-length chords."""
+    q, m = directions.shape
+    pre = np.empty((q, z))
+    mu2 = mu * mu
+    for i in range(q):
+        for j in range(z):
+            b = directions[i, j]
+            if mu > 0.0:
+                a = mu2 * b * b
+                k0 = z + j * dm1
+                for t in range(k0, k0 + dm1):
+                    a -= directions[i, t] * directions[i, t]
+                pre[i, j] = a
+            else:
+                pre[i, j] = 1.0 / b if b != 0.0 else INF
+    zero = np.zeros(m)
+    stuck = 0
+    steps = 0
+    i = -1
+    for it in range(n_keep):
+        for _ in range(thin):
+            i = i + 1 if i + 1 < q else 0
+            lo = -INF
+            hi = INF
+            if mu > 0.0:
+                for j in range(z):
+                    f = x[j]
+                    b = directions[i, j]
+                    h = mu2 * f * b
+                    c = mu2 * f * f
+                    k0 = z + j * dm1
+                    for t in range(k0, k0 + dm1):
+                        h -= x[t] * directions[i, t]
+                        c -= x[t] * x[t]
+                    lo, hi = soc_interval(pre[i, j], h, c, f, b, lo, hi)
+            else:
+                for j in range(z):
+                    r = -x[j] * pre[i, j]
+                    lo = max(lo, r if directions[i, j] > 0.0 else -INF)
+                    hi = min(hi, r if directions[i, j] < 0.0 else INF)
+            if lo > 0.0:
+                lo = 0.0
+            if hi < 0.0:
+                hi = 0.0
+            s = lo + np.random.random() * (hi - lo)
+            for a in range(m):
+                x[a] += s * directions[i, a]
+            if hi - lo <= 0.0:
+                stuck += 1
+            steps += 1
+            if steps & 1023 == 0:
+                _reproject(x, project, zero, pweights)
+        if scale.shape[0] > 0:
+            p = scale[it]
+            for a in range(m):
+                out[it, a] = x[a] * p
+        else:
+            for a in range(m):
+                out[it, a] = x[a]
+    return stuck

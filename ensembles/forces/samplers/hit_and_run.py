@@ -26,7 +26,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ...errors import InvalidInputError, SamplerError
-from ...kernels.hit_and_run import run_chain, run_local_chain, seed_kernel_rng
+from ...kernels.hit_and_run import run_chain, run_local_chain, run_slice_chain, seed_kernel_rng
 from ..rounding import round_affine, round_slice
 
 _CHUNK = 1 << 15
@@ -101,6 +101,13 @@ def sample(model, method, alpha, n, chains, ss, setup_seed, chain_seeds, thin, b
     t0 = time.perf_counter()
     scale_free = method == "factorised" or (local is not None and not cone.affine)
     rng_p = np.random.default_rng(ss.spawn(1)[0]) if scale_free else None
+    p = None
+    if scale_free:   # p is drawn apart (its own generator), so drawing it first changes nothing
+        p = rng_p.gamma(k, 1.0, size=n) if total_pressure is None else np.full(n, total_pressure * alpha)
+    # the factorised coordinate chain: its own kernel, which also stores p u (bitwise run_chain's)
+    slice_kernel = (method == "factorised" and not cone.affine and options.direction == "coordinate"
+                    and not np.isfinite(fmax) and not np.any(rates))
+    no_scale = np.zeros(0)
     stored = np.empty((n, cone.m))
     stuck = 0
     bar = tqdm(total=n, disable=not progress, desc=f"{method} dof={k}", unit="sample")
@@ -117,6 +124,11 @@ def sample(model, method, alpha, n, chains, ss, setup_seed, chain_seeds, thin, b
                                          fmax, size, thin, cone.null, anchor, pweights, out)
             elif len(directions) == 0:   # dof 1: the slice is one point
                 out[:] = x
+            elif slice_kernel:
+                lo_row = c * per_chain + (0 if start is None else start)
+                stuck += run_slice_chain(x, directions, cone.z, max(cone.d - 1, 1), cone.mu, size,
+                                         thin, cone.null, pweights,
+                                         no_scale if start is None else p[lo_row:lo_row + size], out)
             else:
                 stuck += run_chain(x, directions, rates, cone.z, max(cone.d - 1, 1), cone.mu,
                                    fmax, size, thin, options.direction == "coordinate", cone.null,
@@ -124,12 +136,12 @@ def sample(model, method, alpha, n, chains, ss, setup_seed, chain_seeds, thin, b
             if start is not None:
                 bar.update(size)
     bar.close()
-    if scale_free:
-        p = rng_p.gamma(k, 1.0, size=n) if total_pressure is None else np.full(n, total_pressure * alpha)
+    if scale_free and not (slice_kernel and len(directions)):
         stored *= p[:, None]
     if not np.all(np.isfinite(stored)):
         raise SamplerError("hit-and-run produced non-finite forces; report this grain's normals")
-    stored /= alpha
+    if alpha != 1.0:    # x / 1 is x: skipping the pass changes no bit
+        stored /= alpha
     seconds = time.perf_counter() - t0
     steps = (burn + per_chain) * thin * chains
     if local is not None:
