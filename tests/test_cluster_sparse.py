@@ -259,12 +259,16 @@ def test_chain_start_outside_the_cones_is_refused(monkeypatch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("boundary", ["stress", "fixed"])
+@pytest.mark.parametrize("boundary", ["fixed"])
 def test_prescribed_samplers_agree_on_a_mid_size_cluster(boundary):
-    """13 jittered fcc grains, mu = 0.5 (dof 36 fixed, more with stress): too many dimensions for
+    """13 jittered fcc grains, mu = 0.5, fixed boundary (dof 36): too many dimensions for
     rejection, so the dense rounded chain and the sparse local sampler are checked against each
     other on every grain's p_i and on contacts' f_c quantiles, 4 independent chains each: the
-    tolerance takes the larger of the ESS-based and the between-chain errors."""
+    tolerance takes the larger of the ESS-based and the between-chain errors. Not with a stress
+    boundary: there the set has dof 276 and in 20000 samples per sampler the ESS of a grain's
+    p_i was 9 (rounded), 3 (local), 15 (conditioned on the moment): the chains disagree by 15%
+    without having mixed, which tests nothing; the stress law is tested against rejection on
+    small clusters (test_cluster.py) and as a moment constraint (test_conditioned.py)."""
     from test_cluster import balanced, make_packing
     pk = fcc_ball()
     pos = pk.positions + 0.03 * np.random.default_rng(2).standard_normal(pk.positions.shape)
