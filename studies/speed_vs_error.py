@@ -48,7 +48,8 @@ def measure(grain, centroid, variant, n, repeats):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="granular-ensembles speed-vs-error", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="results/speed_vs_error", help="output folder (default: %(default)s)")
     ap.add_argument("--repeats", type=int, default=8,
                     help="independent runs per (grain, variant, budget) (default: %(default)s)")

@@ -115,7 +115,8 @@ def _grain_contacts(packing, index, image):
     ``image``, the periodic box lengths)."""
     pos = packing.positions
     out = [[] for _ in range(8)]
-    prow = packing.rows(packing.pairs.ravel()).reshape(-1, 2) if packing.n_contacts else np.zeros((0, 2), int)
+    prow = (packing.rows(packing.pairs.ravel()).reshape(-1, 2) if packing.n_contacts
+            else np.zeros((0, 2), int))
     branch = packing.branch_vectors if image is not None else None
     for c, (i, j) in enumerate(packing.pairs):
         ka, kb = index.get(int(i), -1), index.get(int(j), -1)
@@ -133,7 +134,8 @@ def _grain_contacts(packing, index, image):
         else:                               # across periodic boundaries: minimum images
             n, arm_a, arm_b = _periodic_arms(pos[ri], cp, sign * branch[c], image)
             cp, jump = pos[ri] + arm_a, pos[ri] + sign * branch[c] - pos[rj]
-        for lst, v in zip(out, (ka, kb, n, arm_a, arm_b if kb >= 0 else np.zeros(3), cp, f_on_i, jump)):
+        arm_b = arm_b if kb >= 0 else np.zeros(3)
+        for lst, v in zip(out, (ka, kb, n, arm_a, arm_b, cp, f_on_i, jump)):
             lst.append(v)
     return out
 
