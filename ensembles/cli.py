@@ -46,17 +46,26 @@ def grain_report(samples, grain) -> dict:
     """dof, k-hat and theta-hat (moments, Eq. 9) with error bars, ESS, timings of one run."""
     import math
 
-    from .stats import fit_moments
-    fit = fit_moments(samples.pressure, 0.0)
-    # the asymptotic errors assume iid values: inflate by sqrt(n / ESS) for correlated chains
+    from .stats import fit_moments, mcse_between_chains
+    p = samples.pressure
+    fit = fit_moments(p, 0.0)
+    # the asymptotic errors assume iid values: inflate by sqrt(n / ESS) for correlated chains,
+    # or, with several chains, by the between-chain error of <p> over its iid one if larger
     inflate = math.sqrt(samples.n / max(samples.ess["pressure"], 1.0))
+    how = "delta method on moments, inflated by sqrt(n/ESS_p)"
+    if samples.chains > 1 and p.std() > 0:
+        between = mcse_between_chains(samples.per_chain(p)) / (p.std(ddof=1) / math.sqrt(samples.n))
+        if between > inflate:
+            inflate = between
+            how = ("delta method on moments, inflated by the between-chain error of <p> over its "
+                   "iid error (larger than sqrt(n/ESS_p))")
     return {
         "z": grain.z, "d": grain.d, "mu": grain.mu, "f_max": grain.f_max, "dof": grain.dof,
         "t_star": grain.t_star, "method": samples.method, "alpha": samples.alpha,
         "samples": samples.n, "chains": samples.chains,
         "k_hat": fit.k, "k_err": fit.k_err * inflate,
         "theta_hat": fit.theta, "theta_err": fit.theta_err * inflate, "alpha_inv": 1.0 / samples.alpha,
-        "error_bars": "delta method on moments, inflated by sqrt(n/ESS_p)",
+        "error_bars": how, "error_inflation": inflate,
         "ess_pressure": samples.ess["pressure"], "ess_f1_over_p": samples.ess["f1_over_p"],
         "ess_min_f_over_p": samples.ess["min_f_over_p"],
         "seconds": samples.seconds, "setup_seconds": samples.setup_seconds,

@@ -144,3 +144,23 @@ def test_cli_missing_or_unreadable_normals_file(tmp_path):
                            capture_output=True, text=True)
         assert r.returncode == 2, r.stderr
         assert "cannot read --normals" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_grain_report_takes_the_larger_of_ess_and_between_chain_errors():
+    """Two chains whose p means differ by far more than their ESS says: the report's error grows
+    to the between-chain spread (issue #19), and says so."""
+    from types import SimpleNamespace
+
+    from ensembles.cli import grain_report
+    rng = np.random.default_rng(1)
+    p = np.concatenate([rng.gamma(12, 1.0, 5000), rng.gamma(12, 1.0, 5000) + 3.0])
+    s = SimpleNamespace(pressure=p, n=p.size, chains=2, ess={"pressure": float(p.size),
+                        "f1_over_p": 1.0, "min_f_over_p": 1.0}, method="factorised", alpha=1.0,
+                        seconds=0.0, setup_seconds=0.0,
+                        per_chain=lambda v: v.reshape(2, -1))
+    g = SimpleNamespace(z=6, d=3, mu=0.5, f_max=None, dof=12, t_star=0.1)
+    rep = grain_report(s, g)
+    assert rep["error_inflation"] > 10 and "between-chain" in rep["error_bars"]
+    one = grain_report(SimpleNamespace(**{**vars(s), "pressure": p[:5000], "n": 5000, "chains": 1,
+                                          "ess": {**s.ess, "pressure": 5000.0}}), g)
+    assert one["error_inflation"] == 1.0 and "ESS" in one["error_bars"]
