@@ -170,7 +170,7 @@ def run(args) -> tuple[dict, dict, dict]:
     table = analyse(packing, **options)
     s = summary_with_fits(packing, table)
     prov = provenance(dir=args.dir and data.label(args.dir), atoms=args.atoms, pairs=args.pairs,
-                      walls=args.walls, deck=args.deck, step=packing.meta["step"],
+                      walls=args.walls, deck=args.deck, step=packing.meta.get("step"),
                       min_count=args.min_count, n_boot=args.n_boot, ks_boot=args.ks_boot, **options)
     s["provenance"] = prov
     os.makedirs(args.out, exist_ok=True)

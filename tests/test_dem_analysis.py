@@ -420,7 +420,7 @@ def test_cli_with_fits(monkeypatch, medium, tmp_path, capsys):
     """granular-ensembles analyse DIR --out OUT: the table and the summary with fits."""
     import dem_reference.readers as readers
     from ensembles.cli import main
-    monkeypatch.setattr(readers, "load", lambda path: medium)
+    monkeypatch.setattr(readers, "load", lambda path, **kw: medium)
     out = tmp_path / "out"
     assert main(["analyse", "somewhere", "--out", str(out), "--rattler-rule", "dplus1"]) == 0
     s = json.loads((out / "summary.json").read_text())
@@ -430,7 +430,7 @@ def test_cli_with_fits(monkeypatch, medium, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "volumes:" in text and "rattler rule sensitivity (pressure, moments)" in text
 
-    def boom(path):
+    def boom(path, **kw):
         raise AnalysisInputError("bad run")
     monkeypatch.setattr(readers, "load", boom)
     assert main(["analyse", "x", "--out", str(out)]) == 2 and "error: bad run" in capsys.readouterr().err
