@@ -24,6 +24,18 @@ def seed_kernel_rng(seed):
 
 
 @njit(cache=True)
+def normal_inverses(directions, z):
+    """1 / u_j of each row's normal part (inf where u_j = 0): a half-space bound then costs a
+    multiplication, not a division."""
+    q = directions.shape[0]
+    inverse = np.empty((q, z))
+    for i in range(q):
+        for j in range(z):
+            inverse[i, j] = 1.0 / directions[i, j] if directions[i, j] != 0.0 else INF
+    return inverse
+
+
+@njit(cache=True)
 def chord(x, u, uinv, z, dm1, mu, fmax):
     """Interval [lo, hi] (lo <= 0 <= hi) of s with x + s u in the cone (capped at fmax if finite).
 
@@ -91,10 +103,7 @@ def run_chain(x, directions, rates, z, dm1, mu, fmax, n_keep, thin, coordinate, 
     (the slice {p = 1}), to stop round-off drift. Returns the number of zero-length chords.
     """
     q, m = directions.shape
-    inverse = np.empty((q, z))
-    for i in range(q):
-        for j in range(z):
-            inverse[i, j] = 1.0 / directions[i, j] if directions[i, j] != 0.0 else INF
+    inverse = normal_inverses(directions, z)
     g_dir = np.empty(m)
     g_inv = np.empty(z)
     stuck = 0
@@ -189,10 +198,7 @@ def run_local_chain(x, cptr, con, blk, local_rates, directions, rates, z, dm1, m
     """
     q_local = cptr.shape[0] - 1
     q, m = directions.shape
-    inverse = np.empty((q, z))
-    for i in range(q):
-        for j in range(z):
-            inverse[i, j] = 1.0 / directions[i, j] if directions[i, j] != 0.0 else INF
+    inverse = normal_inverses(directions, z)
     stuck = 0
     steps = 0
     for it in range(n_keep):
@@ -288,10 +294,7 @@ def run_conditioned_chain(x, directions, rates, z, dm1, mu, G, h, soc_ptr, soc_a
     the user's constraints (``constraint_chord``), density exp(-rate s) along each row; every
     1024 moves x is projected back onto anchor + span(project). Returns zero-length chords."""
     q, m = directions.shape
-    inverse = np.empty((q, z))
-    for i in range(q):
-        for j in range(z):
-            inverse[i, j] = 1.0 / directions[i, j] if directions[i, j] != 0.0 else INF
+    inverse = normal_inverses(directions, z)
     stuck = 0
     steps = 0
     i = -1
