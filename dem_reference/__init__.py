@@ -6,7 +6,7 @@ dem_reference`` or ``import dem_reference.errors`` costs no numpy, scipy, numba 
 """
 from __future__ import annotations
 
-import importlib
+from .lazy import lazy_names
 
 # eager (pathlib only): the function ``reference`` shares its name with its module, and a lazy
 # import of the module would leave the module, not the function, as ``dem_reference.reference``
@@ -21,15 +21,4 @@ _LAZY = {
 __all__ = ["Packing", "load", "GrainTable", "analyse", "summary", "reference", "available",
            "export_ovito"]
 
-
-def __getattr__(name):
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'dem_reference' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module, __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__)

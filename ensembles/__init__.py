@@ -6,7 +6,7 @@ force samplers when first touched.
 """
 from __future__ import annotations
 
-import importlib
+from dem_reference.lazy import lazy_names
 
 __version__ = "0.1.0"
 
@@ -16,17 +16,4 @@ _SUBPACKAGES = ("errors", "stats", "forces", "volumes", "joint", "provenance", "
 
 __all__ = ["SingleGrain", "ForceSamples", "random_grain", "stats", "errors", "__version__"]
 
-
-def __getattr__(name):
-    if name in _SUBPACKAGES:
-        return importlib.import_module("." + name, __name__)
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'ensembles' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module, __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__) | set(_SUBPACKAGES))
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__, _SUBPACKAGES)

@@ -5,7 +5,7 @@ Names load on first use (PEP 562): ``import ensembles.forces`` compiles nothing;
 """
 from __future__ import annotations
 
-import importlib
+from dem_reference.lazy import lazy_names
 
 #: public name -> module (relative to this package) that defines it
 _LAZY = {
@@ -18,15 +18,4 @@ _LAZY = {
 __all__ = ["SingleGrain", "Cluster", "ForceSamples", "random_grain", "near_degenerate_grain",
            "validate_normals", "interior_point", "InteriorPoint", "NormalsWarning"]
 
-
-def __getattr__(name):
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module, __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__)

@@ -19,7 +19,7 @@ Names load on first use (PEP 562): ``import ensembles.volumes`` imports no sampl
 """
 from __future__ import annotations
 
-import importlib
+from dem_reference.lazy import lazy_names
 
 #: public name -> module (relative to this package) that defines it
 _LAZY = {
@@ -35,15 +35,4 @@ __all__ = [
     "InfeasibleConstraintsError", "PrecisionWarning",
 ]
 
-
-def __getattr__(name):
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module, __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__)
