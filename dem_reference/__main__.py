@@ -3,11 +3,14 @@
   python -m dem_reference analyse DIR --csv OUT --json SUMMARY   (per-grain table and summary)
 
   python -m dem_reference run --grains N --pressure P --out DIR [--ranks R] [--seed S]
-                              [--insert-ranks auto|K] [--set NAME=VALUE ...]
-                              [--from RELAXED_DIR [--sequential]] [--nice K]
-                              [--progress bar|plain|none]
+                              [--boundary walls|periodic] [--insert-ranks auto|K]
+                              [--set NAME=VALUE ...] [--from RELAXED_DIR [--sequential]]
+                              [--nice K] [--progress bar|plain|none]
 
 ``run`` starts LIGGGHTS on decks/compress.in, or resumes the run in DIR from its newest checkpoint.
+``--boundary periodic`` runs decks/compress_periodic.in instead: a triply periodic box (no walls,
+every grain interior) compressed by a strain rate servo-controlled on the contact pressure, at the
+same inertial number and to the same static criteria (q/p of the full contact stress).
 ``--from`` compresses the relaxed state (end of stage 3) of another run at a new pressure;
 ``--sequential`` continues from that run's final state instead. ``--set`` overrides any deck
 variable (e.g. ``--set t_max=30 --set mu_wall=0.5``). After stage 1 the runner checks that all N
@@ -55,6 +58,11 @@ def main(argv=None) -> int:
                         "fails on several ranks, stages 1-3 again on 1 rank. A number K: K ranks; "
                         "a failed check then stops the run")
     r.add_argument("--seed", type=int, default=1)
+    r.add_argument("--boundary", default=None, metavar="walls|periodic",
+                   help="walls: decks/compress.in, six frictionless servo walls (the paper's "
+                        "protocol). periodic: decks/compress_periodic.in, a triply periodic box "
+                        "compressed by a strain rate servo-controlled on the contact pressure. "
+                        "Default: the resumed run's (or the --from run's), else walls")
     r.add_argument("--set", type=_kv, action="append", default=[], metavar="NAME=VALUE")
     r.add_argument("--from", dest="source", help="run directory whose relaxed state is compressed")
     r.add_argument("--sequential", action="store_true",
@@ -82,6 +90,7 @@ def main(argv=None) -> int:
                        particle_steps_per_s=follow.summary()["particle_steps_per_s"])
         gates, origin = _gates_of(Path(args.dir), rec)
         print(json.dumps({"status": rec.get("status"), "deck_status": rec.get("deck_status"),
+                          "boundary": rec.get("boundary") or "walls",
                           "pressure": rec.get("pressure"),
                           "grains": rec.get("grains"), "latest": now, "final": rec.get("final"),
                           "insertion": rec.get("insertion"),
@@ -97,7 +106,8 @@ def main(argv=None) -> int:
     try:
         rec = run(args.grains, args.pressure, args.out, ranks=args.ranks, seed=args.seed,
                   overrides=dict(args.set), source=args.source, sequential=args.sequential,
-                  progress=args.progress, nice=args.nice, insert_ranks=args.insert_ranks)
+                  progress=args.progress, nice=args.nice, insert_ranks=args.insert_ranks,
+                  boundary=args.boundary)
     except (LiggghtsNotFoundError, LiggghtsRunError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -106,7 +116,8 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 130
     print(json.dumps({"status": rec["status"], "deck_status": rec.get("deck_status"),
-                      "final": rec.get("final"), "timings": rec.get("timings")}, indent=1))
+                      "boundary": rec.get("boundary"), "final": rec.get("final"),
+                      "timings": rec.get("timings")}, indent=1))
     if rec.get("final"):
         print(_format(rec["final"].get("gates"), "recorded in run.json",
                       rec["final"].get("gates_error")))
@@ -124,8 +135,8 @@ def _gates_of(folder, rec):
     if final.get("gates") is not None or final.get("gates_error"):
         return final.get("gates"), ("recorded in run.json" if final.get("gates")
                                     else f"not computed: {final['gates_error']}")
-    if not (folder / "final" / "walls.txt").exists() and not (folder / "walls.txt").exists() \
-            and not (folder / "walls.txt.gz").exists():
+    from .runner import final_state_exists
+    if not final_state_exists(folder):
         return None, "no final state yet"
     from .errors import EnsembleError
     from .gates import evaluate

@@ -17,7 +17,10 @@ Definitions (also written into every summary under ``"definitions"``):
 * **faces**: number of faces of the Voronoi cell (ordinary Voronoi of the centres, clipped by the
   walls; wall faces included, interior cells have none). **faces_cut**: faces with area above
   face_area_cut x d^2 (default 1e-3 d^2, see FACE_AREA_CUT). **volume**: Voronoi cell volume.
-* **interior**: centre at least interior_diameters x d (default 3) from every wall.
+* **interior**: centre at least interior_diameters x d (default 3) from every wall. Along a
+  periodic axis (``Packing.periodic``) there is no wall: a triply periodic packing (``python -m
+  dem_reference run --boundary periodic``) has every grain interior, and its Voronoi cells are
+  those of the periodic box (they tile it; faces across the period name the neighbour's row).
 * **rattler** (rule stated in the summary):
   - ``"load"`` (default): a grain is a rattler if it cannot carry load: fewer than 2
     force-bearing contacts (grain-grain plus wall). One contact cannot balance a nonzero force,
@@ -303,7 +306,8 @@ def analyse(packing, *, rattler_rule: str = "load", force_threshold: float = 0.0
     one pass) or "none". ``force_threshold``: fraction of the mean normal force a contact must
     exceed to count as force-bearing (default 0, plus a 1e-9 floor). ``face_area_cut`` in d^2
     (default 1e-3) for ``faces_cut``. ``interior_diameters``: interior = centre at least this
-    many mean diameters from every wall. ``voronoi_backend``: "pyvoro2" or "numba" (see
+    many mean diameters from every wall (periodic axes have none: every grain of a triply periodic
+    packing is interior). ``voronoi_backend``: "pyvoro2" or "numba" (walled boxes only; see
     :func:`dem_reference.voronoi.tessellate`).
     """
     packing = _as_packing(packing)
@@ -313,7 +317,8 @@ def analyse(packing, *, rattler_rule: str = "load", force_threshold: float = 0.0
     rad = np.asarray(packing.radii, float)
     box = np.asarray(packing.box, float)
     d = 2.0 * float(rad.mean())
-    cells = tessellate(pos, box, backend=voronoi_backend)
+    periodic = np.asarray(packing.periodic, bool)
+    cells = tessellate(pos, box, backend=voronoi_backend, periodic=periodic)
 
     pr = _rows_of(packing, packing.pairs, "contacts")
     wr = _rows_of(packing, packing.wall_grain, "wall contacts")
@@ -326,8 +331,8 @@ def analyse(packing, *, rattler_rule: str = "load", force_threshold: float = 0.0
     kmin, iterate = RATTLER_RULES[rattler_rule]
     rat = rattlers(n, pr, bearing, wr, wall_bearing, kmin, iterate)
     lo, hi = box[:, 0], box[:, 1]
-    margin = interior_diameters * d
-    interior = np.all((pos - lo >= margin) & (hi - pos >= margin), axis=1)
+    margin = np.where(periodic, 0.0, interior_diameters * d)  # no wall along a periodic axis
+    interior = np.all((pos - lo >= margin) & (hi - pos >= margin) | periodic, axis=1)
     meta = {"format": FORMAT, "rattler_rule": rattler_rule,
             "rattler_min_contacts": kmin, "rattler_iterated": iterate,
             "force_threshold_rel": float(force_threshold), "force_threshold_abs": thr,
@@ -336,6 +341,7 @@ def analyse(packing, *, rattler_rule: str = "load", force_threshold: float = 0.0
             "interior_diameters": float(interior_diameters),
             "diameter": d, "box": box.tolist(),
             "interior_box": np.column_stack([lo + margin, hi - margin]).tolist(),
+            "periodic": periodic.tolist(),
             "voronoi_backend": voronoi_backend, "voronoi_volume_sum": float(cells.volume.sum()),
             "box_volume": float(np.prod(hi - lo))}
     table = GrainTable({"id": packing.ids, "contacts": contacts, "faces": cells.n_faces(),

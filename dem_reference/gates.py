@@ -13,7 +13,10 @@ softer at the centre or is sheared (issue #18). The gates read the Love-Weber co
 * **q_over_p**: q/p of the interior stress tensor from its eigenvalues (shear included, the
   paper's definition); passes if <= :func:`q_over_p_limit` (N).
 
-Along a periodic axis there is no wall: the interior spans the whole period there.
+Along a periodic axis there is no wall: the interior spans the whole period there. In a triply
+periodic box (``python -m dem_reference run --boundary periodic``) the gates read every contact
+(minimum-image branch vectors, midpoints wrapped into the box): interior_stress is the box's
+contact p over P_target, the quarters are quarters of the period along each axis.
 A run whose gates fail is not "converged": :func:`gated_status` names the failed gates.
 """
 from __future__ import annotations
@@ -91,8 +94,9 @@ def measure(packing, target=None) -> dict:
     as no target."""
     target = _target(packing, target)
     region = interior_region(packing)
+    periodic = np.asarray(packing.periodic, bool)
     out = {"n_grains": packing.n_grains, "target_Pa": target, "interior_diameters": INTERIOR_DIAMETERS,
-           "interior_box": region.tolist(), "p_interior_Pa": None, "n_interior_contacts": 0,
+           "periodic": periodic.tolist(), "interior_box": region.tolist(), "p_interior_Pa": None, "n_interior_contacts": 0,
            "interior_stress_over_target": None, "quarters": None, "q_over_p": None,
            "max_shear_over_p": None}
     if np.any(region[:, 1] <= region[:, 0]):
@@ -181,8 +185,13 @@ def format_gates(block: dict | None) -> str:
         return "quality gates: not computed"
     m, g = block["measured"], block["gates"]
     word = {True: "PASS", False: "FAIL", None: "n/a "}
-    lines = [f"quality gates (contacts with midpoint >= {m['interior_diameters']:g} d from the "
-             f"walls; {m['n_interior_contacts']} contacts; targets: dem_reference.gates):"]
+    per = m.get("periodic") or [False] * 3
+    where = ("all contacts of the periodic box" if all(per) else
+             f"contacts with midpoint >= {m['interior_diameters']:g} d from the walls"
+             + (f", the whole period along {''.join(a for a, v in zip('xyz', per) if v)}"
+                if any(per) else ""))
+    lines = [f"quality gates ({where}; {m['n_interior_contacts']} contacts; targets: "
+             "dem_reference.gates):"]
     s = g["interior_stress"]
     lines.append(f"  {word[s['pass']]} interior_stress  p_int/P_target = "
                  + (f"{s['value']:.4f} (p_int {m['p_interior_Pa']:.4g} Pa, target "

@@ -1,4 +1,12 @@
-"""Run decks/compress.in with LIGGGHTS: checkpoints, resumption, progress and provenance.
+"""Run decks/compress.in (or decks/compress_periodic.in) with LIGGGHTS: checkpoints, resumption,
+progress and provenance.
+
+Boundaries (``boundary``): ``"walls"`` (default, the paper's protocol): decks/compress.in, six
+frictionless servo walls; ``"periodic"``: decks/compress_periodic.in, a triply periodic box whose
+strain rate is servo-controlled on the measured contact pressure (same material, insertion,
+growth, relaxation, inertial number and static criteria, q/p from the full contact stress; no
+STL plates, no mu_wall). run.json records ``boundary``; the final block of a periodic run reads
+``final/box.txt`` (box, the deck's contact stress) instead of ``walls.txt``.
 
 A run directory holds ``run.json`` (parameters and provenance, written atomically), ``stl/`` (the six
 wall plates), ``restart/ckpt.<step>.restart`` (checkpoints every ``restart_every`` steps and at the end
@@ -47,10 +55,18 @@ import subprocess
 import time
 from pathlib import Path
 
-from .errors import LiggghtsNotFoundError, LiggghtsRunError
+import numpy as np
+
+from .errors import InvalidInputError, LiggghtsNotFoundError, LiggghtsRunError
 from .stl import write_plates
 
 DECK = Path(__file__).with_name("decks") / "compress.in"
+DECK_PERIODIC = DECK.with_name("compress_periodic.in")
+#: boundary -> deck; "walls" is the default (the paper's protocol)
+DECKS = {"walls": DECK, "periodic": DECK_PERIODIC}
+BOUNDARY_HELP = ("'walls' (decks/compress.in: six frictionless servo walls, the paper's protocol; "
+                 "the default) or 'periodic' (decks/compress_periodic.in: a triply periodic box "
+                 "compressed by a strain rate servo-controlled on the contact pressure)")
 RUN_CONTROL = {"t_max", "stop_step", "restart_every", "thermo_every", "out", "stl", "resume",
                "resume_file", "compress_start", "ke_insert_tol"}
 PHYSICS_FROM_SOURCE_EXCLUDED = {"P", "t_max", "stop_step"}
@@ -61,6 +77,19 @@ _KEEP_CKPTS = 3
 def deck_defaults(deck=DECK) -> dict:
     """``{name: default}`` of every ``variable NAME index DEFAULT`` of the deck (strings)."""
     return dict(_VAR.findall(Path(deck).read_text()))
+
+
+def check_boundary(boundary) -> str | None:
+    """``boundary`` if it is "walls" or "periodic" (None: not given); InvalidInputError otherwise."""
+    if boundary is None or (isinstance(boundary, str) and boundary in DECKS):
+        return boundary
+    raise InvalidInputError(f"boundary must be {BOUNDARY_HELP}, got {boundary!r}; e.g. "
+                            "`python -m dem_reference run ... --boundary periodic`")
+
+
+def _boundary_of(record) -> str:
+    """The boundary of a recorded run (runs recorded before the periodic deck: walls)."""
+    return (record or {}).get("boundary") or "walls"
 
 
 def next_prime(n: int) -> int:
@@ -211,8 +240,9 @@ def _lock(out: Path):
     return lock
 
 
-def _resolve_parameters(grains, pressure, seed, overrides, record, source_record, sequential):
-    defaults = deck_defaults()
+def _resolve_parameters(grains, pressure, seed, overrides, record, source_record, sequential,
+                        deck=DECK):
+    defaults = deck_defaults(deck)
     params = dict(defaults)
     if source_record:  # inherit material and protocol of the relaxed run
         if int(source_record["parameters"]["N"]) != int(grains):
@@ -227,7 +257,8 @@ def _resolve_parameters(grains, pressure, seed, overrides, record, source_record
     params["N"], params["P"] = str(int(grains)), repr(float(pressure))
     for k, v in (overrides or {}).items():
         if k not in defaults:
-            raise ValueError(f"unknown deck parameter {k!r}; known: {', '.join(sorted(defaults))}")
+            raise ValueError(f"unknown deck parameter {k!r} of {Path(deck).name}; known: "
+                             f"{', '.join(sorted(defaults))}")
         params[k] = str(v)
     if record:
         old = record["parameters"]
@@ -261,38 +292,63 @@ def _reject(out: Path) -> list[str]:
     return moved
 
 
+def _pick_boundary(boundary, record, src_rec, out, source) -> str:
+    """The run's boundary: the one asked for, else the resumed run's, else the source run's, else
+    walls; a run directory or source run of the other boundary is an InvalidInputError."""
+    for rec, what in ((record, f"the run directory {out} holds"),
+                      (src_rec, f"the --from run {source} is")):
+        if rec is None:
+            continue
+        have = _boundary_of(rec)
+        if boundary is not None and boundary != have:
+            raise InvalidInputError(
+                f"{what} a run with boundary {have!r}, not {boundary!r}: resume it with "
+                f"--boundary {have} (or leave --boundary out), or use another --out")
+        boundary = have
+    return boundary or "walls"
+
+
 def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overrides=None,
         source=None, sequential: bool = False, progress="bar", nice: int = 0,
-        max_attempts: int = 3, insert_ranks="auto") -> dict:
+        max_attempts: int = 3, insert_ranks="auto", boundary: str | None = None) -> dict:
     """Run (or resume) the compression in ``out``; return the run record (also ``out/run.json``).
 
     ``insert_ranks``: MPI ranks for stages 1-3 (insert, grow, relax); the compression runs on
     ``ranks``. ``"auto"``: ``ranks``, and if the insertion check fails on several ranks, stages
     1-3 are redone on one rank. A number: that many, and a failed check raises LiggghtsRunError.
+    ``boundary``: "walls" (decks/compress.in) or "periodic" (decks/compress_periodic.in); None:
+    the resumed run's (or the ``source`` run's), else "walls". Another value raises
+    InvalidInputError, as does a boundary other than the one of the run being resumed.
     """
     from .gates import deck_converged
     from .progress import LogFollower  # local import keeps tqdm optional for readers
 
+    boundary = check_boundary(boundary)
     ranks = _ranks_arg(ranks, "ranks")
     auto = insert_ranks in (None, "auto")
     ins_ranks = ranks if auto else _ranks_arg(insert_ranks, "insert_ranks")
     find_liggghts(max(ranks, ins_ranks))
     out = Path(out).resolve()
-    for sub in ("restart", "final", "stl", "logs"):
-        (out / sub).mkdir(parents=True, exist_ok=True)
     rec_path = out / "run.json"
     record = json.loads(rec_path.read_text()) if rec_path.exists() else None
-    if record and deck_converged(record) and not overrides:
-        return record  # (converged by the deck: its gates, passed or not, are in record["final"])
     src_rec, src_file = None, None
     if source is not None:
         source = Path(source).resolve()
         src_rec = json.loads((source / "run.json").read_text())
+    boundary = _pick_boundary(boundary, record, src_rec, out, source)
+    walls = boundary == "walls"
+    deck_src = DECKS[boundary]
+    for sub in ("restart", "final", "logs") + (("stl",) if walls else ()):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    if record and deck_converged(record) and not overrides:
+        return record  # (converged by the deck: its gates, passed or not, are in record["final"])
+    if source is not None:
         src_file = source / ("final.restart" if sequential else "relaxed.restart")
         if not src_file.exists():
             raise LiggghtsRunError(f"{src_file} does not exist: the source run has not reached "
                                    f"{'its final state' if sequential else 'the end of stage 3'}.")
-    params = _resolve_parameters(grains, pressure, seed, overrides, record, src_rec, sequential)
+    params = _resolve_parameters(grains, pressure, seed, overrides, record, src_rec, sequential,
+                                 deck_src)
     if record is None:
         record = {"format": "dem_reference.run/1", "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
                   "invocations": [], "seed": seed if source is None else src_rec.get("seed"),
@@ -301,39 +357,35 @@ def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overri
                       "sequential": sequential, "pressure": src_rec["parameters"]["P"],
                       "insertion": src_rec.get("insertion"),
                       "relaxed_state": src_rec.get("relaxed_state")}}
-    deck = out / "compress.in"  # the run keeps its own copy: later deck edits do not reach it
+    deck = out / deck_src.name  # the run keeps its own copy: later deck edits do not reach it
+    packaged = f"dem_reference/decks/{deck_src.name}"
     if not deck.exists():
-        origin = source / "compress.in" if source is not None else DECK
-        origin = origin if origin.exists() else DECK
+        origin = source / deck_src.name if source is not None else deck_src
+        origin = origin if origin.exists() else deck_src
         shutil.copyfile(origin, deck)
-        record["deck_origin"] = ("dem_reference/decks/compress.in" if origin == DECK
-                                 else _rel(origin, out))
+        record["deck_origin"] = packaged if origin == deck_src else _rel(origin, out)
     # LIGGGHTS runs in the run directory: every path it gets is relative to it
-    params["out"], params["stl"] = ".", "stl"
+    params["out"] = "."
+    if walls:
+        params["stl"] = "stl"
     user_stop = int(params["stop_step"])
     steps = stage_steps(params)
     record.update({"grains": int(grains), "pressure": float(pressure), "ranks": ranks,
-                   "insert_ranks": "auto" if auto else ins_ranks,
+                   "insert_ranks": "auto" if auto else ins_ranks, "boundary": boundary,
                    "parameters": {k: v for k, v in params.items() if k not in ("resume",
                                                                               "resume_file")},
-                   "deck": {"path": "compress.in", "sha256": _sha256(deck),
-                            "origin": record.get("deck_origin", "dem_reference/decks/compress.in")},
+                   "deck": {"path": deck.name, "sha256": _sha256(deck),
+                            "origin": record.get("deck_origin", packaged)},
                    "stage_steps": steps, "box_side_initial_m": box_side(params),
-                   "choices": {"wall_friction": float(params["mu_wall"]),
-                               "ke_criterion": "translational kinetic energy per grain < "
-                                               f"{params['ke_tol']} * P d^3",
-                               "insertion_check": "after stage 1: N grains and kinetic energy "
-                                                  f"per grain <= {params['ke_insert_tol']} P d^3",
-                               "note": "frictionless walls by default: with wall friction the "
-                                       "walls carry shear and the grains' mean stress falls "
-                                       "below P_wall (shared/notes/liggghts.md)"},
+                   "choices": _choices(params, boundary),
                    "packages": _versions(), "host": platform.node()})
     record.pop("deck_origin", None)
     if max(ranks, ins_ranks) > 1:
         first = subprocess.run([find_liggghts(2)[0], "--version"], capture_output=True,
                                text=True).stdout
         record["packages"]["mpirun"] = (first.splitlines() or [""])[0]
-    write_plates(out / "stl", box_side(params))
+    if walls:
+        write_plates(out / "stl", box_side(params))
     lock = _lock(out)
     bad = 0
     try:
@@ -392,6 +444,30 @@ def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overri
     _finish(out, record)
     write_json_atomic(rec_path, record)
     return record
+
+
+def _choices(params, boundary) -> dict:
+    """The protocol choices recorded in run.json (``choices``)."""
+    common = {"boundary": boundary,
+              "ke_criterion": f"translational kinetic energy per grain < {params['ke_tol']} * P d^3",
+              "insertion_check": "after stage 1: N grains and kinetic energy per grain <= "
+                                 f"{params['ke_insert_tol']} P d^3"}
+    if boundary == "walls":
+        return dict(common, wall_friction=float(params["mu_wall"]),
+                    note="frictionless walls by default: with wall friction the walls carry "
+                         "shear and the grains' mean stress falls below P_wall "
+                         "(shared/notes/liggghts.md)")
+    return dict(common,
+                servo="fix deform (variable style, every step, remap x): true strain rate "
+                      "-eps_dot * clamp(kp (P - p_c)/P, -1, 1) on "
+                      + ("each axis from its own normal stress sigma_aa" if
+                         float(params["servo_axes"]) else "all three axes from p_c")
+                      + "; p_c = grain-grain contact pressure (compute pressure ... pair), "
+                        "eps_dot = I/(d sqrt(rho/P))",
+                qp_criterion="q/p of the full grain-grain contact stress (shear included) < "
+                             f"{params['qp_tol']}",
+                pressure_criterion=f"|p_c/P - 1| < {params['p_tol']}",
+                note="triply periodic box (boundary p p p): no walls, every grain interior")
 
 
 def _finish(out: Path, record) -> None:
@@ -518,7 +594,78 @@ def _timings(record) -> dict:
             "particle_steps": steps, "particle_steps_per_s": steps / loop if loop else None}
 
 
+def read_box_file(path) -> dict:
+    """The periodic deck's final/box.txt: box (3, 2), the deck's contact stress (xx yy zz xy xz
+    yz, Pa), step, pressure, status; DumpFormatError if incomplete."""
+    from .errors import DumpFormatError
+    from .readers import read_lines
+    lines = read_lines(Path(path))
+    head = lines[0] if lines else ""
+    m = re.search(r"step (\d+) P (\S+) status (\S+)", head)
+    rows = {ln.split()[0]: ln.split()[1:] for ln in lines[1:] if ln.strip() and ln[0] != "#"}
+    need = {"x": 2, "y": 2, "z": 2, "stress": 6}
+    if not m or any(len(rows.get(k, ())) != n for k, n in need.items()):
+        raise DumpFormatError(f"{path}: not a complete box file of compress_periodic.in (header "
+                              "with step/P/status, rows x y z of lo hi and a stress row of 6 "
+                              "values); truncated? Resume the run to write it again.")
+    return {"box": np.array([[float(v) for v in rows[a]] for a in "xyz"]),
+            "stress": np.array([float(v) for v in rows["stress"]]), "step": int(m.group(1)),
+            "pressure": float(m.group(2)), "status": m.group(3)}
+
+
+def _final_summary_periodic(out: Path, record) -> dict:
+    """The final block of a periodic run: box, phi, the deck's contact stress, and from the dumps
+    the full stress and the quality gates."""
+    bf = read_box_file(out / "final" / "box.txt")
+    box = bf["box"]
+    vol = float((box[:, 1] - box[:, 0]).prod())
+    p = record["parameters"]
+    r = float(p["r"])
+    xx, yy, zz, xy, xz, yz = bf["stress"]
+    sig = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    ev = np.linalg.eigvalsh(sig)
+    pc = float(ev.sum() / 3)
+    q = math.sqrt(((ev[0] - ev[1]) ** 2 + (ev[1] - ev[2]) ** 2 + (ev[0] - ev[2]) ** 2) / 2)
+    last = record["invocations"][-1].get("last_check", {})
+    box0 = box_side(p)
+    out_ = {"step": bf["step"], "status": bf["status"], "box": box.tolist(),
+            "box_strain": float(1.0 - (box[0, 1] - box[0, 0]) / box0),
+            "phi": int(p["N"]) * 4.0 / 3.0 * math.pi * r ** 3 / vol,
+            "contact_stress_deck_Pa": bf["stress"].tolist(), "p_contacts_deck_Pa": pc,
+            "p_over_P_deck": pc / float(record["pressure"]), "q_over_p": q / pc if pc else None,
+            "kin_over_Pd3": last.get("kin"), "compression_time_s": last.get("tc"),
+            "q_over_p_full_deck": last.get("qpf")}
+    try:
+        from .analysis_summary import stress
+        from .readers import load
+        packing = load(out)
+        full = stress(packing)
+        out_["p_contacts_Pa"] = full["p"]
+        out_["q_over_p_full"] = full["q_over_p"]
+        out_["max_shear_over_p"] = full["max_shear_over_p"]
+    except Exception as err:       # noqa: BLE001 - a summary must not lose the run record
+        out_["q_over_p_full"] = out_["gates"] = None
+        out_["q_over_p_full_error"] = out_["gates_error"] = f"{type(err).__name__}: {err}"
+        return out_
+    try:
+        from .gates import evaluate
+        out_["gates"] = evaluate(packing, target=float(record["pressure"]))
+    except Exception as err:       # noqa: BLE001 - as in _final_summary
+        out_["gates"], out_["gates_error"] = None, f"{type(err).__name__}: {err}"
+    return out_
+
+
+def final_state_exists(folder: Path) -> bool:
+    """True if the run folder holds a final state (walls.txt of the walled deck, box.txt of the
+    periodic one; in final/ or in the folder itself)."""
+    folder = Path(folder)
+    return any((d / name).exists() for d in (folder / "final", folder)
+               for name in ("walls.txt", "walls.txt.gz", "box.txt", "box.txt.gz"))
+
+
 def _final_summary(out: Path, record) -> dict:
+    if _boundary_of(record) == "periodic":
+        return _final_summary_periodic(out, record)
     from .readers import read_wall_file
     walls = read_wall_file(out / "final" / "walls.txt")
     box = walls["box"]

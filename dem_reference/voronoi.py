@@ -1,11 +1,20 @@
-"""Voronoi cells of grain centres in a walled (non-periodic) box: volumes, faces, neighbours, areas.
+"""Voronoi cells of grain centres in a walled or periodic box: volumes, faces, neighbours, areas.
 
 :func:`tessellate` computes the ordinary (not radical) Voronoi tessellation of the centres clipped
-to the box, with pyvoro2 (the voro++ library, ``backend="pyvoro2"``, the default) or with this
+to the box (or, along periodic axes, of the centres and their periodic images: ``periodic=``),
+with pyvoro2 (the voro++ library, ``backend="pyvoro2"``, the default) or with this
 package's numba port of the same cell-clipping algorithm (``backend="numba"``,
 :mod:`dem_reference.analysis_voronoi_numba`). The result is a :class:`Cells` of flat arrays: cell
 volumes, and per face its owner cell, its neighbour (a row index, or a negative wall code
 ``-1..-6`` = xlo xhi ylo yhi zlo zhi, the voro++ convention) and its area.
+
+Periodic axes (``periodic=(True, True, True)`` for a LIGGGHTS ``boundary p p p`` box, or any
+mix): the box along them is one period, not walls; centres outside it are wrapped in, two centres
+closer than the separation limit by the minimum image are refused, and a face towards a
+neighbour's periodic image names that neighbour's row (the cells then tile the box: their volumes
+sum to its volume, to rounding). pyvoro2 only (voro++'s ``OrthorhombicCell``); the numba backend
+handles walled boxes and refuses periodic axes. In a box smaller than about two spacings a cell
+can touch its own image: such a face names its own row.
 
 Backends: on an 80000-grain packing both give the same face counts and neighbour sets for every
 cell and volumes within 6e-11 (one cell; where they differ the numba one agrees with qhull's
@@ -58,6 +67,17 @@ class CoincidentPointsError(VoronoiInputError):
     """Two centres (nearly) coincide: their Voronoi cells are undefined."""
 
 
+def check_periodic(periodic) -> np.ndarray:
+    """``periodic`` as a (3,) bool array (None: no periodic axis); VoronoiInputError otherwise."""
+    if periodic is None:
+        return np.zeros(3, bool)
+    arr = np.asarray(periodic)
+    if arr.shape != (3,) or not all(isinstance(v, (bool, np.bool_)) for v in arr.tolist()):
+        raise VoronoiInputError(f"periodic must be three booleans (one per axis x, y, z), got "
+                                f"{periodic!r}; e.g. Packing.periodic or (True, True, True)")
+    return arr.astype(bool)
+
+
 @dataclass(frozen=True)
 class Cells:
     """Voronoi cells of ``n`` points, as flat arrays (rows as the input points).
@@ -65,6 +85,8 @@ class Cells:
     ``volume[i]``: cell volume. Faces of cell ``i`` are ``face_ptr[i]:face_ptr[i+1]``;
     per face ``face_neighbor`` (row of the neighbouring point, or a negative wall code, see
     :data:`WALL_CODES`) and ``face_area``. Every interior face appears twice (once per cell).
+    ``periodic``: the periodic axes (no wall faces there; faces across the period name the
+    neighbour's row).
     """
 
     volume: np.ndarray
@@ -75,6 +97,7 @@ class Cells:
     length_unit: float
     backend: str
     meta: dict = field(default_factory=dict)
+    periodic: np.ndarray = field(default_factory=lambda: np.zeros(3, bool))
 
     @property
     def n(self) -> int:
@@ -108,8 +131,12 @@ class Cells:
 
 
 # --------------------------------------------------------------------------- input checks
-def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None):
-    """Validated (points (n,3) float, box (3,2) float, length unit); raises VoronoiInputError."""
+def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None, periodic=None):
+    """Validated (points (n,3) float, box (3,2) float, length unit); raises VoronoiInputError.
+
+    Along ``periodic`` axes the points are wrapped into the box (not refused) and the separation
+    check uses the minimum image."""
+    periodic = check_periodic(periodic)
     try:
         pts = np.asarray(points, dtype=float)
         box = np.asarray(box, dtype=float)
@@ -127,7 +154,11 @@ def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None
         raise VoronoiInputError(f"point row {bad} is not finite ({pts[bad].tolist()}); "
                                 "drop or fix NaN/inf positions")
     lo, hi = box[:, 0], box[:, 1]
-    out = np.flatnonzero(np.any((pts < lo) | (pts > hi), axis=1))
+    if periodic.any():
+        pts = _wrap(pts, box, periodic)
+    outside = (pts < lo) | (pts > hi)
+    outside[:, periodic] = False
+    out = np.flatnonzero(np.any(outside, axis=1))
     if out.size:
         k = int(out[0])
         raise PointsOutsideBoxError(
@@ -140,7 +171,14 @@ def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None
     if not (np.isfinite(length_unit) and length_unit > 0):
         raise VoronoiInputError(f"length_unit must be a positive number, got {length_unit!r}")
     if pts.shape[0] > 1:
-        close = cKDTree(pts).query_pairs(min_separation * length_unit, output_type="ndarray")
+        if periodic.any():  # minimum image along the periodic axes (boxsize 0: not periodic)
+            size = np.where(periodic, hi - lo, 0.0)
+            shifted = pts - np.where(periodic, lo, 0.0)
+            shifted[:, periodic] = np.minimum(shifted[:, periodic], np.nextafter(size[periodic], 0))
+            tree = cKDTree(shifted, boxsize=size)
+        else:
+            tree = cKDTree(pts)
+        close = tree.query_pairs(min_separation * length_unit, output_type="ndarray")
         if close.size:
             i, j = (int(v) for v in close[0])
             raise CoincidentPointsError(
@@ -151,8 +189,19 @@ def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None
     return pts, box, length_unit
 
 
+def _wrap(pts, box, periodic):
+    """Points wrapped into [lo, hi) along the periodic axes."""
+    out = np.array(pts, float)
+    for a in np.flatnonzero(periodic):
+        lo, length = box[a, 0], box[a, 1] - box[a, 0]
+        out[:, a] = lo + np.mod(out[:, a] - lo, length)
+        out[out[:, a] >= box[a, 1], a] = lo  # (mod of a tiny negative rounds up to length)
+    return out
+
+
 def _scaled(pts, box, unit):
-    """Coordinates relative to the box corner in length units; points on the hi walls nudged in."""
+    """Coordinates relative to the box corner in length units; points on the hi walls nudged in
+    (along periodic axes the points are already wrapped into [lo, hi))."""
     lo = box[:, 0]
     x = (pts - lo) / unit
     ext = (box[:, 1] - lo) / unit
@@ -184,11 +233,15 @@ def polygon_areas(vertices, face_len, face_vert):
 
 
 # --------------------------------------------------------------------------- backends
-def _pyvoro2_cells(x, ext):
+def _pyvoro2_cells(x, ext, periodic=None):
     import pyvoro2
 
     n = x.shape[0]
-    domain = pyvoro2.Box(tuple((0.0, float(e)) for e in ext))
+    bounds = tuple((0.0, float(e)) for e in ext)
+    if periodic is not None and np.any(periodic):
+        domain = pyvoro2.OrthorhombicCell(bounds, periodic=tuple(bool(v) for v in periodic))
+    else:
+        domain = pyvoro2.Box(bounds)
     try:
         cells = pyvoro2.compute(x, domain=domain, return_adjacency=False, output="cells")
     except ValueError as exc:  # checked above; anything left is pyvoro2's own refusal
@@ -298,21 +351,29 @@ def _replace(vol, ptr, nb, area, pv, pptr, pnb, parea, rows):
 clip_cells.fallback = np.zeros(0, np.int64)
 
 
-def tessellate(points, box, *, backend: str = "pyvoro2", length_unit: float | None = None) -> Cells:
+def tessellate(points, box, *, backend: str = "pyvoro2", length_unit: float | None = None,
+               periodic=None) -> Cells:
     """Voronoi cells of ``points`` (n, 3) inside the walls ``box`` (3, 2) of (lo, hi).
 
-    ``backend``: ``"pyvoro2"`` (voro++ through pyvoro2, the default) or ``"numba"`` (this
-    package's own cell-clipping code, :mod:`dem_reference.analysis_voronoi_numba`; same cells,
-    several times faster). ``length_unit``: see the module docstring. Raises
-    :class:`PointsOutsideBoxError`, :class:`CoincidentPointsError` or :class:`VoronoiInputError`.
+    ``periodic``: three booleans (e.g. ``Packing.periodic``); along a periodic axis the box is
+    one period (no walls; see the module docstring). ``backend``: ``"pyvoro2"`` (voro++ through
+    pyvoro2, the default) or ``"numba"`` (this package's own cell-clipping code,
+    :mod:`dem_reference.analysis_voronoi_numba`; same cells, several times faster; walled boxes
+    only). ``length_unit``: see the module docstring. Raises :class:`PointsOutsideBoxError`,
+    :class:`CoincidentPointsError` or :class:`VoronoiInputError`.
     """
     if backend not in BACKENDS:
         raise VoronoiInputError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    pts, box, unit = check_points(points, box, length_unit=length_unit)
+    periodic = check_periodic(periodic)
+    if backend == "numba" and periodic.any():
+        raise VoronoiInputError("the numba Voronoi backend handles walled boxes only; this box is "
+                                f"periodic along {''.join('xyz'[a] for a in np.flatnonzero(periodic))}"
+                                ": use backend='pyvoro2' (--voronoi-backend pyvoro2)")
+    pts, box, unit = check_points(points, box, length_unit=length_unit, periodic=periodic)
     x, ext = _scaled(pts, box, unit)
     if backend == "pyvoro2":
-        volume, ptr, nb, area = _pyvoro2_cells(x, ext)
+        volume, ptr, nb, area = _pyvoro2_cells(x, ext, periodic)
     else:
         volume, ptr, nb, area = clip_cells(x, ext)
     return Cells(volume=volume * unit**3, face_ptr=ptr, face_neighbor=nb, face_area=area * unit**2,
-                 box=box.copy(), length_unit=unit, backend=backend)
+                 box=box.copy(), length_unit=unit, backend=backend, periodic=periodic.copy())
