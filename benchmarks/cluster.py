@@ -29,6 +29,7 @@ import numpy as np
 
 import dem_reference
 from ensembles.forces.samplers.hit_and_run import rounding
+from ensembles.forces.samplers.billiard import BilliardOptions
 from ensembles.forces.samplers.local import LocalOptions
 from ensembles.forces import Cluster
 from ensembles.forces.contact_network import select_shells
@@ -51,7 +52,8 @@ def grains_near(packing, target):
     return seed, shells, ids
 
 
-def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=None):
+def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=None,
+        billiard=None):
     seed, shells, ids = grains_near(packing, target)
     t0 = time.perf_counter()
     sparse = method in ("sparse", "rhmc", "billiard")
@@ -66,6 +68,10 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=
     local = LocalOptions() if global_moves is None else LocalOptions(global_moves=global_moves)
     kw = ({"options": local, "method": "local"} if method == "sparse" else
           {"method": method, "burn": burn} if method in ("rhmc", "billiard") else {"method": method})
+    if method == "billiard" and billiard is not None:
+        factor, workers = billiard
+        kw["options"] = BilliardOptions(workers=workers, length=None if factor is None
+                                        else factor * np.sqrt(cl.dof))
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
     v = cl.mixing_values(s)
     e = np.array([ess(s.per_chain(v[:, i])) for i in range(cl.n_grains)])
@@ -80,7 +86,10 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=
             "cv_median": float(np.median(cv)),
             "rhat_median": float(np.median(rhat)), "rhat_max": float(rhat.max()),
             "rhmc_chains": s.ess.get("rhmc_chains"), "billiard_chains": s.ess.get("billiard_chains"),
-            "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+            "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            # the largest chain process's peak (billiard workers > 1): memory in all is about
+            # max_rss_mb + workers x this
+            "max_rss_children_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}
 
 
 def burn_for(specs, method):
@@ -114,6 +123,11 @@ def main(argv=None):
     ap.add_argument("--burn", nargs="+", default=[],
                     help="rhmc, billiard: burn-in steps per chain (default: the sampler's): N for "
                          "both, or METHOD:N each (e.g. rhmc:10 billiard:40)")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="billiard: chains run at a time, each in its own process (BilliardOptions.workers)")
+    ap.add_argument("--length-factors", nargs="+", type=float, default=[None],
+                    help="billiard: path lengths l = F sqrt(dof) to run side by side (default: the "
+                         "sampler's, 5 sqrt(dof)); ESS per reflection is printed per row")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     if args.packing:
@@ -129,23 +143,31 @@ def main(argv=None):
           "max RSS MB |")
     print("|" + "---|" * 15)
     for target in args.sizes:
-        for method in args.methods:
+        for method, factor in [(m, f) for m in args.methods
+                               for f in (args.length_factors if m == "billiard" else [None])]:
             samples = (args.rhmc_samples if method == "rhmc" and args.rhmc_samples else
                        args.billiard_samples if method == "billiard" and args.billiard_samples else
                        args.samples)
             r = run(packing, target, args.mu, samples, args.boundary, method, args.global_moves,
-                    burn_for(args.burn, method))
+                    burn_for(args.burn, method), (factor, args.workers))
+            r["length_factor"], r["workers"] = factor, args.workers if method == "billiard" else 1
+            if r["billiard_chains"]:
+                k = sum(c["reflections_per_step"] * c["trajectories"] for c in r["billiard_chains"])
+                r["reflections"] = k
+                r["ess_worst_per_1e6_reflections"] = 1e6 * r["ess_worst"] / k
             rows.append(r)
-            print(f"| {method} | {target} | {r['grains']} | {r['contacts']} | {r['dof']} | "
+            label = method if factor is None else f"{method} l={factor:g}sqrt(dof)"
+            print(f"| {label} | {target} | {r['grains']} | {r['contacts']} | {r['dof']} | "
                   f"{r['setup_s']:.2f} | {r['sample_s']:.2f} | {r['ess_worst']:.0f} | "
                   f"{r['ess_median']:.0f} | {r['ess_per_s_worst']:.3g} | {r['ess_per_s_median']:.3g} | "
                   f"{r['s_per_effective_sample']:.3g} | {r['cv_median']:.3g} | "
-                  f"{r['rhat_median']:.3g} / {r['rhat_max']:.3g} | {r['max_rss_mb']:.0f} |",
-                  flush=True)
+                  f"{r['rhat_median']:.3g} / {r['rhat_max']:.3g} | {r['max_rss_mb']:.0f} |"
+                  + (f" ESS worst per 1e6 reflections {r['ess_worst_per_1e6_reflections']:.3g}"
+                     if "reflections" in r else ""), flush=True)
             if args.json:
                 write_json_atomic(args.json, {"rows": rows, "provenance": provenance(**vars(args))})
     for method in args.methods:
-        mine = [r for r in rows if r["method"] == method]
+        mine = [r for r in rows if r["method"] == method and r["length_factor"] == args.length_factors[0]]
         if len(mine) > 1:
             g = np.log([r["grains"] for r in mine])
             c = np.log([r["s_per_effective_sample"] for r in mine])

@@ -208,3 +208,44 @@ def test_partial_cache_gives_slots_to_contacts_hit_twice(monkeypatch):
         assert np.all(chain._misses[assigned] >= admit)
         if admit > 1:     # contacts reflected once, no slot
             assert np.any((chain._misses == 1) & ~assigned)
+
+
+
+def test_cache_in_huge_pages_gives_the_same_samples():
+    """The column cache in memory advised for huge pages (as large caches get it) is an ordinary
+    writable array, and the samples are bitwise those with np.empty's memory."""
+    a = billiard.huge_empty((3, 5, 2), min_bytes=0)
+    a[:] = 1.5
+    assert a.shape == (3, 5, 2) and a.flags.writeable and a.flags.c_contiguous and a.sum() == 45
+    cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
+    huge = billiard.huge_empty
+    runs = []
+    for small in (False, True):
+        billiard.huge_empty = (lambda shape, min_bytes=0: huge(shape, 0)) if small else huge
+        try:
+            runs.append(cl.sample(1.0, 20, seed=7, chains=2, method="billiard", burn=10))
+        finally:
+            billiard.huge_empty = huge
+    assert np.array_equal(runs[0].normal, runs[1].normal)
+
+
+def test_chains_in_processes_give_the_sequential_samples(tmp_path, short_burn):
+    """workers=2: each chain in its own process, bitwise the samples and summaries of the chains
+    run one after the other; with a checkpoint, the file it leaves resumes (finished: no steps)
+    to the same samples, sequentially or in processes."""
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
+    kw = dict(seed=3, chains=2, method="billiard", burn=20)
+    one = cl.sample(1.0, 30, options=short_burn, **kw)
+    par = dataclasses.replace(short_burn, workers=2)
+    two = cl.sample(1.0, 30, options=par, **kw)
+    assert np.array_equal(one.normal, two.normal) and np.array_equal(one.tangential, two.tangential)
+    assert one.ess["billiard_chains"] == two.ess["billiard_chains"]
+    path = tmp_path / "run.npz"
+    saved = cl.sample(1.0, 30, options=par, checkpoint=path, **kw)
+    assert np.array_equal(saved.normal, one.normal)
+    for options in (short_burn, par):
+        again = cl.sample(1.0, 30, options=options, checkpoint=path, **kw)
+        assert np.array_equal(again.normal, one.normal)
+        assert again.ess["billiard_chains"] == one.ess["billiard_chains"]
+    with pytest.raises(InvalidInputError, match="workers"):
+        billiard.BilliardOptions(workers=0)

@@ -32,6 +32,8 @@ prescribed boundary forces (density exp(-alpha p) on an affine set: rhmc).
 """
 from __future__ import annotations
 
+import functools
+import mmap
 import os
 import time
 from dataclasses import dataclass
@@ -77,6 +79,10 @@ class BilliardOptions:
       slots served only 39%.
     - ``restore_above``: a kept point whose residual |A x| / (|A| |x|) exceeds this is projected
       back onto the slice.
+    - ``huge_pages``: the cache in memory advised for transparent huge pages (``huge_empty``).
+    - ``workers``: chains run at a time, each in its own process (``chains.run_chains``; each
+      keeps its own cache, so the memory is ``workers`` times one chain's); 1: one after the
+      other in this process. The samples are the same either way.
     """
 
     length: float | None = None
@@ -87,6 +93,8 @@ class BilliardOptions:
     cache_bytes: int | None = None
     admit_after: int = 2
     restore_above: float = 1e-11
+    huge_pages: bool = True
+    workers: int = 1
 
     def __post_init__(self):
         if self.length is not None and not (np.isfinite(self.length) and self.length > 0):
@@ -94,7 +102,7 @@ class BilliardOptions:
                                     f"{self.length!r}")
         if self.cache_bytes is not None and not self.cache_bytes >= 0:
             raise InvalidInputError(f"cache_bytes must be >= 0 (or None), got {self.cache_bytes!r}")
-        for name in ("rounds", "min_window", "max_reflections_burn", "admit_after"):
+        for name in ("rounds", "min_window", "max_reflections_burn", "admit_after", "workers"):
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v or v < (0 if name == "rounds" else 1):
                 raise InvalidInputError(f"{name} must be a positive integer, got {v!r}")
@@ -107,6 +115,24 @@ class BilliardOptions:
             return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 4
         except (AttributeError, ValueError, OSError):
             return 2 * 1024 ** 3
+
+
+def huge_empty(shape, min_bytes=64 << 20):
+    """np.empty(shape) in memory the kernel may back with 2 MB pages (transparent huge pages,
+    madvise): a reflection reads one contact's columns, m x w doubles somewhere in gigabytes of
+    cache, and with 4 kB pages each of its ~150 pages costs a page walk (whole interior, a
+    virtual machine: 2.6 GB/s; benchmarks/cluster_profile.py). Committed on first touch, as
+    np.empty's is; plain np.empty where madvise is unavailable or below ``min_bytes``."""
+    nbytes = 8 * int(np.prod(shape))
+    advice = getattr(mmap, "MADV_HUGEPAGE", None)
+    if advice is None or nbytes < min_bytes or nbytes == 0:
+        return np.empty(shape)
+    buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    try:
+        buf.madvise(advice)
+    except OSError:
+        pass
+    return np.frombuffer(buf, dtype=np.float64).reshape(shape)
 
 
 def _sqrt_blocks(cov, previous):
@@ -150,7 +176,9 @@ class BilliardChain:
         # arithmetic; the OS commits a slot's memory when it is filled
         m, width = cone.m, self._idx.shape[1]
         slots = int(min(cone.z, self.options.cache_limit() // (8 * m * width)))
-        self._cache = np.empty((max(slots, 1), m, width))
+        self._cache = None                                   # the previous metric's memory back
+        shape = (max(slots, 1), m, width)
+        self._cache = huge_empty(shape) if self.options.huge_pages else np.empty(shape)
         self._pjj = np.empty((max(slots, 1), width, width))
         self._slots = slots
         self._admit = 1 if slots == cone.z else self.options.admit_after
@@ -169,6 +197,13 @@ class BilliardChain:
         e = np.zeros((self.cone.m, len(idx)))
         e[idx, np.arange(len(idx))] = 1.0
         return self.proj.project(e)
+
+    def _fill(self, j, slot):
+        """Contact j's columns S P E_j and block P_jj into cache slot ``slot``."""
+        cols = self._unit_columns(j)
+        self._pjj[slot] = cols[self._idx[j]]
+        self._cache[slot] = self._s @ cols
+        self._slot_of[j] = slot
 
     def _reflect_here(self, x, u, j):
         """Reflect u at contact j when its columns have no room in the cache: n = P E_j h from
@@ -208,10 +243,7 @@ class BilliardChain:
                     self._used += 1
             slot = self._assigned[j]
             if slot >= 0:           # fill the slot, then the kernel reflects
-                cols = self._unit_columns(j)
-                self._pjj[slot] = cols[self._idx[j]]
-                self._cache[slot] = self._s @ cols
-                self._slot_of[j] = slot
+                self._fill(j, slot)
                 pending = j
             elif self._reflect_here(x, u, j):
                 last = j
@@ -306,6 +338,10 @@ def dikin_blocks(cone, x):
     return inverse_sqrt(hb)
 
 
+def _make_chain(cone, starts, blocks, ell, burn, options, c):
+    return BilliardChain(cone, starts[c % 2], blocks, ell, burn, options)
+
+
 def sample_billiard(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
                     options=None, checkpoint=None):
     """Samples of a free-boundary cluster ``ens`` by the billiard walk (module docstring).
@@ -326,11 +362,12 @@ def sample_billiard(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress
     sig = signature(ens, alpha, n, chains, chain_seeds, thin, burn, sampler="billiard", length=ell,
                     rounds=options.rounds, max_reflection_factor=options.max_reflection_factor)
 
-    def make_chain(c):
-        return BilliardChain(cone, starts[c % 2], blocks, ell, burn * thin, options)
+    make_chain = functools.partial(_make_chain, cone, tuple(starts[:2]), blocks, ell, burn * thin,
+                                   options)
     stored, seconds, summaries = run_chains(make_chain, cone.m, n, chains, chain_seeds, thin, burn,
                                             sig=sig, name=f"billiard dof={ens.dof}",
-                                            progress=progress, checkpoint=checkpoint)
+                                            progress=progress, checkpoint=checkpoint,
+                                            workers=options.workers)
     to_force_units(stored, cone, ens.dof, alpha, ss, total_pressure, "billiard sampler")
     reflections = sum(s["reflections_per_step"] * s["trajectories"] for s in summaries)
     rejected = sum(s["rejected"] for s in summaries)

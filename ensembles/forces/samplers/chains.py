@@ -69,12 +69,85 @@ def check_checkpoint_path(checkpoint):
                                 "first; the run would fail at its first save)")
 
 
+def _advance(chain, rng, done, burn, thin, per_chain, keep, save):
+    """Chain loop of one chain from ``done`` = [burn-in steps, stored points]: ``keep(kept, x)``
+    stores a point, ``save(done, finished)`` is called after every step (it decides whether to
+    write); returns whether a step was made."""
+    burned, kept = done
+    stepped = False
+    while burned < burn * thin or kept < per_chain:
+        stepped = True
+        if burned < burn * thin:
+            chain.step(rng, adapt=True)
+            burned += 1
+            if burned == burn * thin:
+                chain.end_adaptation()
+        else:
+            for _ in range(thin):
+                chain.step(rng)
+            keep(kept, chain.x)
+            kept += 1
+        save([burned, kept], burned == burn * thin and kept == per_chain)
+    return stepped
+
+
+def _start(make_chain, c, seed, state, point, burn, thin):
+    chain = make_chain(c)
+    rng = np.random.default_rng(seed)
+    done = [0, 0]
+    if state is not None:
+        chain.restart(point, state["chain"])
+        rng.bit_generator.state = state["rng"]
+        done = list(state["done"])
+    elif burn * thin == 0:
+        chain.end_adaptation()
+    return chain, rng, done
+
+
+def _worker(conn, make_chain, c, seed, state, point, m, burn, thin, per_chain, every):
+    """One chain in its own process (``run_chains(workers=...)``): sends ("save", ...) messages
+    with the new stored points, the chain's state and its point every ``every`` seconds (None:
+    only at the end), then ("end", ...), or ("error", text)."""
+    try:
+        chain, rng, done = _start(make_chain, c, seed, state, point, burn, thin)
+        rows = np.empty((per_chain, m))
+        sent = [done[1], time.perf_counter()]
+
+        def keep(k, x):
+            rows[k] = x
+
+        def send(done, finished, kind="save"):
+            conn.send((kind, c, {"chain": chain.state(), "rng": rng.bit_generator.state,
+                                 "done": list(done)}, chain.x, sent[0], rows[sent[0]:done[1]].copy(),
+                       chain.summary() if finished else None))
+            sent[0] = done[1]
+
+        def save(done, finished):
+            now = time.perf_counter()
+            if every is not None and not finished and now - sent[1] > every:
+                send(done, False)
+                sent[1] = now
+        stepped = _advance(chain, rng, done, burn, thin, per_chain, keep, save)
+        done = [burn * thin, per_chain]
+        send(done, True, "end" if stepped else "idle")
+    except BaseException:               # noqa: BLE001 - the parent raises it
+        import traceback
+        conn.send(("error", c, traceback.format_exc()))
+    finally:
+        conn.close()
+
+
 def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, progress=False,
-               checkpoint=None):
+               checkpoint=None, workers=1):
     """Run ``chains`` chains (``make_chain(c)`` builds chain c) for ``burn`` x ``thin`` burn-in
     steps and ``n / chains`` stored points ``thin`` steps apart each. Returns (stored (n, m),
     seconds, chain summaries); a resumed run's seconds include those its checkpoint recorded
-    (the sampling time of every run that added to it, up to its last save)."""
+    (the sampling time of every run that added to it, up to its last save).
+
+    ``workers`` > 1: that many chains at a time, each in its own process (``spawn``:
+    ``make_chain`` must pickle, e.g. a functools.partial of a module-level function); the
+    parent merges their points and writes the checkpoint. Each chain's arithmetic is that of a
+    sequential run, so the samples are bitwise the same; the seconds are then the wall time."""
     per_chain = n // chains
     stored = np.empty((n, m))
     states = [None] * chains                  # per chain: state, done (burn, samples), rng
@@ -94,51 +167,104 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
             points = [saved[f"x{c}"] for c in range(chains)]
             summaries = meta["summaries"]
             before = float(meta.get("seconds", 0.0))
-    spent = 0.0                               # this process's seconds on chains with steps left
-    last_save = time.perf_counter()
     # progress in transitions, burn-in included (a long burn-in shows as progress too)
     done_total = sum(0 if st is None else st["done"][0] + st["done"][1] * thin for st in states)
     bar = tqdm(total=chains * (burn + per_chain) * thin, initial=done_total, disable=not progress,
                desc=f"{name} (burn-in {burn} per chain)", unit="step")
+    if workers > 1 and chains > 1:
+        seconds, summaries = _run_parallel(make_chain, m, chains, chain_seeds, thin, burn, per_chain,
+                                           sig, checkpoint, workers, stored, states, points,
+                                           summaries, before, bar)
+        bar.close()
+        return stored, seconds, summaries
+    spent = 0.0                               # this process's seconds on chains with steps left
+    last_save = [time.perf_counter()]
     for c in range(chains):
         t_c = time.perf_counter()
-        chain = make_chain(c)
-        rng = np.random.default_rng(chain_seeds[c])
-        burned, kept, stepped = 0, 0, False
-        if states[c] is not None:
-            chain.restart(points[c], states[c]["chain"])
-            rng.bit_generator.state = states[c]["rng"]
-            burned, kept = states[c]["done"]
-        elif burn * thin == 0:
-            chain.end_adaptation()
-        while burned < burn * thin or kept < per_chain:
-            stepped = True
-            if burned < burn * thin:
-                chain.step(rng, adapt=True)
-                burned += 1
-                bar.update(1)
-                if burned == burn * thin:
-                    chain.end_adaptation()
-            else:
-                for _ in range(thin):
-                    chain.step(rng)
-                stored[c * per_chain + kept] = chain.x
-                kept += 1
-                bar.update(thin)
-            if checkpoint is not None:
-                now = time.perf_counter()
-                finished = burned == burn * thin and kept == per_chain
-                if finished or now - last_save > CHECKPOINT_SECONDS:
-                    states[c] = {"chain": chain.state(), "rng": rng.bit_generator.state,
-                                 "done": [burned, kept]}
-                    points[c] = chain.x
-                    _save(checkpoint, sig, stored, states, points,
-                          summaries + ([chain.summary()] if finished else []),
-                          before + spent + now - t_c)
-                    last_save = now
+        chain, rng, done = _start(make_chain, c, chain_seeds[c], states[c], points[c], burn, thin)
+        count = [done[0] + done[1] * thin]
+
+        def keep(k, x, c=c):
+            stored[c * per_chain + k] = x
+
+        def save(done, finished, c=c, chain=chain, rng=rng, t_c=t_c, count=count):
+            total = done[0] + done[1] * thin
+            bar.update(total - count[0])
+            count[0] = total
+            if checkpoint is None:
+                return
+            now = time.perf_counter()
+            if finished or now - last_save[0] > CHECKPOINT_SECONDS:
+                states[c] = {"chain": chain.state(), "rng": rng.bit_generator.state,
+                             "done": list(done)}
+                points[c] = chain.x
+                _save(checkpoint, sig, stored, states, points,
+                      summaries + ([chain.summary()] if finished else []),
+                      before + spent + now - t_c)
+                last_save[0] = now
+        stepped = _advance(chain, rng, done, burn, thin, per_chain, keep, save)
         if len(summaries) <= c:
             summaries.append(chain.summary())
         if stepped:         # a chain its checkpoint had finished costs no sampling time
             spent += time.perf_counter() - t_c
     bar.close()
     return stored, before + spent, summaries
+
+
+def _run_parallel(make_chain, m, chains, chain_seeds, thin, burn, per_chain, sig, checkpoint,
+                  workers, stored, states, points, summaries, before, bar):
+    import multiprocessing as mp
+    from multiprocessing.connection import wait
+
+    from ...errors import SamplerError
+    ctx = mp.get_context("spawn")
+    every = CHECKPOINT_SECONDS if checkpoint is not None else None
+    finished = {c: s for c, s in enumerate(summaries)}        # chain -> summary
+    todo = list(range(chains))
+    running = {}                                             # connection -> (process, chain)
+    t0 = time.perf_counter()
+    stepped = False
+    try:
+        while todo or running:
+            while todo and len(running) < workers:
+                c = todo.pop(0)
+                parent, child = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_worker, args=(
+                    child, make_chain, c, int(chain_seeds[c]), states[c], points[c], m, burn, thin,
+                    per_chain, every), daemon=True)
+                proc.start()
+                child.close()
+                running[parent] = (proc, c)
+            for conn in wait(list(running)):
+                try:
+                    msg = conn.recv()
+                except EOFError:
+                    proc, c = running.pop(conn)
+                    proc.join()
+                    raise SamplerError(f"chain {c}'s process ended without its samples "
+                                       f"(exit code {proc.exitcode})") from None
+                if msg[0] == "error":
+                    raise SamplerError(f"chain {msg[1]} failed in its process:\n{msg[2]}")
+                kind, c, state, x, start, rows, summary = msg
+                prev = 0 if states[c] is None else states[c]["done"][0] + states[c]["done"][1] * thin
+                stored[c * per_chain + start: c * per_chain + start + len(rows)] = rows
+                states[c], points[c] = state, np.asarray(x)
+                bar.update(state["done"][0] + state["done"][1] * thin - prev)
+                stepped |= kind != "idle"
+                if summary is not None:
+                    finished[c] = summary
+                if kind != "save":
+                    proc, _ = running.pop(conn)
+                    proc.join()
+                if checkpoint is not None:
+                    prefix = []
+                    while len(prefix) in finished:
+                        prefix.append(finished[len(prefix)])
+                    _save(checkpoint, sig, stored, states, points, prefix,
+                          before + (time.perf_counter() - t0 if stepped else 0.0))
+    finally:
+        for proc, _ in running.values():
+            proc.terminate()
+            proc.join()
+    seconds = before + (time.perf_counter() - t0 if stepped else 0.0)
+    return seconds, [finished[c] for c in range(chains)]
