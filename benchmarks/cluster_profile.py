@@ -65,8 +65,6 @@ def main(argv=None):
     ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--warm", type=int, default=20, help="paths that fill the cache")
     ap.add_argument("--paths", type=int, default=10, help="paths timed with a warm cache")
-    ap.add_argument("--kernel", default="plain", choices=["plain"],
-                    help="the kernel whose parts are timed (the three-pass one)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     pk = dem_reference.load(args.packing)
@@ -78,8 +76,7 @@ def main(argv=None):
     start = constraint_rows(cl)[3][0]
     blocks = billiard.dikin_blocks(cone, start)
     length = 5.0 * np.sqrt(cl.dof)
-    chain = billiard.BilliardChain(cone, start, blocks, length, burn=0,
-                                   options=billiard.BilliardOptions(kernel=args.kernel))
+    chain = billiard.BilliardChain(cone, start, blocks, length, burn=0)
     width = chain._idx.shape[1]
     print(f"{cl.n_grains} grains, {cone.z} contacts, m = {cone.m}, dof = {cl.dof}; set-up {setup:.0f} s; "
           f"all columns {8 * cone.m * width * cone.z / 1e9:.2f} GB, {chain._slots} slots", flush=True)
