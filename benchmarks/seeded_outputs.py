@@ -1,6 +1,11 @@
 """Seeded outputs of the samplers, to show that a refactor moved nothing (issue #17).
 
-    python benchmarks/seeded_outputs.py OUT.json [--compare BEFORE.json]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/seeded_outputs.py OUT.json [--compare BEFORE.json]
+
+(one BLAS thread: with several, the set-up of the stress-boundary clusters differs in the last
+bits from run to run, and their chains then diverge: 2026-12-17, the committed code gave DIFF
+for 'cluster stress rounded' and 'cluster stress rhmc' with the default threads, first rhmc
+sample equal to 1e-12, and all 12 SAME with OPENBLAS_NUM_THREADS=1.)
 
 Runs six single-grain cases (exact, factorised, plain, rounded with a cap, auto; mu = 0 and 0.5)
 and six one-shell clusters of the 55.5 Pa packing (billiard, local, rounded with free, stress

@@ -139,7 +139,7 @@ def main(argv=None):
     for name, z, d, mu, tz in cases:
         normals = make_grain(z, d, mu, tz, 7)
         g = SingleGrain(normals, mu=mu)
-        auto = g.method_for("auto")
+        auto = g.method_for("auto", n=args.samples)
         res = {}
         for method in args.variants:
             if method == "exact" and (mu > 0 or g.dof - 1 > EXACT_MAX_DIM):

@@ -10,6 +10,7 @@ import pytest
 from scipy import integrate
 
 from ensembles.forces.samplers.hit_and_run import HitAndRunOptions
+from ensembles.errors import InvalidInputError
 from ensembles.forces import SingleGrain, near_degenerate_grain, random_grain
 from reference import SliceReference
 from stat_checks import assert_mean, assert_same_law
@@ -419,3 +420,19 @@ def test_exact_pulled_slice_vs_rejection(z, seed):
     assert triangulation(SingleGrain(n)).method == "pulling"
     check_slice(s, SliceReference(n), n_ref=20000, what=f"exact z={z}")
     assert s.ess["min_f_over_p"] > 0.8 * s.n
+
+
+def test_auto_takes_exact_on_larger_slices_only_for_long_runs():
+    from ensembles.forces import samplers
+    small = SingleGrain(random_grain(8, 3, mu=0.0, rng=np.random.default_rng(1)), mu=0.0)   # slice dim 4
+    big = SingleGrain(random_grain(12, 3, mu=0.0, rng=np.random.default_rng(1)), mu=0.0)    # slice dim 8
+    rough = SingleGrain(random_grain(6, 3, mu=0.5, rng=np.random.default_rng(1)), mu=0.5)
+    long_run = samplers.EXACT_LARGE_MIN_SAMPLES
+    assert small.method_for() == small.method_for(n=10) == "exact"
+    assert big.method_for() == big.method_for(n=long_run - 1) == "factorised"
+    assert big.method_for(n=long_run) == "exact"
+    assert rough.method_for(n=10 ** 7) == "factorised"              # cones: no triangulation
+    s = big.sample(1.0, long_run, seed=1)
+    assert s.method == "exact" and s.ess["f1_over_p"] > 0.5 * s.n  # iid draws
+    with pytest.raises(InvalidInputError):
+        big.sample(1.0, "many", seed=1)                             # a bad n is still refused

@@ -55,10 +55,11 @@ class ForceModel:
                 "(ensembles.forces.samplers.options_class(method) names the class)")
         return sample(self, alpha, n, **options)
 
-    def method_for(self, method: str = "auto", constraints=None) -> str:
-        """The sampler ``sample(method=method)`` runs on this model (``samplers.choose``)."""
+    def method_for(self, method: str = "auto", constraints=None, n=None) -> str:
+        """The sampler ``sample(alpha, n, method=method)`` runs on this model
+        (``samplers.choose``; n None: the choice for any number of samples)."""
         from .samplers import choose
-        return choose(self, method, constraints)
+        return choose(self, method, constraints, n)
 
     def force_variables(self):
         """The model's forces as cvxpy expressions (``conditioning.ForceVariables``), made once:

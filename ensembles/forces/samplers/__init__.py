@@ -6,7 +6,7 @@ exact; see its module), in units where alpha = 1 (so force scales over many deca
 
 | method | module | for | what |
 |---|---|---|---|
-| ``exact`` | ``exact`` | frictionless grain, no cap, slice dim <= 4 | iid: p ~ Gamma(dof), u uniform from a triangulation of the slice |
+| ``exact`` | ``exact`` | frictionless grain, no cap, slice dim <= 4 (<= 8 from 1e5 samples) | iid: p ~ Gamma(dof), u uniform from a triangulation of the slice |
 | ``factorised`` | ``hit_and_run`` | cones without a cap | p ~ Gamma(dof) exactly, u by hit-and-run on the rounded slice |
 | ``rounded`` | ``hit_and_run`` | a cap f_j <= f_max, or prescribed boundary forces | hit-and-run on the cone (or affine set) in rounded coordinates |
 | ``plain`` | ``hit_and_run`` | never by 'auto' | hit-and-run in orthonormal null-space coordinates (a reference) |
@@ -38,8 +38,15 @@ METHODS = ("auto", "exact", "factorised", "rounded", "local", "rhmc", "billiard"
 #: 1.04 (local: 2.24); on 15 grains (dof 41) the local sampler was 7x faster than rhmc
 #: (records/benchmarks/RESULTS.md).
 RHMC_MIN_DOF = 300
-#: The exact sampler is chosen automatically up to this slice dimension (dof - 1).
+#: The exact sampler is chosen automatically up to this slice dimension (dof - 1), and up to
+#: ``EXACT_LARGE_DIM`` for runs of at least ``EXACT_LARGE_MIN_SAMPLES`` samples, where its
+#: triangulation pays: frictionless z = 10 / 12 typical grains (slice dimension 6 / 8), ESS of f_1/p
+#: per second of set-up + sampling, exact over factorised 0.27 / 0.29 at 1e3 samples, 0.71 / 0.77
+#: at 1e4, 2.9 / 3.3 at 1e5, 1.9 / 6.7 at 1e6; z = 8 (dimension 4) 0.84 at 1e3 and 1.4 at 1e4
+#: (median of 3 grains, 2026-12-17, shared machine; z <= 12 is the steric limit in 3D).
 EXACT_MAX_DIM = 4
+EXACT_LARGE_DIM = 8
+EXACT_LARGE_MIN_SAMPLES = 100_000
 
 
 def options_class(method: str):
@@ -67,13 +74,25 @@ def _local_pays(model) -> bool:
     return lm.n > 0 and lm.mean_support < 0.25 * model.cone.z
 
 
-def _auto(model) -> str:
+def _exact_pays(model, n) -> bool:
+    """A frictionless single grain's slice is small enough to triangulate for ``n`` samples
+    (``EXACT_MAX_DIM``, ``EXACT_LARGE_DIM``; n None: the small-dimension rule only)."""
+    dim = model.dof - 1
+    try:               # a bad n is refused by sample()'s checks, after the choice
+        long_run = n is not None and float(n) >= EXACT_LARGE_MIN_SAMPLES
+    except (TypeError, ValueError):
+        long_run = False
+    return dim <= EXACT_MAX_DIM or (long_run and dim <= EXACT_LARGE_DIM)
+
+
+def _auto(model, n=None) -> str:
     """The rule of 'auto', in order: a free-boundary cluster (dof >= 2, no cap) takes the billiard
     walk (5.1x the local sampler's worst-grain share ESS/s on 15 grains, 360x on 175); a sparse
     cluster or one with prescribed boundaries and dof >= RHMC_MIN_DOF takes rhmc; other
     prescribed-boundary clusters take local where a neighbourhood is a small part of the
     cluster, else rounded; a cap or an affine set takes rounded; a frictionless single grain
-    with a slice of dimension <= EXACT_MAX_DIM takes exact; everything else factorised."""
+    with a slice of dimension <= EXACT_MAX_DIM (<= EXACT_LARGE_DIM for n >=
+    EXACT_LARGE_MIN_SAMPLES samples) takes exact; everything else factorised."""
     cone, single, cap = model.cone, model.cone.single, model.f_max is not None
     if not single and not cap and not cone.affine and model.dof >= 2:
         return "billiard"
@@ -83,12 +102,13 @@ def _auto(model) -> str:
         return "local"
     if cap or cone.affine:
         return "rounded"
-    return "exact" if single and not cone.frictional and model.dof - 1 <= EXACT_MAX_DIM else "factorised"
+    return "exact" if single and not cone.frictional and _exact_pays(model, n) else "factorised"
 
 
-def choose(model, method: str = "auto", constraints=None) -> str:
-    """The sampler ``sample(model, method=method, constraints=...)`` runs (resolves 'auto';
-    raises InvalidInputError where ``sample`` would)."""
+def choose(model, method: str = "auto", constraints=None, n=None) -> str:
+    """The sampler ``sample(model, n, method=method, constraints=...)`` runs (resolves 'auto';
+    raises InvalidInputError where ``sample`` would). ``n``: the number of samples (the exact
+    sampler's triangulation pays on larger slices for long runs); None: the rule for any n."""
     cone = model.cone
     if method not in METHODS:
         raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
@@ -113,7 +133,7 @@ def choose(model, method: str = "auto", constraints=None) -> str:
             f"variables): only the local, rhmc and billiard samplers run on it, got "
             f"method={method!r}")
     if method == "auto":
-        return ("rhmc" if cone.affine else "billiard") if cone.sparse else _auto(model)
+        return ("rhmc" if cone.affine else "billiard") if cone.sparse else _auto(model, n)
     if method == "local" and model.f_max is not None:
         raise InvalidInputError("the local sampler needs scale invariance (no force cap); use "
                                 "method='rounded' or 'plain'")
@@ -149,13 +169,21 @@ def _positive(name, value):
     return v
 
 
+def _whole(v) -> bool:
+    """v is a whole number (an int, or a float or numpy number equal to one), not a bool."""
+    try:
+        return not isinstance(v, (bool, str)) and math.isfinite(v) and int(v) == v
+    except (TypeError, ValueError):
+        return False
+
+
 def _check(model, method, n, chains, thin, burn, total_pressure, checkpoint, options):
-    if int(n) != n or n < 1:
+    if not _whole(n) or n < 1:
         raise InvalidInputError(f"n must be a positive integer, got {n!r}")
-    if int(chains) != chains or chains < 1 or n % chains:
+    if not _whole(chains) or chains < 1 or n % chains:
         raise InvalidInputError(f"chains must be a positive integer dividing n={n}, got {chains!r}")
-    if (thin is not None and (int(thin) != thin or thin < 1)) or \
-            (burn is not None and (int(burn) != burn or burn < 0)):
+    if (thin is not None and (not _whole(thin) or thin < 1)) or \
+            (burn is not None and (not _whole(burn) or burn < 0)):
         raise InvalidInputError(f"thin must be >= 1 and burn >= 0 (integers), got thin={thin}, burn={burn}")
     if method == "conditioned" and total_pressure is not None:
         raise InvalidInputError("fixed total pressure with constraints: add it as a constraint "
@@ -200,7 +228,7 @@ def sample(model, alpha, n, *, seed=None, chains: int = 1, progress: bool = Fals
     (method 'conditioned'). Same seed, same arguments: bitwise the same samples.
     """
     alpha = _positive("alpha", alpha)
-    method = choose(model, method, constraints)
+    method = choose(model, method, constraints, n)
     total_pressure = _check(model, method, n, chains, thin, burn, total_pressure, checkpoint,
                             options)
     n, chains = int(n), int(chains)
