@@ -62,8 +62,9 @@ from .stl import write_plates
 
 DECK = Path(__file__).with_name("decks") / "compress.in"
 DECK_PERIODIC = DECK.with_name("compress_periodic.in")
-#: boundary -> deck; "walls" is the default (the paper's protocol)
-DECKS = {"walls": DECK, "periodic": DECK_PERIODIC}
+#: boundary -> the name of the deck (in decks/ and in the run directory's copy); "walls" is the
+#: default (the paper's protocol)
+DECK_NAMES = {"walls": "compress.in", "periodic": "compress_periodic.in"}
 BOUNDARY_HELP = ("'walls' (decks/compress.in: six frictionless servo walls, the paper's protocol; "
                  "the default) or 'periodic' (decks/compress_periodic.in: a triply periodic box "
                  "compressed by a strain rate servo-controlled on the contact pressure)")
@@ -81,10 +82,15 @@ def deck_defaults(deck=DECK) -> dict:
 
 def check_boundary(boundary) -> str | None:
     """``boundary`` if it is "walls" or "periodic" (None: not given); InvalidInputError otherwise."""
-    if boundary is None or (isinstance(boundary, str) and boundary in DECKS):
+    if boundary is None or (isinstance(boundary, str) and boundary in DECK_NAMES):
         return boundary
     raise InvalidInputError(f"boundary must be {BOUNDARY_HELP}, got {boundary!r}; e.g. "
                             "`python -m dem_reference run ... --boundary periodic`")
+
+
+def deck_of(boundary: str) -> Path:
+    """The packaged deck of a boundary (module globals read at call time)."""
+    return DECK if boundary == "walls" else DECK_PERIODIC
 
 
 def _boundary_of(record) -> str:
@@ -337,7 +343,7 @@ def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overri
         src_rec = json.loads((source / "run.json").read_text())
     boundary = _pick_boundary(boundary, record, src_rec, out, source)
     walls = boundary == "walls"
-    deck_src = DECKS[boundary]
+    deck_src = deck_of(boundary)
     for sub in ("restart", "final", "logs") + (("stl",) if walls else ()):
         (out / sub).mkdir(parents=True, exist_ok=True)
     if record and deck_converged(record) and not overrides:
@@ -357,10 +363,11 @@ def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overri
                       "sequential": sequential, "pressure": src_rec["parameters"]["P"],
                       "insertion": src_rec.get("insertion"),
                       "relaxed_state": src_rec.get("relaxed_state")}}
-    deck = out / deck_src.name  # the run keeps its own copy: later deck edits do not reach it
-    packaged = f"dem_reference/decks/{deck_src.name}"
+    name = DECK_NAMES[boundary]
+    deck = out / name  # the run keeps its own copy: later deck edits do not reach it
+    packaged = f"dem_reference/decks/{name}"
     if not deck.exists():
-        origin = source / deck_src.name if source is not None else deck_src
+        origin = source / name if source is not None else deck_src
         origin = origin if origin.exists() else deck_src
         shutil.copyfile(origin, deck)
         record["deck_origin"] = packaged if origin == deck_src else _rel(origin, out)
