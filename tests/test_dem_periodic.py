@@ -169,6 +169,11 @@ def test_boundary_of_a_resumed_run_and_the_periodic_deck_parameters(tmp_path, mo
     code, err = _main(["run", "--grains", "300", "--pressure", "55.5", "--out", str(out),
                        "--boundary", "periodic"])
     assert code == 2 and "--boundary walls" in err
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "run.json").write_text(json.dumps({"boundary": "periodic", "parameters": {}}))
+    with pytest.raises(InvalidInputError, match="--from run .* boundary 'periodic', not 'walls'"):
+        runner.run(300, 27.8, tmp_path / "w2", source=src, boundary="walls")
     with pytest.raises(ValueError, match="mu_wall.*compress_periodic.in"):   # no walls, no mu_wall
         runner.run(300, 55.5, tmp_path / "p", boundary="periodic", overrides={"mu_wall": "0.5"})
     assert not (tmp_path / "p" / "stl").exists()
