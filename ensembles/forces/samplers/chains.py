@@ -15,6 +15,12 @@ its state and generator state, the sampling seconds so far, and a signature of t
 the run's arguments; a run given the same file and arguments resumes where it stopped and ends
 with bitwise the samples of an uninterrupted run on the same machine and libraries; another
 run's file is refused.
+
+Chains in processes (``run_chains(workers=N)``): N chains at a time, each in a spawned process
+that runs the same loop and sends its new points, state and generator state to the parent every
+``CHECKPOINT_SECONDS`` (with a checkpoint) and at its end; the parent writes the one checkpoint,
+so a run may be resumed with another number of workers, and the samples are bitwise those of
+the chains run one after the other.
 """
 from __future__ import annotations
 
