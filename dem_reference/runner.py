@@ -471,8 +471,10 @@ def _choices(params, boundary) -> dict:
                          float(params["servo_axes"]) else "all three axes from p_c")
                       + "; p_c = grain-grain contact pressure (compute pressure ... pair), "
                         "eps_dot = I/(d sqrt(rho/P))",
-                qp_criterion="q/p of the full grain-grain contact stress (shear included) < "
-                             f"{params['qp_tol']}",
+                qp_criterion=("q/p of the full grain-grain contact stress (shear included) < "
+                              if float(params["qp_full"]) else
+                              "q/p of the normal grain-grain contact stresses (the servo's; the "
+                              "full q/p, shear included, is gated) < ") + f"{params['qp_tol']}",
                 pressure_criterion=f"|p_c/P - 1| < {params['p_tol']}",
                 note="triply periodic box (boundary p p p): no walls, every grain interior")
 

@@ -181,7 +181,8 @@ def test_boundary_of_a_resumed_run_and_the_periodic_deck_parameters(tmp_path, mo
     walls = runner.deck_defaults(runner.DECK)
     same = ("N", "P", "r", "Y", "nu", "e", "mu", "rho", "dt", "L_ref", "N_ref", "phi_insert",
             "t_insert", "t_grow", "t_relax", "I", "kp", "t_max", "qp_tol", "ke_tol", "p_tol",
-            "n_ok", "check_every", "restart_every", "seed1", "seed2", "seed3", "ke_insert_tol")
+            "n_ok", "check_every", "restart_every", "seed1", "seed2", "seed3", "ke_insert_tol",
+            "qp_full")
     assert {k: per[k] for k in same} == {k: walls[k] for k in same}   # one protocol, two boxes
     assert "mu_wall" not in per and "stl" not in per
 
@@ -240,7 +241,11 @@ def test_periodic_run_compresses_to_the_target(periodic_run):
     side0 = rec["box_side_initial_m"]
     box = read_box_file(out / "final" / "box.txt")["box"]
     side = box[:, 1] - box[:, 0]
-    assert np.all(side < 0.95 * side0) and np.allclose(side, side[0], rtol=1e-12)
+    assert np.all(side < 0.95 * side0)
+    if float(rec["parameters"]["servo_axes"]):     # each axis on its own normal stress (default)
+        assert 0 < np.ptp(side) / side.mean() < 0.05
+    else:                                          # one rate for all three
+        assert np.allclose(side, side[0], rtol=1e-12)
     np.testing.assert_allclose(box.mean(axis=1), side0 / 2, rtol=1e-9)
     raw = read_dump(out / "final" / "atoms.dump")
     x = np.column_stack([raw.columns[c] for c in "xyz"])
@@ -250,7 +255,11 @@ def test_periodic_run_compresses_to_the_target(periodic_run):
     st = stress(packing)
     assert abs(st["p"] / P - 1) < float(SHORT["p_tol"])
     assert rec["final"]["p_contacts_deck_Pa"] == pytest.approx(st["p"], rel=1e-5)
-    assert rec["final"]["q_over_p"] == pytest.approx(st["q_over_p"], rel=1e-3, abs=1e-6)
+    # q/p: the deck's six virial components against the symmetric part of the dumps' tensor; they
+    # differ by the tensor's antisymmetric part at most (tangential forces: f x l is not symmetric;
+    # ``asymmetry`` = |sigma - sigma^T| / (2 |sigma|), |sigma| ~ sqrt(3) p)
+    slack = 2 * np.sqrt(3) * st["asymmetry"] + 1e-6
+    assert abs(rec["final"]["q_over_p"] - st["q_over_p"]) <= slack
     assert rec["final"]["phi"] > 0.5
     # every grain interior; the periodic cells tile the box
     table = dem_reference.analyse(packing)
