@@ -22,9 +22,11 @@ import gzip
 import shutil
 from pathlib import Path
 
+from .gates import deck_converged
 from .runner import checkpoints
 
-KEEP = ("run.json", "compress.in")
+#: what a run keeps wherever it goes: its record and its deck (walls or periodic; those present)
+KEEP = ("run.json", "compress.in", "compress_periodic.in")
 
 
 def _gz(src: Path, dst: Path) -> None:
@@ -86,7 +88,8 @@ def restore(runs: Path, src: Path) -> list[str]:
     return done
 
 
-FINAL = ("atoms.dump", "pairs.dump", "walls.dump", "walls.txt")
+#: final-state files shipped (those present: walls.* for walled runs, box.txt for periodic ones)
+FINAL = ("atoms.dump", "pairs.dump", "walls.dump", "walls.txt", "box.txt")
 
 
 def ship(runs: Path, to: Path) -> list[str]:
@@ -95,14 +98,18 @@ def ship(runs: Path, to: Path) -> list[str]:
     for run in sorted(p for p in runs.glob("P*") if (p / "run.json").exists()):
         meta = json.loads((run / "run.json").read_text())
         dst = to / run.name
-        if meta.get("status") != "converged" or not (run / "final" / "atoms.dump").exists() or dst.exists():
+        # the deck's criterion met, gates or not (run.json records the gates and the status
+        # names the failed ones: a reference that fails them is still a finite-size data point)
+        if not deck_converged(meta) or not (run / "final" / "atoms.dump").exists() or dst.exists():
             continue
         dst.mkdir(parents=True)
         for name in FINAL:
-            with open(run / "final" / name, "rb") as fi, gzip.open(dst / f"{name}.gz", "wb", 9) as fo:
-                shutil.copyfileobj(fi, fo)
+            if (run / "final" / name).exists():
+                with open(run / "final" / name, "rb") as fi, gzip.open(dst / f"{name}.gz", "wb", 9) as fo:
+                    shutil.copyfileobj(fi, fo)
         for name in KEEP:
-            shutil.copy2(run / name, dst / name)
+            if (run / name).exists():
+                shutil.copy2(run / name, dst / name)
         logs = sorted((run / "logs").glob("log.*"))
         head = logs[0].read_text(errors="replace").splitlines()[:30]
         tail = logs[-1].read_text(errors="replace").splitlines()[-60:]
@@ -115,7 +122,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m dem_reference.stash", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("action", choices=("save", "restore", "ship"))
-    ap.add_argument("--runs", default="/work/dem_runs", type=Path)
+    ap.add_argument("--runs", required=True, type=Path,
+                    help="the folder holding the run directories P<pressure>/")
     ap.add_argument("--to", "--from", dest="repo", default=Path(__file__).parent / "in_progress", type=Path)
     args = ap.parse_args(argv)
     if args.action == "ship":

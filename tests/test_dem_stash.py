@@ -33,6 +33,22 @@ def test_ship_copies_converged_runs_only_and_once(tmp_path):
     assert stash.ship(runs, packings) == []            # already shipped
 
 
+def test_ship_takes_gated_runs_and_periodic_files(tmp_path):
+    runs, packings = tmp_path / "runs", tmp_path / "packings"
+    run = fake_run(runs, "P55.5", "converged")
+    (run / "final" / "walls.txt").unlink()
+    (run / "final" / "walls.dump").unlink()
+    (run / "compress.in").rename(run / "compress_periodic.in")
+    (run / "run.json").write_text(json.dumps({"status": "converged_gates_failed: q_over_p",
+                                              "deck_status": "converged"}))
+    other = fake_run(runs, "P27.8", "converged")
+    (other / "run.json").write_text(json.dumps({"status": "max_time", "deck_status": "max_time"}))
+    assert stash.ship(runs, packings) == ["P55.5"]          # deck converged; max_time is not
+    dst = packings / "P55.5"
+    assert gzip.open(dst / "box.txt.gz").read().decode() == "box.txt contents\n"
+    assert (dst / "compress_periodic.in").exists() and not (dst / "walls.txt.gz").exists()
+
+
 def test_save_then_restore_round_trip(tmp_path):
     runs, repo, back = tmp_path / "runs", tmp_path / "repo", tmp_path / "back"
     fake_run(runs, "P27.8", "running", step=1000)
