@@ -8,12 +8,15 @@
 # The code is snapshot once into $ROOT/code from git HEAD (commit in $ROOT/code/COMMIT; later
 # edits do not reach running runs; remove that folder to take new code); every run also keeps its
 # own copy of the deck. INSERT_RANKS: ranks of stages 1-3 (default auto, see --insert-ranks).
+# BOUNDARY: walls or periodic (compress_periodic.in); unset: a new run has walls, a resumed run
+# (or a --from run) keeps its own.
 set -u
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 ROOT="${DEM_RUNS:-/work/dem_runs}"
 N="${N:-10000}"
 RANKS="${RANKS:-1}"
 INSERT_RANKS="${INSERT_RANKS:-auto}"   # ranks of stages 1-3 (auto: RANKS, 1 if insertion fails)
+BOUNDARY="${BOUNDARY:-}"
 NICE="${NICE:-10}"
 PY="${PYTHON:-python3}"
 PRESSURES_FROM_RELAXED="${PRESSURES:-13.9 27.8 111.1 222.2}"
@@ -36,13 +39,13 @@ export PYTHONPATH="$ROOT/code"
 # (setsid) job is its own group and gets an equal share against the interactive session (two runs
 # took two thirds of the 2 cores from a 2-worker benchmark here). Lower the whole group instead.
 if [ -w /proc/self/autogroup ]; then echo "${AUTOGROUP_NICE:-19}" > /proc/self/autogroup 2>/dev/null || true; fi
-echo "[$(date -Is)] production start: N=$N ranks=$RANKS insert_ranks=$INSERT_RANKS pid=$$ code=$ROOT/code"
+echo "[$(date -Is)] production start: N=$N boundary=${BOUNDARY:-default} ranks=$RANKS insert_ranks=$INSERT_RANKS pid=$$ code=$ROOT/code"
 
 one() {  # one pressure; extra arguments go to the runner
     local P="$1"; shift
     echo "[$(date -Is)] P=$P start"
     "$PY" -m dem_reference run --grains "$N" --pressure "$P" --out "$ROOT/P$P" --ranks "$RANKS" \
-        --insert-ranks "$INSERT_RANKS" --nice "$NICE" --progress plain "$@"
+        ${BOUNDARY:+--boundary "$BOUNDARY"} --insert-ranks "$INSERT_RANKS" --nice "$NICE" --progress plain "$@"
     local rc=$?
     echo "[$(date -Is)] P=$P end rc=$rc"
     return $rc

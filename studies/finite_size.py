@@ -24,6 +24,7 @@ finite_size.md.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import warnings
 
@@ -155,10 +156,15 @@ def markdown(rows) -> list:
 
 
 def default_folders():
-    """Every shipped packing at 55.5 Pa: N = 10000 and the larger ones (P55.5_N*)."""
+    """Every shipped packing at 55.5 Pa: N = 10000 and the others (P55.5_N<grains>[_periodic]),
+    by size."""
     import dem_reference
     base = dem_reference.reference(55.5)
-    larger = sorted(base.parent.glob("P55.5_N*"), key=lambda f: int(f.name.split("_N")[1]))
+    def grains(folder):          # P55.5_N20000, P55.5_N5000_periodic -> (20000, ''), (5000, '_periodic')
+        digits = folder.name.split("_N", 1)[1]
+        n = "".join(itertools.takewhile(str.isdigit, digits))
+        return (int(n) if n else 0, digits[len(n):])
+    larger = sorted(base.parent.glob("P55.5_N*"), key=grains)
     return [base] + [f for f in larger if (f / "run.json").exists()]
 
 
