@@ -135,29 +135,36 @@ DEFINITIONS = {
                 "<|F_normal|> over all listed contacts",
     "pressure": "p_i = sum of |F_normal| over the grain-grain contacts of grain i (wall contacts "
                 "not included; interior grains have none)",
-    "faces": "faces of the Voronoi cell of the centre, clipped by the walls (wall faces included)",
+    "faces": "faces of the Voronoi cell of the centre, clipped by the walls (wall faces included); "
+             "along periodic axes the cells of the periodic box (no wall faces: they tile it)",
     "faces_cut": "faces with area > face_area_cut x d^2",
-    "interior": "centre at least interior_diameters x d from every wall",
+    "interior": "centre at least interior_diameters x d from every wall; a periodic axis has no "
+                "wall (a triply periodic packing: every grain interior)",
     "rattler": "see rattler_rule: 'load' = fewer than 2 force-bearing contacts (grain-grain + wall), "
                "iterated (contacts with rattlers stop counting); 'dplus1' = fewer than 4, one pass; "
                "'none'",
     "stress": "sigma_ab = (1/V) sum_c F_a l_b, compression positive: F force on grain i, l = x_i - "
-              "x_j (grain-grain; the paper's 1/(2V) sum_ij); wall contacts: l = -r_i u, u = unit "
-              "vector from the centre to the wall; p = tr/3, q = sqrt(((s1-s2)^2 + (s2-s3)^2 + "
-              "(s1-s3)^2)/2) from the eigenvalues of the symmetric part",
-    "stress_all": "all grain-grain and wall contacts, V = box volume",
-    "stress_interior_midpoint": "grain-grain contacts whose branch midpoint is in the interior "
-                                "region, V = interior region volume (recommended interior estimate)",
+              "x_j (grain-grain; the paper's 1/(2V) sum_ij; the minimum image along periodic "
+              "axes); wall contacts: l = -r_i u, u = unit vector from the centre to the wall; p = "
+              "tr/3, q = sqrt(((s1-s2)^2 + (s2-s3)^2 + (s1-s3)^2)/2) from the eigenvalues of the "
+              "symmetric part",
+    "stress_all": "all grain-grain and wall contacts (a periodic box has none of the latter), "
+                  "V = box volume",
+    "stress_interior_midpoint": "grain-grain contacts whose branch midpoint (wrapped into the box "
+                                "along periodic axes) is in the interior region, V = interior "
+                                "region volume (recommended interior estimate)",
     "stress_interior_both": "grain-grain contacts with both grains interior, V = interior region "
                             "volume (misses contacts crossing the region boundary: biased low by "
-                            "~3 d / interior side)",
+                            "~3 d / interior side; along a periodic axis the region is the whole "
+                            "period, with no such loss)",
     "phi_interior_voronoi": "sum of grain volumes / sum of Voronoi volumes, interior grains "
                             "(rattlers included)",
     "phi_interior_box": "sum of the volumes of the grains whose centre is interior / interior "
                         "region volume",
-    "gates": "dem_reference.gates: contacts with branch midpoint >= 3 d from the walls (fixed, "
-             "whatever interior_diameters): p / P_target, p in quarters along each axis over "
-             "their mean, q/p with shear; targets and sources in that module",
+    "gates": "dem_reference.gates: contacts with branch midpoint >= 3 d from the walls (the "
+             "whole period along periodic axes; fixed, whatever interior_diameters): p / "
+             "P_target, p in quarters along each axis over their mean, q/p with shear; targets "
+             "and sources in that module",
 }
 
 

@@ -1,4 +1,5 @@
-"""Follow a growing LIGGGHTS log of decks/compress.in: stage, simulated time, q/p, kinetic energy.
+"""Follow a growing LIGGGHTS log of decks/compress.in (or compress_periodic.in): stage, simulated
+time, q/p, kinetic energy.
 
 :class:`LogFollower` reads the new part of the log at every :meth:`update`, parses the deck's
 ``DEMSTAGE`` / ``DEMINSERTED`` / ``DEMRELAXED`` / ``DEMCHECK`` / ``DEMSTATUS`` lines, the thermo rows
@@ -16,6 +17,10 @@ import time
 from pathlib import Path
 
 STAGES = {1: "insert", 2: "grow", 3: "relax", 4: "compress"}
+#: boundary -> the bar's name of the deck's servo pressure ``pw``: the walls' mean normal stress,
+#: or (periodic box) the grain-grain contact pressure of the box
+PRESSURE_LABELS = {"walls": "p_wall", "periodic": "p_contacts"}
+_LABELS = {"qp": "q/p", "qpf": "q/p full", "kin": "KE/Pd3"}
 _KV = re.compile(r"(\w+)=(\S+)")
 _LOOP = re.compile(r"Loop time of (\S+) on (\d+) procs for (\d+) steps with (\d+) atoms")
 _VERSION = re.compile(r"^LIGGGHTS \(Version ([^,)]+)")
@@ -32,9 +37,13 @@ def _num(v):
 
 
 class LogFollower:
-    def __init__(self, log, params: dict, enabled="bar", every_s: float = 60.0):
-        """``enabled``: "bar" (tqdm), "plain" (a text line every ``every_s``) or False/"none"."""
+    def __init__(self, log, params: dict, enabled="bar", every_s: float = 60.0,
+                 boundary: str = "walls"):
+        """``enabled``: "bar" (tqdm), "plain" (a text line every ``every_s``) or False/"none".
+        ``boundary``: the run's ("walls" or "periodic"); it names the deck's servo pressure ``pw``
+        on the bar (``PRESSURE_LABELS``)."""
         self.log = Path(log)
+        self.labels = dict(_LABELS, pw=PRESSURE_LABELS[boundary])
         self.offset, self.rest = 0, ""
         self.dt = float(params["dt"])
         self.version = None
@@ -169,8 +178,7 @@ class LogFollower:
         post = {"stage": STAGES.get(self.state.get("stage"), "?")}
         for key, fmt in (("qp", "{:.2e}"), ("qpf", "{:.2e}"), ("kin", "{:.1e}"), ("pw", "{:.4g}")):
             if key in self.state:
-                post[{"qp": "q/p", "qpf": "q/p full", "kin": "KE/Pd3", "pw": "p_wall"}[key]] = fmt.format(
-                    self.state[key])
+                post[self.labels[key]] = fmt.format(self.state[key])
         self.bar.set_postfix(post, refresh=False)
         self.bar.refresh()
 
