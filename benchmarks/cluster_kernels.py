@@ -28,7 +28,9 @@ from ensembles.provenance import provenance, write_json_atomic
 
 
 VARIANTS = {"huge": billiard.BilliardOptions(huge_pages=True),
-            "nohuge": billiard.BilliardOptions(huge_pages=False)}
+            "nohuge": billiard.BilliardOptions(huge_pages=False),
+            "f64": billiard.BilliardOptions(cache_dtype="float64"),
+            "f32": billiard.BilliardOptions(cache_dtype="float32")}
 
 
 def variant(spec):
@@ -51,7 +53,8 @@ def main(argv=None):
     ap.add_argument("--warm", type=int, default=20)
     ap.add_argument("--paths", type=int, default=10)
     ap.add_argument("--kernels", nargs="+", default=["nohuge", "huge"], choices=sorted(VARIANTS),
-                    help="variants (BilliardOptions): the cache in huge pages or not")
+                    help="variants (BilliardOptions): the cache in huge pages or not, its "
+                         "columns in float64 or float32 (f32's paths are not bitwise f64's)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     pk = dem_reference.load(args.packing)

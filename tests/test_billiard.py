@@ -50,10 +50,20 @@ def short_burn():
 def test_billiard_same_law_as_dense_factorised(mu, n):
     """4 fcc grains, free boundaries: per-grain shares p_i / P and slice ratios f_j / P against
     the dense factorised chain (P ~ Gamma(dof) is drawn apart: not tested); no path refused."""
+    _law_against_factorised(mu, n, billiard.BilliardOptions())
+
+
+def test_billiard_float32_columns_same_law():
+    """The projector's columns cached in float32 (half the memory and the bytes read per
+    reflection): the same law tests as float64."""
+    _law_against_factorised(0.5, 2000, billiard.BilliardOptions(cache_dtype="float32"))
+
+
+def _law_against_factorised(mu, n, options):
     kw = dict(grains=[1, 2, 3, 4], mu=mu)
     cl = Cluster.from_packing(fcc_ball(), basis="sparse", **kw)
     dense = Cluster.from_packing(fcc_ball(), basis="dense", **kw)
-    a = cl.sample(1.0, n, seed=5, chains=2, method="billiard")
+    a = cl.sample(1.0, n, seed=5, chains=2, method="billiard", options=options)
     b = dense.sample(1.0, 20000, seed=6, chains=2, method="factorised")
     assert a.method == "billiard" and cl.dof == dense.dof
     assert all(c["rejected"] == 0 and c["reflections_per_step"] > 1 for c in a.ess["billiard_chains"])
@@ -69,11 +79,14 @@ def test_billiard_two_grains_dense_basis():
     assert_cluster_law(a, b, contacts=(0, 4))
 
 
-def test_billiard_keeps_every_sample_balanced_and_in_its_cones(short_burn):
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_billiard_keeps_every_sample_balanced_and_in_its_cones(short_burn, dtype):
     """13 grains: every kept network balances every grain to 1e-9 (relative) and lies in the
-    friction cones; the metric is re-estimated in burn-in and then fixed."""
+    friction cones (float32 columns too: each path's end is projected back onto the slice);
+    the metric is re-estimated in burn-in and then fixed."""
     cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
-    out = cl.sample(1.0, 200, seed=2, chains=2, method="billiard", options=short_burn, burn=30)
+    options = dataclasses.replace(short_burn, cache_dtype=dtype)
+    out = cl.sample(1.0, 200, seed=2, chains=2, method="billiard", options=options, burn=30)
     assert all(c["max_reflections"] < short_burn.max_reflections_burn for c in out.ess["billiard_chains"])
     x = np.concatenate([out.normal, np.einsum("cak,nca->nck", cl.cone.tangents, out.tangential)
                         .reshape(len(out.normal), -1)], axis=1)
@@ -176,14 +189,16 @@ def test_billiard_without_burn_in_keeps_the_burn_in_cap():
 
 @pytest.mark.parametrize("mu", [0.5, 0.0])
 def test_billiard_cache_size_changes_only_round_off(monkeypatch, mu):
-    """Reflections from cached projector columns (all contacts, a few, none: one projection per
-    reflection) give the same path to round-off (before the billiard's chaos amplifies it)."""
+    """Reflections from cached projector columns (all contacts filled at once in block solves or
+    one at a time at their first reflection, a few, none: one projection per reflection) give
+    the same path to round-off (before the billiard's chaos amplifies it)."""
     cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=mu, basis="sparse")
     width = 3 if mu > 0 else 1
     runs = []
-    for contacts in (None, 5, 0):
+    for contacts, prefill in ((None, True), (None, False), (5, True), (0, True)):
         options = billiard.BilliardOptions(
-            cache_bytes=None if contacts is None else 8 * cl.cone.m * width * contacts)
+            cache_bytes=None if contacts is None else 8 * cl.cone.m * width * contacts,
+            prefill=prefill, fill_batch=4)
         runs.append(cl.sample(1.0, 3, seed=4, chains=1, method="billiard", burn=1, options=options))
     assert runs[0].ess["billiard_chains"][0]["reflections_per_step"] > 5
     for other in runs[1:]:
@@ -193,12 +208,13 @@ def test_billiard_cache_size_changes_only_round_off(monkeypatch, mu):
 
 def test_partial_cache_gives_slots_to_contacts_hit_twice(monkeypatch):
     """A cache smaller than the cluster fills a contact's slot at its second reflection (first-come
-    slots went to whatever the first path hit); a complete cache fills at the first."""
+    slots went to whatever the first path hit); a complete cache without prefill fills at the
+    first."""
     cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
     start = constraint_rows(cl)[3][0]
     blocks = billiard.dikin_blocks(cl.cone, start)
     for slots, admit in ((8, 2), (cl.cone.z, 1)):
-        options = billiard.BilliardOptions(cache_bytes=8 * cl.cone.m * 3 * slots)
+        options = billiard.BilliardOptions(cache_bytes=8 * cl.cone.m * 3 * slots, prefill=False)
         chain = billiard.BilliardChain(cl.cone, start, blocks, 5.0 * np.sqrt(cl.dof), 0, options)
         rng = np.random.default_rng(2)
         for _ in range(6):
@@ -221,7 +237,7 @@ def test_cache_in_huge_pages_gives_the_same_samples():
     huge = billiard.huge_empty
     runs = []
     for small in (False, True):
-        billiard.huge_empty = (lambda shape, min_bytes=0: huge(shape, 0)) if small else huge
+        billiard.huge_empty = (lambda shape, min_bytes=0, **kw: huge(shape, 0, **kw)) if small else huge
         try:
             runs.append(cl.sample(1.0, 20, seed=7, chains=2, method="billiard", burn=10))
         finally:
@@ -249,3 +265,32 @@ def test_chains_in_processes_give_the_sequential_samples(tmp_path, short_burn):
         assert again.ess["billiard_chains"] == one.ess["billiard_chains"]
     with pytest.raises(InvalidInputError, match="workers"):
         billiard.BilliardOptions(workers=0)
+
+
+@pytest.mark.parametrize("mu", [0.5, 0.0])
+def test_unit_columns_are_the_projections_of_unit_vectors(mu):
+    """NullProjector.unit_columns (one block solve) against project() of each unit vector, and
+    a prefilled cache against the one-contact fills."""
+    cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=mu, basis="sparse")
+    start = constraint_rows(cl)[3][0]
+    blocks = billiard.dikin_blocks(cl.cone, start)
+    chain = billiard.BilliardChain(cl.cone, start, blocks, 1.0, 0, billiard.BilliardOptions())
+    rows = np.array([0, 3, cl.cone.m - 1, 7])
+    e = np.zeros((cl.cone.m, len(rows)))
+    e[rows, np.arange(len(rows))] = 1.0
+    np.testing.assert_allclose(chain.proj.unit_columns(rows), chain.proj.project(e), atol=1e-13)
+    assert chain.fills == cl.cone.z and np.all(chain._slot_of == np.arange(cl.cone.z))
+    lazy = billiard.BilliardChain(cl.cone, start, blocks, 1.0, 0,
+                                  billiard.BilliardOptions(prefill=False))
+    assert lazy.fills == 0 and np.all(lazy._slot_of < 0)
+    for j in (0, cl.cone.z - 1):
+        lazy._fill(j, j)
+        np.testing.assert_allclose(chain._cache[j], lazy._cache[j], atol=1e-13)
+        np.testing.assert_allclose(chain._pjj[j], lazy._pjj[j], atol=1e-13)
+
+
+def test_cache_dtype_is_checked():
+    with pytest.raises(InvalidInputError, match="cache_dtype must be"):
+        billiard.BilliardOptions(cache_dtype="float16")
+    with pytest.raises(InvalidInputError, match="fill_batch must be"):
+        billiard.BilliardOptions(fill_batch=0)

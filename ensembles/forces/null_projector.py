@@ -158,6 +158,19 @@ class NullProjector:
             w -= np.multiply.outer(self._v, self._v @ w)
         return w
 
+    def unit_columns(self, rows: np.ndarray) -> np.ndarray:
+        """P E for the unit vectors E of the variables ``rows`` (G,): the projector's columns,
+        (m, G), from one block solve (cheaper per column than G single ones: ms per column at
+        G = 3 / 30 on a whole interior 2.82 / 1.66, records/benchmarks/RESULTS.md). Equal to
+        ``project`` of those unit vectors up to round-off (P E_j's slice term is v v_rows^T, as
+        v = P v)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        w = -(self._bit @ self._chol.solve(self._bit[rows].T.toarray()))
+        w[rows, np.arange(len(rows))] += 1.0
+        if self._v is not None:
+            w -= np.multiply.outer(self._v, self._v[rows])
+        return w
+
     def direction(self, g: np.ndarray) -> np.ndarray:
         """Force-space directions S P g for y-space vectors g, (m,) or (m, G) columns (standard
         Gaussians for moves; a block of columns costs one pair of triangular solves per pass)."""

@@ -83,6 +83,15 @@ class BilliardOptions:
     - ``workers``: chains run at a time, each in its own process (``chains.run_chains``; each
       keeps its own cache, so the memory is ``workers`` times one chain's); 1: one after the
       other in this process. The samples are the same either way.
+    - ``prefill``: when the cache holds every contact, fill all their columns as soon as a
+      metric is set, ``fill_batch`` contacts per block solve, instead of one contact at its
+      first reflection (a block solve costs less per column; on a whole interior nearly every
+      contact is hit under each metric).
+    - ``cache_dtype``: "float64" or "float32" for the cached columns S P E_j (P_jj stays
+      float64). float32 halves the cache's memory and the bytes a reflection reads; the
+      reflected direction then leaves the slice's tangent space by ~1e-7 per reflection, and
+      the end point of each path is projected back (``restore_above``); the law tests pass
+      with either.
     """
 
     length: float | None = None
@@ -95,6 +104,9 @@ class BilliardOptions:
     restore_above: float = 1e-11
     huge_pages: bool = True
     workers: int = 1
+    prefill: bool = True
+    fill_batch: int = 32
+    cache_dtype: str = "float64"
 
     def __post_init__(self):
         if self.length is not None and not (np.isfinite(self.length) and self.length > 0):
@@ -102,7 +114,11 @@ class BilliardOptions:
                                     f"{self.length!r}")
         if self.cache_bytes is not None and not self.cache_bytes >= 0:
             raise InvalidInputError(f"cache_bytes must be >= 0 (or None), got {self.cache_bytes!r}")
-        for name in ("rounds", "min_window", "max_reflections_burn", "admit_after", "workers"):
+        if self.cache_dtype not in ("float64", "float32"):
+            raise InvalidInputError(f"cache_dtype must be 'float64' or 'float32', got "
+                                    f"{self.cache_dtype!r}")
+        for name in ("rounds", "min_window", "max_reflections_burn", "admit_after", "workers",
+                     "fill_batch"):
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v or v < (0 if name == "rounds" else 1):
                 raise InvalidInputError(f"{name} must be a positive integer, got {v!r}")
@@ -117,22 +133,23 @@ class BilliardOptions:
             return 2 * 1024 ** 3
 
 
-def huge_empty(shape, min_bytes=64 << 20):
+def huge_empty(shape, min_bytes=64 << 20, dtype=np.float64):
     """np.empty(shape) in memory the kernel may back with 2 MB pages (transparent huge pages,
     madvise): a reflection reads one contact's columns, m x w doubles somewhere in gigabytes of
     cache, and with 4 kB pages each of its ~150 pages costs a page walk (whole interior, a
     virtual machine: 2.6 GB/s; benchmarks/cluster_profile.py). Committed on first touch, as
     np.empty's is; plain np.empty where madvise is unavailable or below ``min_bytes``."""
-    nbytes = 8 * int(np.prod(shape))
+    dtype = np.dtype(dtype)
+    nbytes = dtype.itemsize * int(np.prod(shape))
     advice = getattr(mmap, "MADV_HUGEPAGE", None)
     if advice is None or nbytes < min_bytes or nbytes == 0:
-        return np.empty(shape)
+        return np.empty(shape, dtype=dtype)
     buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
     try:
         buf.madvise(advice)
     except OSError:
         pass
-    return np.frombuffer(buf, dtype=np.float64).reshape(shape)
+    return np.frombuffer(buf, dtype=dtype).reshape(shape)
 
 
 def _sqrt_blocks(cov, previous):
@@ -157,6 +174,7 @@ class BilliardChain:
         self.length = float(length)
         self.burn = int(burn)
         self.trajectories = self.accepted = self.rejected = self.reflections = 0
+        self.fills, self.fill_seconds = 0, 0.0     # column fills (not part of the state)
         self.max_reflections = self.options.max_reflections_burn
         self._reset_window()       # reflections, paths, sum x_j, sum x_j x_j^T since the last rounding
         self._set_metric(blocks)
@@ -174,18 +192,23 @@ class BilliardChain:
         # when the cache cannot hold every contact); the assignment and the counts are part of
         # the chain's state, so a resumed chain caches the same contacts and repeats the same
         # arithmetic; the OS commits a slot's memory when it is filled
+        opt = self.options
         m, width = cone.m, self._idx.shape[1]
-        slots = int(min(cone.z, self.options.cache_limit() // (8 * m * width)))
+        dtype = np.dtype(opt.cache_dtype)
+        slots = int(min(cone.z, opt.cache_limit() // (dtype.itemsize * m * width)))
         self._cache = None                                   # the previous metric's memory back
         shape = (max(slots, 1), m, width)
-        self._cache = huge_empty(shape) if self.options.huge_pages else np.empty(shape)
+        self._cache = (huge_empty(shape, dtype=dtype) if opt.huge_pages
+                       else np.empty(shape, dtype=dtype))
         self._pjj = np.empty((max(slots, 1), width, width))
         self._slots = slots
-        self._admit = 1 if slots == cone.z else self.options.admit_after
+        self._admit = 1 if slots == cone.z else opt.admit_after
         self._misses = np.zeros(cone.z, dtype=np.int64)          # reflections without columns
         self._assigned = np.full(cone.z, -1, dtype=np.int64)     # slot of each contact, or -1
         self._slot_of = np.full(cone.z, -1, dtype=np.int64)      # filled slot, or -1 (the kernel's)
         self._used = 0
+        if opt.prefill and slots == cone.z:
+            self._fill_all()
 
     def _reset_window(self):
         z, w = self._idx.shape
@@ -200,10 +223,32 @@ class BilliardChain:
 
     def _fill(self, j, slot):
         """Contact j's columns S P E_j and block P_jj into cache slot ``slot``."""
+        t = time.perf_counter()
         cols = self._unit_columns(j)
         self._pjj[slot] = cols[self._idx[j]]
         self._cache[slot] = self._s @ cols
         self._slot_of[j] = slot
+        self.fills += 1
+        self.fill_seconds += time.perf_counter() - t
+
+    def _fill_all(self):
+        """Every contact's columns into its own slot (slot j for contact j), ``fill_batch``
+        contacts per block solve (``NullProjector.unit_columns``)."""
+        t = time.perf_counter()
+        z, width = self._idx.shape
+        batch = self.options.fill_batch
+        for first in range(0, z, batch):
+            js = np.arange(first, min(first + batch, z))
+            cols = self.proj.unit_columns(self._idx[js].ravel())          # (m, len(js) w)
+            scaled = (self._s @ cols).reshape(self.cone.m, len(js), width)
+            self._cache[js] = scaled.transpose(1, 0, 2)
+            own = cols.reshape(self.cone.m, len(js), width)
+            self._pjj[js] = own[self._idx[js], np.arange(len(js))[:, None], :]
+        self._assigned = np.arange(z, dtype=np.int64)
+        self._slot_of = self._assigned.copy()
+        self._used = z
+        self.fills += z
+        self.fill_seconds += time.perf_counter() - t
 
     def _reflect_here(self, x, u, j):
         """Reflect u at contact j when its columns have no room in the cache: n = P E_j h from
@@ -315,7 +360,8 @@ class BilliardChain:
         win = state["window"]
         self._window = [win[0], win[1], np.array(win[2]), np.array(win[3])]
         self._set_metric(np.array(state["blocks"]))
-        if "slots" in state:   # the cache's assignment (filled again as contacts are hit)
+        if "slots" in state and self._used == 0:   # the cache's assignment (filled again as
+            # contacts are hit; a prefilled cache has every contact in its own slot already)
             assigned = np.array(state["slots"], dtype=np.int64)
             assigned[assigned >= self._slots] = -1          # a machine with a smaller cache
             self._assigned = assigned
@@ -360,7 +406,9 @@ def sample_billiard(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress
     burn = max(40, (n // chains) // 5) if burn is None else int(burn)
     ell = 5.0 * np.sqrt(ens.dof) if options.length is None else float(options.length)
     sig = signature(ens, alpha, n, chains, chain_seeds, thin, burn, sampler="billiard", length=ell,
-                    rounds=options.rounds, max_reflection_factor=options.max_reflection_factor)
+                    rounds=options.rounds, max_reflection_factor=options.max_reflection_factor,
+                    prefill=options.prefill, fill_batch=options.fill_batch,
+                    cache_dtype=options.cache_dtype)
 
     make_chain = functools.partial(_make_chain, cone, tuple(starts[:2]), blocks, ell, burn * thin,
                                    options)
