@@ -22,6 +22,9 @@ BOUNDARY_HELP = ("'walls' (decks/compress.in: six frictionless servo walls, the 
 RUN_CONTROL = {"t_max", "stop_step", "restart_every", "thermo_every", "out", "stl", "resume",
                "resume_file", "compress_start", "ke_insert_tol"}
 PHYSICS_FROM_SOURCE_EXCLUDED = {"P", "t_max", "stop_step"}
+#: Deck variables added after runs were recorded, with the value that reproduces those runs (a
+#: resumed or --from run recorded without one takes it: its restart files need it)
+LEGACY = {"wall_history": "1"}
 _VAR = re.compile(r"^variable\s+(\w+)\s+index\s+(\S+)", re.M)
 
 
@@ -70,6 +73,10 @@ def stage_steps(params: dict) -> dict:
 
 
 
+def _legacy(defaults) -> dict:
+    return {k: v for k, v in LEGACY.items() if k in defaults}
+
+
 def resolve_parameters(grains, pressure, seed, overrides, record, source_record, sequential,
                         deck=DECK):
     defaults = deck_defaults(deck)
@@ -78,7 +85,8 @@ def resolve_parameters(grains, pressure, seed, overrides, record, source_record,
         if int(source_record["parameters"]["N"]) != int(grains):
             raise ValueError(f"--from run has {source_record['parameters']['N']} grains, not "
                              f"{grains}")
-        params.update({k: v for k, v in source_record["parameters"].items()
+        inherited = {**_legacy(defaults), **source_record["parameters"]}
+        params.update({k: v for k, v in inherited.items()
                        if k not in PHYSICS_FROM_SOURCE_EXCLUDED | RUN_CONTROL})
         if sequential:
             params["compress_start"] = str(source_record["final"]["step"])
@@ -91,7 +99,9 @@ def resolve_parameters(grains, pressure, seed, overrides, record, source_record,
                              f"{', '.join(sorted(defaults))}")
         params[k] = str(v)
     if record:
-        old = record["parameters"]
+        old = {**_legacy(defaults), **record["parameters"]}
+        params.update({k: v for k, v in _legacy(defaults).items()     # recorded before them
+                       if k not in record["parameters"] and k not in (overrides or {})})
         diff = {k: (old.get(k), v) for k, v in params.items()
                 if k not in RUN_CONTROL and old.get(k) != v}
         if diff:
@@ -136,7 +146,10 @@ def protocol_choices(params, boundary) -> dict:
               "insertion_check": "after stage 1: N grains and kinetic energy per grain <= "
                                  f"{params['ke_insert_tol']} P d^3"}
     if boundary == "walls":
+        history = int(float(params.get("wall_history", "1")))
+        history = history if history >= 0 else int(float(params["mu_wall"]) > 0)
         return dict(common, wall_friction=float(params["mu_wall"]),
+                    wall_tangential="history" if history else "no_history",
                     note="frictionless walls by default: with wall friction the walls carry "
                          "shear and the grains' mean stress falls below P_wall "
                          "(shared/notes/liggghts.md)")

@@ -83,6 +83,9 @@ def test_resumed_run_reaches_static_state(tiny):
     saved = json.loads((out / "run.json").read_text())
     assert saved["liggghts_version"].startswith("LIGGGHTS-PUBLIC")
     assert saved["parameters"]["mu_wall"] == "0.0" and saved["choices"]["wall_friction"] == 0.0
+    # frictionless walls run without tangential history (the deck says which model it took)
+    assert saved["choices"]["wall_tangential"] == "no_history"
+    assert "DEMWALLS tangential=no_history" in (out / "logs" / "log.001.lammps").read_text()
     assert saved["timings"]["particle_steps_per_s"] > 0
     assert (out / "relaxed.restart").exists() and (out / "final.restart").exists()
 
@@ -368,3 +371,30 @@ def test_failed_insertion_falls_back_to_one_rank(tmp_path, monkeypatch):
                                                                        (1, "stopped")]
     assert rec["insert_ranks_used"] == 1 and rec["insertion"]["ok"] and rec["insertion"]["ke"] == 0
     assert "stages 1-3 redone on 1 rank" in rec["notes"][0]
+
+
+def _record(params):
+    return {"parameters": params, "boundary": "walls"}
+
+
+def test_runs_recorded_before_wall_history_keep_the_history():
+    """A run (or the --from source of one) recorded before the deck had ``wall_history`` wrote
+    its restart files with tangential history at the walls: resumed, or compressed from, it keeps
+    that model (LIGGGHTS refuses a restart written with another contact-history model); a new
+    run takes -1 (history only with wall friction)."""
+    from dem_reference.run_params import deck_defaults, protocol_choices, resolve_parameters
+    new = resolve_parameters(300, 55.5, 1, {}, None, None, False)
+    assert new["wall_history"] == "-1"
+    assert protocol_choices(new, "walls")["wall_tangential"] == "no_history"
+    rough = resolve_parameters(300, 55.5, 1, {"mu_wall": "0.5"}, None, None, False)
+    assert protocol_choices(rough, "walls")["wall_tangential"] == "history"
+    old = {k: v for k, v in new.items() if k != "wall_history"}
+    resumed = resolve_parameters(300, 55.5, 1, {}, _record(old), None, False)
+    assert resumed["wall_history"] == "1"
+    assert protocol_choices(resumed, "walls")["wall_tangential"] == "history"
+    source = dict(old, P="55.5")
+    src = {"parameters": source, "final": {"step": 100}}
+    assert resolve_parameters(300, 111.1, 1, {}, None, src, False)["wall_history"] == "1"
+    with pytest.raises(ValueError, match="other parameters"):      # asked for another model
+        resolve_parameters(300, 55.5, 1, {"wall_history": "0"}, _record(old), None, False)
+    assert "wall_history" in deck_defaults()
