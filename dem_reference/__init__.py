@@ -10,7 +10,7 @@ from .lazy import lazy_names
 
 # eager (pathlib only): the function ``reference`` shares its name with its module, and a lazy
 # import of the module would leave the module, not the function, as ``dem_reference.reference``
-from .reference import available, reference
+from .reference import available, packings, reference
 
 #: public name -> module (relative to this package) that defines it
 _LAZY = {
@@ -18,7 +18,7 @@ _LAZY = {
     "summary": ".analysis_summary", "export_ovito": ".export",
 }
 
-__all__ = ["Packing", "load", "GrainTable", "analyse", "summary", "reference", "available",
+__all__ = ["Packing", "load", "GrainTable", "analyse", "summary", "reference", "available", "packings",
            "export_ovito"]
 
 __getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__)

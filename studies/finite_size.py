@@ -156,16 +156,15 @@ def markdown(rows) -> list:
 
 
 def default_folders():
-    """Every shipped packing at 55.5 Pa: N = 10000 and the others (P55.5_N<grains>[_periodic]),
-    by size."""
+    """Every reference packing at 55.5 Pa: N = 10000 and the others on the search path
+    (P55.5_N<grains>[_periodic], ``dem_reference.reference``), by size."""
     import dem_reference
     base = dem_reference.reference(55.5)
     def grains(folder):          # P55.5_N20000, P55.5_N5000_periodic -> (20000, ''), (5000, '_periodic')
         digits = folder.name.split("_N", 1)[1]
         n = "".join(itertools.takewhile(str.isdigit, digits))
         return (int(n) if n else 0, digits[len(n):])
-    larger = sorted(base.parent.glob("P55.5_N*"), key=grains)
-    return [base] + [f for f in larger if (f / "run.json").exists()]
+    return [base] + sorted(dem_reference.packings("P55.5_N"), key=grains)
 
 
 def main(argv=None) -> int:

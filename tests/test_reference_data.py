@@ -26,7 +26,7 @@ def test_shipped_packing_loads_and_matches_its_record(pressure):
 def test_unknown_pressure_is_a_clear_error():
     with pytest.raises(InvalidInputError, match="no shipped reference packing"):
         dem_reference.reference(1.0)
-    with pytest.raises(InvalidInputError, match="no shipped packing of 5 grains"):
+    with pytest.raises(InvalidInputError, match="no packing P55.5_N5 "):
         dem_reference.reference(55.5, grains=5)
 
 
@@ -61,3 +61,24 @@ def test_analyse_takes_the_folder_reference_returns(p55):
     assert len(tab) == p55.n_grains and np.array_equal(tab.id, p55.ids)
     assert tab.meta["voronoi_volume_sum"] == pytest.approx(np.prod(np.diff(p55.box, axis=1)), rel=1e-9)
     assert len(tab.select(interior=True, rattler=False)) > 0
+
+
+def test_packings_are_found_in_the_repository_data_folder_and_the_environment(tmp_path, monkeypatch):
+    """The N = 20000 packing lives in data/packings (not in the wheel); a folder named by
+    GRANULAR_ENSEMBLES_DATA is searched too, after the package and the repository."""
+    import importlib
+    ref = importlib.import_module("dem_reference.reference")
+    big = dem_reference.reference(55.5, grains=20000)
+    assert big.parent == ref.REPOSITORY_DATA and big.name == "P55.5_N20000"
+    assert not (ref.PACKINGS / "P55.5_N20000").exists()
+    assert dem_reference.reference(55.5, grains=10000) == dem_reference.reference(55.5)
+    mine = tmp_path / "P55.5_N5000_periodic"
+    mine.mkdir()
+    (mine / "run.json").write_text("{}")
+    with pytest.raises(InvalidInputError, match="GRANULAR_ENSEMBLES_DATA"):
+        dem_reference.reference(55.5, grains=5000, boundary="periodic")
+    monkeypatch.setenv("GRANULAR_ENSEMBLES_DATA", str(tmp_path))
+    assert dem_reference.reference(55.5, grains=5000, boundary="periodic") == mine
+    assert [f.name for f in dem_reference.packings("P55.5_N")] == ["P55.5_N20000", "P55.5_N5000_periodic"]
+    with pytest.raises(InvalidInputError, match="boundary must be"):
+        dem_reference.reference(55.5, grains=5000, boundary="open")
