@@ -112,7 +112,11 @@ def test_force_balance(tiny):
     # with the sliding contacts recovered from the atom forces (dem_reference.corrections)
     p = dem_reference.load(out)
     rel, residual, kept = _consistency(p, skip_sliding=False)
-    assert p.meta["repair_residual"] < 1e-9 and rel.max() <= 1e-6
+    # the least-squares residual of the recovered sliding forces, relative to the largest grain
+    # force sum: 6e-11 on this run with tangential history at the walls, 8e-9 without (another
+    # trajectory, one sliding contact between two lightly loaded grains); bounded an order of
+    # magnitude below the 1e-6 the balance itself is held to
+    assert p.meta["repair_residual"] < 1e-7 and rel.max() <= 1e-6
     F, S, _ = _balance(p)
     assert np.all(p.meta["atom_force"][S == 0] == 0)  # grains without contacts feel no force
     # static state: the net force on a grain is small against its contact forces
