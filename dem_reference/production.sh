@@ -4,7 +4,7 @@
 # independent compressions of its relaxed state (end of stage 3), as in the paper.
 # Each run resumes from its newest checkpoint if its directory exists, so re-running this script
 # after a kill continues where it stopped. Start it detached, e.g.
-#   setsid nohup dem_reference/production.sh >> /work/dem_runs/production.log 2>&1 < /dev/null &
+#   DEM_RUNS=../dem_runs setsid nohup dem_reference/production.sh >> ../dem_runs/production.log 2>&1 < /dev/null &
 # The code is snapshot once into $ROOT/code from git HEAD (commit in $ROOT/code/COMMIT; later
 # edits do not reach running runs; remove that folder to take new code); every run also keeps its
 # own copy of the deck. INSERT_RANKS: ranks of stages 1-3 (default auto, see --insert-ranks).
@@ -12,7 +12,7 @@
 # (or a --from run) keeps its own.
 set -u
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-ROOT="${DEM_RUNS:-/work/dem_runs}"
+ROOT="${DEM_RUNS:-$HERE/../dem_runs}"   # default: a folder beside the checkout
 N="${N:-10000}"
 RANKS="${RANKS:-1}"
 INSERT_RANKS="${INSERT_RANKS:-auto}"   # ranks of stages 1-3 (auto: RANKS, 1 if insertion fails)

@@ -1,8 +1,8 @@
 """Carry unfinished LIGGGHTS runs between machines through the repository.
 
-    python -m dem_reference.stash save    [--runs /work/dem_runs] [--to dem_reference/in_progress]
-    python -m dem_reference.stash restore [--runs /work/dem_runs] [--from dem_reference/in_progress]
-    python -m dem_reference.stash ship    [--runs /work/dem_runs] [--to dem_reference/packings]
+    python -m dem_reference.stash save    --runs DIR [--to dem_reference/in_progress]
+    python -m dem_reference.stash restore --runs DIR [--from dem_reference/in_progress]
+    python -m dem_reference.stash ship    --runs DIR [--to dem_reference/packings]   (larger ones: --to data/packings)
 
 A session ends (and its background runs with it) before a production packing is done. ``save``
 copies what a run needs to resume (run.json, its deck, the wall plates, relaxed.restart and the
