@@ -42,7 +42,7 @@ def analysed(folder):
 
 def label(folder) -> str:
     """How a packing folder is named in results: ``dem_reference/packings/NAME`` for a shipped
-    one, else its path relative to the working directory when it lies below it, else as given
+    one, ``data/packings/NAME`` for one in the repository's data folder, else its path relative to the working directory when it lies below it, else as given
     (results then carry no path of the machine they were made on); a :class:`Loaded` by its
     name."""
     if isinstance(folder, Loaded):
@@ -51,5 +51,8 @@ def label(folder) -> str:
     shipped = os.path.dirname(os.path.abspath(dem_reference.reference(dem_reference.available()[0])))
     if os.path.dirname(folder) == shipped:
         return "dem_reference/packings/" + os.path.basename(folder)
+    from dem_reference.reference import REPOSITORY_DATA
+    if os.path.dirname(folder) == os.path.abspath(REPOSITORY_DATA):
+        return "data/packings/" + os.path.basename(folder)
     rel = os.path.relpath(folder)
     return rel if not rel.startswith("..") else folder

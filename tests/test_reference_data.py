@@ -82,3 +82,12 @@ def test_packings_are_found_in_the_repository_data_folder_and_the_environment(tm
     assert [f.name for f in dem_reference.packings("P55.5_N")] == ["P55.5_N20000", "P55.5_N5000_periodic"]
     with pytest.raises(InvalidInputError, match="boundary must be"):
         dem_reference.reference(55.5, grains=5000, boundary="open")
+
+
+def test_results_name_the_data_folder_without_machine_paths(tmp_path, monkeypatch):
+    """Results label a packing of the repository's data folder data/packings/NAME wherever they
+    are run from (no absolute path of the machine)."""
+    from studies import data
+    monkeypatch.chdir(tmp_path)
+    assert data.label(dem_reference.reference(55.5, grains=20000)) == "data/packings/P55.5_N20000"
+    assert data.label(dem_reference.reference(55.5)) == "dem_reference/packings/P55.5"
