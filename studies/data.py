@@ -52,7 +52,8 @@ def label(folder) -> str:
     if os.path.dirname(folder) == shipped:
         return "dem_reference/packings/" + os.path.basename(folder)
     from dem_reference.reference import REPOSITORY_DATA
-    if os.path.dirname(folder) == os.path.abspath(REPOSITORY_DATA):
-        return "data/packings/" + os.path.basename(folder)
+    inside = os.path.relpath(folder, os.path.abspath(REPOSITORY_DATA))
+    if not inside.startswith(".."):
+        return "data/packings/" + inside.replace(os.sep, "/")
     rel = os.path.relpath(folder)
     return rel if not rel.startswith("..") else folder

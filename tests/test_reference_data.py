@@ -91,3 +91,6 @@ def test_results_name_the_data_folder_without_machine_paths(tmp_path, monkeypatc
     monkeypatch.chdir(tmp_path)
     assert data.label(dem_reference.reference(55.5, grains=20000)) == "data/packings/P55.5_N20000"
     assert data.label(dem_reference.reference(55.5)) == "dem_reference/packings/P55.5"
+    from dem_reference.reference import REPOSITORY_DATA
+    assert data.label(REPOSITORY_DATA / "mechanisms" / "P55.5_N10000_I1.4e-3") == \
+        "data/packings/mechanisms/P55.5_N10000_I1.4e-3"
