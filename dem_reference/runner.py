@@ -176,12 +176,12 @@ def _new_record(out, seed, source, src_rec, src_file, sequential) -> dict:
 
 def _copy_deck(out, boundary, source, deck_src) -> tuple[Path, str]:
     """The run's own copy of its deck (later deck edits do not reach it), made once from the
-    source run's copy or the packaged deck, and where it came from."""
+    source run's copy or the packaged deck, and where it came from (None: the copy was there)."""
     name = DECK_NAMES[boundary]
     deck = out / name
     packaged = f"dem_reference/decks/{name}"
-    if deck.exists():
-        return deck, packaged
+    if deck.exists():                  # a resumed run: its record says where the copy came from
+        return deck, None
     origin = source / name if source is not None else deck_src
     origin = origin if origin.exists() else deck_src
     shutil.copyfile(origin, deck)
@@ -196,7 +196,8 @@ def _describe(record, plan: _Plan, pressure, boundary, origin) -> None:
                    "parameters": {k: v for k, v in params.items() if k not in ("resume",
                                                                               "resume_file")},
                    "deck": {"path": plan.deck.name, "sha256": sha256(plan.deck),
-                            "origin": origin},
+                            "origin": origin or (record.get("deck") or {}).get(
+                                "origin", f"dem_reference/decks/{plan.deck.name}")},
                    "stage_steps": plan.steps, "box_side_initial_m": box_side(params),
                    "choices": protocol_choices(params, boundary),
                    "packages": package_versions(), "host": platform.node()})

@@ -402,3 +402,18 @@ def test_runs_recorded_before_wall_history_keep_the_history():
     with pytest.raises(ValueError, match="other parameters"):      # asked for another model
         resolve_parameters(300, 55.5, 1, {"wall_history": "0"}, _record(old), None, False)
     assert "wall_history" in deck_defaults()
+
+
+def test_deck_copy_says_where_it_came_from(tmp_path):
+    """A new --from run copies the source run's deck and records it by a relative path; a
+    resumed run's copy is already there (None: its record keeps the origin it wrote first)."""
+    from dem_reference.runner import DECK, _copy_deck
+    src, out = tmp_path / "src", tmp_path / "out"
+    src.mkdir(), out.mkdir()
+    (src / "compress.in").write_text("# the source run's deck\n")
+    deck, origin = _copy_deck(out, "walls", src, DECK)
+    assert origin == "../src/compress.in" and deck.read_text() == "# the source run's deck\n"
+    assert _copy_deck(out, "walls", src, DECK) == (deck, None)
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    assert _copy_deck(fresh, "walls", None, DECK)[1] == "dem_reference/decks/compress.in"
