@@ -51,7 +51,13 @@ one() {  # one pressure; extra arguments go to the runner
     return $rc
 }
 
-one 55.5 || { echo "[$(date -Is)] P=55.5 failed: stopping (the others need its relaxed state)"; exit 1; }
+one 55.5
+rc=$?
+if [ "$rc" -eq 1 ]; then    # deck not converged or a quality gate missed: its relaxed state is there
+    echo "[$(date -Is)] P=55.5 ended with status 1 (run.json says which gate or state); the others start from its relaxed state all the same"
+elif [ "$rc" -ne 0 ]; then
+    echo "[$(date -Is)] P=55.5 failed (rc=$rc): stopping (the others need its relaxed state)"; exit 1
+fi
 for P in $PRESSURES_FROM_RELAXED; do
     one "$P" --from "$ROOT/P55.5" || echo "[$(date -Is)] P=$P failed, going on"
 done
