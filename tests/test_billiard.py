@@ -156,7 +156,8 @@ def test_billiard_checkpoint_resumes_to_the_same_samples(tmp_path, monkeypatch, 
     assert np.array_equal(resumed.normal, full.normal)
     assert resumed.ess["billiard_chains"] == full.ess["billiard_chains"]
     killed_steps = 19 + 85                  # saved before each KeyboardInterrupt
-    assert resumed.seconds >= 0.02 * killed_steps > last, (resumed.seconds, last)
+    # the killed runs' saved seconds are counted (not a timing test: the sleeps bound them below)
+    assert resumed.seconds >= 0.02 * killed_steps and resumed.seconds > last, (resumed.seconds, last)
     # a finished checkpoint read again: its chains' restarts (slowed here) are no sampling time
     restart = billiard.BilliardChain.restart
     monkeypatch.setattr(billiard.BilliardChain, "restart",
