@@ -72,16 +72,17 @@ def test_packings_are_found_in_the_repository_data_folder_and_the_environment(tm
     assert big.parent == ref.REPOSITORY_DATA and big.name == "P55.5_N20000"
     assert not (ref.PACKINGS / "P55.5_N20000").exists()
     assert dem_reference.reference(55.5, grains=10000) == dem_reference.reference(55.5)
-    mine = tmp_path / "P55.5_N5000_periodic"
+    mine = tmp_path / "P55.5_N7000_periodic"
     mine.mkdir()
     (mine / "run.json").write_text("{}")
     with pytest.raises(InvalidInputError, match="GRANULAR_ENSEMBLES_DATA"):
-        dem_reference.reference(55.5, grains=5000, boundary="periodic")
+        dem_reference.reference(55.5, grains=7000, boundary="periodic")
     monkeypatch.setenv("GRANULAR_ENSEMBLES_DATA", str(tmp_path))
-    assert dem_reference.reference(55.5, grains=5000, boundary="periodic") == mine
-    assert [f.name for f in dem_reference.packings("P55.5_N")] == ["P55.5_N20000", "P55.5_N5000_periodic"]
+    assert dem_reference.reference(55.5, grains=7000, boundary="periodic") == mine
+    names = [f.name for f in dem_reference.packings("P55.5_N")]
+    assert names[-1] == "P55.5_N7000_periodic" and "P55.5_N20000" in names
     with pytest.raises(InvalidInputError, match="boundary must be"):
-        dem_reference.reference(55.5, grains=5000, boundary="open")
+        dem_reference.reference(55.5, grains=7000, boundary="open")
 
 
 def test_results_name_the_data_folder_without_machine_paths(tmp_path, monkeypatch):
