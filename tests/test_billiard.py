@@ -50,16 +50,16 @@ def short_burn():
 def test_billiard_same_law_as_dense_factorised(mu, n):
     """4 fcc grains, free boundaries: per-grain shares p_i / P and slice ratios f_j / P against
     the dense factorised chain (P ~ Gamma(dof) is drawn apart: not tested); no path refused."""
-    _law_against_factorised(mu, n, billiard.BilliardOptions())
+    assert_same_law_as_factorised(mu, n, billiard.BilliardOptions())
 
 
 def test_billiard_float32_columns_same_law():
     """The projector's columns cached in float32 (half the memory and the bytes read per
     reflection): the same law tests as float64."""
-    _law_against_factorised(0.5, 2000, billiard.BilliardOptions(cache_dtype="float32"))
+    assert_same_law_as_factorised(0.5, 2000, billiard.BilliardOptions(cache_dtype="float32"))
 
 
-def _law_against_factorised(mu, n, options):
+def assert_same_law_as_factorised(mu, n, options):
     kw = dict(grains=[1, 2, 3, 4], mu=mu)
     cl = Cluster.from_packing(fcc_ball(), basis="sparse", **kw)
     dense = Cluster.from_packing(fcc_ball(), basis="dense", **kw)
