@@ -59,7 +59,8 @@ class Dump:
         return np.array([b == "pp" for b in self.bounds] if self.bounds else [False] * 3)
 
 
-def _open_text(path: Path):
+def open_text(path: Path):
+    """The file opened for reading text, gunzipped if it is gzip."""
     with open(path, "rb") as fh:
         magic = fh.read(2)
     if magic == b"\x1f\x8b":
@@ -70,7 +71,7 @@ def _open_text(path: Path):
 def read_lines(path: Path, limit: int | None = None) -> list[str]:
     """The file's lines (``limit``: at most that many), gzip or plain text."""
     try:
-        with _open_text(path) as fh:
+        with open_text(path) as fh:
             if limit is None:
                 return fh.read().splitlines()
             return [ln.rstrip("\n") for _, ln in zip(range(limit), fh)]

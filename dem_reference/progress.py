@@ -164,8 +164,8 @@ class LogFollower:
             return
         if self.plain and time.time() >= self.next_print:
             self.next_print = time.time() + self.every_s
-            vals = " ".join(f"{k}={self.state[k]:.4g}" for k in ("qp", "qpf", "kin", "pw")
-                            if k in self.state)
+            vals = " ".join(f"{self.labels[k] if k == 'pw' else k}={self.state[k]:.4g}"
+                            for k in ("qp", "qpf", "kin", "pw") if k in self.state)
             print(f"[{time.strftime('%H:%M:%S')}] {self.log.parent.parent.name} stage="
                   f"{STAGES.get(self.state.get('stage'), '?')} step={self.last_step} "
                   f"t={self.last_step * self.dt:.4f} s {vals}", flush=True)

@@ -38,18 +38,21 @@ def _default(obj):
         return obj.item()
     if isinstance(obj, np.ndarray):
         return obj.tolist()
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
     raise TypeError(f"cannot write {type(obj).__name__} to JSON")
 
 
-def write_json_atomic(path, obj) -> None:
-    """Write JSON to ``path`` atomically (temporary file in the same folder, then rename)."""
+def write_json_atomic(path, obj, *, indent: int = 2, sort_keys: bool = False) -> None:
+    """Write JSON to ``path`` atomically (temporary file in the same folder, then rename), so a
+    reader or a killed writer never leaves half a file; numpy values and paths are converted."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
     try:
         with os.fdopen(fd, "w") as fh:
-            json.dump(obj, fh, indent=2, default=_default)
+            json.dump(obj, fh, indent=indent, sort_keys=sort_keys, default=_default)
             fh.write("\n")
         os.replace(tmp, path)
     except BaseException:

@@ -5,21 +5,20 @@ package versions. (Reading a finished run's files: :mod:`dem_reference.runfolder
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import platform
 import re
 from pathlib import Path
 
 from .errors import LiggghtsRunError
+from .provenance import write_json_atomic as _write_json_atomic
 
 KEEP_CKPTS = 3
 
 
 def write_json_atomic(path: Path, data: dict) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=str) + "\n")
-    os.replace(tmp, path)
+    """run.json as it has always been written (indent 1, keys sorted), atomically."""
+    _write_json_atomic(path, data, indent=1, sort_keys=True)
 
 
 def relative(path, out: Path) -> str:

@@ -12,8 +12,9 @@ newest checkpoint, gzip-compressed, plus the tail of the newest log) into the re
 A run that finished (``final/`` written; its packing is shipped in ``dem_reference/packings``)
 keeps only run.json, its deck and relaxed.restart: the runner then treats it as done, and the
 other pressures start from its relaxed state. ``ship`` copies every converged run that is not
-shipped yet into ``dem_reference/packings/P<P>/``: its final dumps gzip -9, run.json, the deck and
-a log excerpt (head of the first log, tail of the last).
+shipped yet into ``dem_reference/packings/P<P>/``: its final dumps gzip -9 (the atom and contact
+dumps with only the columns the analysis reads, :mod:`dem_reference.slim`), run.json, the deck
+and a log excerpt (head of the first log, tail of the last).
 """
 from __future__ import annotations
 
@@ -23,7 +24,9 @@ import shutil
 from pathlib import Path
 
 from .gates import deck_converged
+from .runfolder import layouts_for, read_decks, scan_decks
 from .runner import checkpoints
+from .slim import SHIPPED_COLUMNS, slim_dump
 
 #: what a run keeps wherever it goes: its record and its deck (walls or periodic; those present)
 KEEP = ("run.json", "compress.in", "compress_periodic.in")
@@ -103,9 +106,15 @@ def ship(runs: Path, to: Path) -> list[str]:
         if not deck_converged(meta) or not (run / "final" / "atoms.dump").exists() or dst.exists():
             continue
         dst.mkdir(parents=True)
+        layouts = layouts_for(read_decks(scan_decks(run)))
         for name in FINAL:
-            if (run / "final" / name).exists():
-                with open(run / "final" / name, "rb") as fi, gzip.open(dst / f"{name}.gz", "wb", 9) as fo:
+            src = run / "final" / name
+            if not src.exists():
+                continue
+            if name in SHIPPED_COLUMNS:   # only the columns the analysis reads (dem_reference.slim)
+                slim_dump(src, dst / f"{name}.gz", name, layouts)
+            else:
+                with open(src, "rb") as fi, gzip.open(dst / f"{name}.gz", "wb", 9) as fo:
                     shutil.copyfileobj(fi, fo)
         for name in KEEP:
             if (run / name).exists():

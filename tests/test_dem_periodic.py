@@ -298,3 +298,18 @@ def test_periodic_run_status_and_analyse_commands(periodic_run, tmp_path):
 def _main_status(out):
     from dem_reference.__main__ import main
     return main(["status", str(out)])
+
+
+@pytest.mark.parametrize("boundary, label", [("walls", "p_wall"), ("periodic", "p_contacts")])
+def test_plain_progress_names_the_servo_pressure(tmp_path, capsys, boundary, label):
+    """The plain progress line (production logs) says which pressure the servo follows."""
+    from dem_reference.progress import LogFollower
+    from dem_reference.runner import deck_defaults
+    log = tmp_path / "run" / "logs" / "log.lammps"
+    log.parent.mkdir(parents=True)
+    log.write_text("DEMSTAGE 4 compress step=1000\n"
+                   "DEMCHECK step=2000 qp=0.01 qpf=0.02 kin=1e-6 pw=55.4\n")
+    follow = LogFollower(log, deck_defaults(), enabled="plain", boundary=boundary)
+    follow.update()
+    out = capsys.readouterr().out
+    assert f" {label}=55.4" in out and " pw=" not in out and "stage=compress step=2000" in out

@@ -3,6 +3,10 @@ import gzip
 import json
 
 from dem_reference import stash
+from dem_reference.dumps import header_names
+from dem_reference.export import write_final
+from dem_reference.layouts import builtin_layouts
+from dem_reference.synthetic import synthetic_packing
 
 
 def fake_run(root, name, status, step=None):
@@ -12,9 +16,11 @@ def fake_run(root, name, status, step=None):
     (run / "run.json").write_text(json.dumps({"status": status}))
     (run / "compress.in").write_text("# deck\n")
     (run / "logs" / "log.001.lammps").write_text("\n".join(f"line {i}" for i in range(200)))
-    if status == "converged":
+    if status == "converged":   # real dumps (shipped slim), the other files as text
+        write_final(run / "final", synthetic_packing(40, 0.5, seed=2))
         for name_ in stash.FINAL:
-            (run / "final" / name_).write_text(f"{name_} contents\n")
+            if name_ not in stash.SHIPPED_COLUMNS:
+                (run / "final" / name_).write_text(f"{name_} contents\n")
     if step is not None:
         (run / "restart" / f"ckpt.{step}.restart").write_bytes(b"restart bytes")
     return run
@@ -27,7 +33,10 @@ def test_ship_copies_converged_runs_only_and_once(tmp_path):
     assert stash.ship(runs, packings) == ["P13.9"]
     dst = packings / "P13.9"
     for name in stash.FINAL:
-        assert gzip.open(dst / f"{name}.gz").read().decode() == f"{name} contents\n"
+        if name not in stash.SHIPPED_COLUMNS:
+            assert gzip.open(dst / f"{name}.gz").read().decode() == f"{name} contents\n"
+    names = header_names(dst / "pairs.dump.gz", builtin_layouts())
+    assert names == list(stash.SHIPPED_COLUMNS["pairs.dump"])      # 21 columns -> 11
     excerpt = (dst / "log_excerpt.txt").read_text().splitlines()
     assert excerpt[0] == "line 0" and excerpt[30] == "..." and excerpt[-1] == "line 199"
     assert stash.ship(runs, packings) == []            # already shipped
