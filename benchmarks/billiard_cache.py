@@ -17,15 +17,13 @@ the billiard's chaos). One process, one core; read the ratio.
 """
 from __future__ import annotations
 
-import argparse
 import resource
 import time
 
 import numpy as np
 
-import dem_reference
-from cluster import grains_near
-from ensembles.forces import Cluster
+from cluster import cluster_parser, free_cluster
+from ensembles.provenance import provenance, write_json_atomic
 from ensembles.forces.samplers import billiard
 from ensembles.forces.barrier import block_indices
 from ensembles.forces.barrier_metric import constraint_rows
@@ -71,11 +69,8 @@ def run(cone, start, blocks, length, paths, cache_bytes, seed=5, budget=np.inf):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--packing", required=True)
-    ap.add_argument("--size", default="1000")
+    ap = cluster_parser(__doc__)
     ap.add_argument("--paths", type=int, default=30)
-    ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--modes", nargs="*", default=["no cache", "cache"], choices=["no cache", "cache"])
     ap.add_argument("--fractions", nargs="*", type=float, default=[],
                     help="also runs with a cache of these fractions of all contacts' columns")
@@ -84,11 +79,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if not all(0 < f <= 1 for f in args.fractions):      # before the (minutes-long) set-up
         ap.error("--fractions must lie in (0, 1]")
-    pk = dem_reference.load(args.packing)
-    _, _, ids = grains_near(pk, args.size)
-    t0 = time.perf_counter()
-    cl = Cluster.from_packing(pk, grains=ids, mu=args.mu, boundary="free", basis="sparse")
-    print(f"cluster set-up {time.perf_counter() - t0:.0f} s")
+    cl, setup = free_cluster(args)
+    print(f"cluster set-up {setup:.0f} s")
     cone = cl.cone
     start = constraint_rows(cl)[3][0]
     blocks = billiard.dikin_blocks(cone, start)
@@ -110,6 +102,11 @@ def main(argv=None):
         print(f"{label:9s}: {s:7.2f} s, {len(pts)} paths (second half {half:.2f} s each), {k} reflections ({rej} paths "
               f"refused, {direct} direct), {1e6 * s / max(k, 1):7.1f} us per reflection, "
               f"{used} contacts cached; max RSS {max_rss_mb():.0f} MB", flush=True)
+    if args.json:
+        write_json_atomic(args.json, {
+            "grains": cl.n_grains, "contacts": cone.z, "dof": cl.dof,
+            "runs": {k: [{"seconds": s, "reflections": r, "paths": len(p)} for s, r, p in v]
+                     for k, v in out.items()}, "provenance": provenance(**vars(args))})
     if "no cache" not in out or "cache" not in out:
         return
     a, b = out["no cache"][0][2], out["cache"][0][2]

@@ -17,14 +17,10 @@ than ``null_projector.MAX_DEMOTED``), and the blocks' dof against the cluster's.
 """
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
-import dem_reference
-from cluster import grains_near
+from cluster import cluster_parser, free_cluster
 from ensembles.errors import SamplerError
-from ensembles.forces import Cluster
 from ensembles.forces.null_projector import NullProjector
 from ensembles.provenance import provenance, write_json_atomic
 
@@ -82,17 +78,11 @@ def block_freedom(cl, labels):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--packing", required=True)
-    ap.add_argument("--size", default="1000")
-    ap.add_argument("--mu", type=float, default=0.5)
+    ap = cluster_parser(__doc__)
     ap.add_argument("--blocks", type=int, nargs="+", default=[60, 200, 600])
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    pk = dem_reference.load(args.packing)
-    _, _, ids = grains_near(pk, args.size)
-    cl = Cluster.from_packing(pk, grains=ids, mu=args.mu, boundary="free", basis="sparse")
+    cl, _ = free_cluster(args)
     print(cl)
     rows = []
     for size in args.blocks:

@@ -37,6 +37,27 @@ from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import ess, split_rhat
 
 
+def cluster_parser(doc, size="1000"):
+    """An argument parser with the options every free-boundary cluster benchmark takes:
+    ``--packing``, ``--size`` (grains around the centre, or 'interior'), ``--mu``, ``--json``."""
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--packing", required=True)
+    ap.add_argument("--size", default=size, help="grains around the packing's centre, or 'interior'")
+    ap.add_argument("--mu", type=float, default=0.5)
+    ap.add_argument("--json", default=None, help="write the numbers (with provenance) here")
+    return ap
+
+
+def free_cluster(args):
+    """(Cluster, set-up seconds) of ``args.packing`` / ``size`` / ``mu``: free boundaries, the
+    sparse basis, as the billiard benchmarks use it."""
+    pk = dem_reference.load(args.packing)
+    _, _, ids = grains_near(pk, args.size)
+    t0 = time.perf_counter()
+    cl = Cluster.from_packing(pk, grains=ids, mu=args.mu, boundary="free", basis="sparse")
+    return cl, time.perf_counter() - t0
+
+
 def grains_near(packing, target):
     if target == "interior":
         from dem_reference import analyse

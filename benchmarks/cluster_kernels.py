@@ -13,15 +13,12 @@ one core; read the ratio.
 """
 from __future__ import annotations
 
-import argparse
 import copy
 import time
 
 import numpy as np
 
-import dem_reference
-from cluster import grains_near
-from ensembles.forces import Cluster
+from cluster import cluster_parser, free_cluster
 from ensembles.forces.samplers import billiard
 from ensembles.forces.barrier_metric import constraint_rows
 from ensembles.provenance import provenance, write_json_atomic
@@ -46,20 +43,14 @@ def timed(fill, spent):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--packing", required=True)
-    ap.add_argument("--size", default="1000")
-    ap.add_argument("--mu", type=float, default=0.5)
+    ap = cluster_parser(__doc__)
     ap.add_argument("--warm", type=int, default=20)
     ap.add_argument("--paths", type=int, default=10)
     ap.add_argument("--kernels", nargs="+", default=["nohuge", "huge"], choices=sorted(VARIANTS),
                     help="variants (BilliardOptions): the cache in huge pages or not, its "
                          "columns in float64 or float32 (f32's paths are not bitwise f64's)")
-    ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    pk = dem_reference.load(args.packing)
-    _, _, ids = grains_near(pk, args.size)
-    cl = Cluster.from_packing(pk, grains=ids, mu=args.mu, boundary="free", basis="sparse")
+    cl, _ = free_cluster(args)
     cone = cl.cone
     start = constraint_rows(cl)[3][0]
     blocks = billiard.dikin_blocks(cone, start)

@@ -14,16 +14,13 @@ second of one core, for the bandwidth a reflection needs). One process, one core
 """
 from __future__ import annotations
 
-import argparse
 import resource
 import time
 
 import numpy as np
 from numba import njit
 
-import dem_reference
-from cluster import grains_near
-from ensembles.forces import Cluster
+from cluster import cluster_parser, free_cluster
 from ensembles.forces.samplers import billiard
 from ensembles.forces.barrier_metric import constraint_rows
 from ensembles.kernels.billiard import _reflect
@@ -59,19 +56,11 @@ def best_of(fn, repeat=5, number=20):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--packing", required=True)
-    ap.add_argument("--size", default="1000")
-    ap.add_argument("--mu", type=float, default=0.5)
+    ap = cluster_parser(__doc__)
     ap.add_argument("--warm", type=int, default=20, help="paths that fill the cache")
     ap.add_argument("--paths", type=int, default=10, help="paths timed with a warm cache")
-    ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    pk = dem_reference.load(args.packing)
-    _, _, ids = grains_near(pk, args.size)
-    t0 = time.perf_counter()
-    cl = Cluster.from_packing(pk, grains=ids, mu=args.mu, boundary="free", basis="sparse")
-    setup = time.perf_counter() - t0
+    cl, setup = free_cluster(args)
     cone = cl.cone
     start = constraint_rows(cl)[3][0]
     blocks = billiard.dikin_blocks(cone, start)

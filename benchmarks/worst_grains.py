@@ -9,13 +9,9 @@ a per-contact block metric cannot round.
 """
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
-import dem_reference
-from cluster import grains_near
-from ensembles.forces import Cluster
+from cluster import cluster_parser, free_cluster
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import ess
 
@@ -47,18 +43,12 @@ def contact_correlations(cl, s, grain):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--packing", required=True)
-    ap.add_argument("--size", default="100")
+    ap = cluster_parser(__doc__, size="100")
     ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--burn", type=int, default=100)
-    ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--worst", type=int, default=5)
-    ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    pk = dem_reference.load(args.packing)
-    _, _, ids = grains_near(pk, args.size)
-    cl = Cluster.from_packing(pk, grains=ids, mu=args.mu, boundary="free", basis="sparse")
+    cl, _ = free_cluster(args)
     s = cl.sample(1.0, args.samples, seed=1, chains=2, method="billiard", burn=args.burn)
     e, z, nb, mean, cv = grain_table(cl, s)
     lo = e <= np.quantile(e, 0.1)
