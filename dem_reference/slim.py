@@ -55,7 +55,7 @@ def slim_dump(src, dst, name, layouts=None) -> tuple[int, int]:
     tmp = dst.with_name(dst.name + ".part")
     try:
         with open_text(src) as fi, gzip.open(tmp, "wt", compresslevel=9) as fo:
-            _copy_picked(fi, fo, pick, keep, src)
+            _copy_picked(fi, fo, pick, keep, len(names), src)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -63,15 +63,16 @@ def slim_dump(src, dst, name, layouts=None) -> tuple[int, int]:
     return len(names), len(keep)
 
 
-def _copy_picked(fi, fo, pick, keep, src):
-    """Stream the snapshots of ``fi`` into ``fo``, rows cut to the columns ``pick``."""
+def _copy_picked(fi, fo, pick, keep, n_columns, src):
+    """Stream the snapshots of ``fi`` into ``fo``, rows (of ``n_columns`` values) cut to the
+    columns ``pick``."""
     head, item, n_rows, rows_left = 0, None, 0, 0
     for k, line in enumerate(fi, start=1):
         if rows_left:
             tok = line.split()
-            if len(tok) <= max(pick):
-                raise DumpFormatError(f"{src}, line {k}: {len(tok)} values: truncated or "
-                                      "corrupted row")
+            if len(tok) != n_columns:
+                raise DumpFormatError(f"{src}, line {k}: {len(tok)} values, the header has "
+                                      f"{n_columns}: truncated or corrupted row")
             fo.write(" ".join(tok[j] for j in pick) + "\n")
             rows_left -= 1
             continue

@@ -73,7 +73,7 @@ def test_short_row_is_refused(final, tmp_path):
     lines = path.read_text().splitlines()
     lines[12] = " ".join(lines[12].split()[:5])
     path.write_text("\n".join(lines) + "\n")
-    with pytest.raises(DumpFormatError, match="line 13: 5 values"):
+    with pytest.raises(DumpFormatError, match="line 13: 5 values, the header has 21"):
         slim.slim_dump(path, tmp_path / "p.gz", "pairs.dump")
 
 
