@@ -6,12 +6,14 @@ a per-contact block metric cannot round.
 
     python benchmarks/worst_grains.py --packing dem_reference/packings/P55.5 --size 100 --samples 2000
     python benchmarks/worst_grains.py --packing dem_reference/packings/P55.5 --size 1000 --samples 1000 --burn 300
+    python benchmarks/worst_grains.py --packing dem_reference/packings/P55.5 --size interior --samples 400 --workers 2
 """
 from __future__ import annotations
 
 import numpy as np
 
 from cluster import cluster_parser, free_cluster
+from ensembles.forces.samplers.billiard import BilliardOptions
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import ess
 
@@ -47,9 +49,12 @@ def main(argv=None):
     ap.add_argument("--samples", type=int, default=2000)
     ap.add_argument("--burn", type=int, default=100)
     ap.add_argument("--worst", type=int, default=5)
+    ap.add_argument("--workers", type=int, default=1,
+                    help="chains in processes (BilliardOptions.workers): 2 for the whole interior")
     args = ap.parse_args(argv)
     cl, _ = free_cluster(args)
-    s = cl.sample(1.0, args.samples, seed=1, chains=2, method="billiard", burn=args.burn)
+    s = cl.sample(1.0, args.samples, seed=1, chains=2, method="billiard", burn=args.burn,
+                  options=BilliardOptions(workers=args.workers))
     e, z, nb, mean, cv = grain_table(cl, s)
     lo = e <= np.quantile(e, 0.1)
     out = {"grains": cl.n_grains, "dof": cl.dof, "sample_s": s.seconds,
