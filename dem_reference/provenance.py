@@ -54,6 +54,9 @@ def write_json_atomic(path, obj, *, indent: int = 2, sort_keys: bool = False) ->
         with os.fdopen(fd, "w") as fh:
             json.dump(obj, fh, indent=indent, sort_keys=sort_keys, default=_default)
             fh.write("\n")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)      # mkstemp's file is 0600; a plain file's mode instead
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

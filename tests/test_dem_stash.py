@@ -81,3 +81,15 @@ def test_shipped_run_records_hold_no_machine_paths():
         assert all(not i["log"].startswith("/") for i in rec["invocations"])
         if rec.get("source"):
             assert rec["source"]["run"] == "../P55.5"
+
+
+def test_atomic_json_has_a_plain_files_mode(tmp_path):
+    """run.json and the summaries are readable as any file the user writes (not mkstemp's 0600)."""
+    import os
+    from dem_reference.provenance import write_json_atomic
+    path = tmp_path / "run.json"
+    write_json_atomic(path, {"a": 1})
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (path.stat().st_mode & 0o777) == (0o666 & ~umask)
+    assert json.loads(path.read_text()) == {"a": 1}
