@@ -18,8 +18,10 @@ import gzip
 import os
 from pathlib import Path
 
-from .dumps import open_text, header_names
+from .dumps import header_names, open_text
 from .errors import DumpFormatError
+from .layouts import builtin_layouts
+from .runfolder import layouts_for, read_decks, scan_decks
 
 #: columns each shipped dump keeps where it has them (by the names :mod:`dem_reference.layouts`
 #: gives them); a dump not listed here (walls.dump, walls.txt, box.txt) is shipped whole
@@ -46,7 +48,6 @@ def slim_dump(src, dst, name, layouts=None) -> tuple[int, int]:
     columns the shipped ``name`` keeps (:func:`shipped_columns`; ``layouts`` names ``c_ID[k]``
     columns, see ``read_dump``). Returns (columns before, columns after). Raises
     DumpFormatError for a truncated dump or snapshots with different headers."""
-    from .layouts import builtin_layouts
     src, dst = Path(src), Path(dst)
     layouts = builtin_layouts() if layouts is None else layouts
     names = header_names(src, layouts)
@@ -98,7 +99,6 @@ def slim_folder(folder) -> dict:
     ``NAME`` or ``NAME.gz``; the deck or log in the folder names their ``c_ID[k]`` columns).
     Returns {file: (columns before, after, bytes before, after)}; a dump already slim is left
     as it is."""
-    from .runfolder import layouts_for, read_decks, scan_decks
     folder = Path(folder)
     layouts = layouts_for(read_decks(scan_decks(folder)))
     done = {}

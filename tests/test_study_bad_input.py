@@ -11,7 +11,7 @@ import dem_reference
 from ensembles.errors import InvalidInputError
 
 
-def refused(capsys, module, argv, match):
+def assert_refused(capsys, module, argv, match):
     """Run ``studies.<module>.main(argv)``: it must exit 2 and say ``match`` on stderr."""
     with pytest.raises(SystemExit) as exc:
         importlib.import_module(f"studies.{module}").main(argv)
@@ -24,45 +24,53 @@ def refused(capsys, module, argv, match):
 def test_reproduce_refuses_a_bad_n_boot_before_any_work(tmp_path, capsys, n_boot):
     out = tmp_path / "results"
     msg = "is not an integer" if n_boot == "many" else "give an integer >= 20"
-    refused(capsys, "reproduce_paper", ["--out", str(out), "--n-boot", n_boot], msg)
+    assert_refused(capsys, "reproduce_paper", ["--out", str(out), "--n-boot", n_boot], msg)
     assert not out.exists()                                # nothing was run or written
 
 
 def test_link_refuses_too_few_replicates(tmp_path, capsys):
-    refused(capsys, "link", ["--out", str(tmp_path), "--n-boot", "1"], "argument --n-boot: 1 is too small")
+    assert_refused(capsys, "link", ["--out", str(tmp_path), "--n-boot", "1"], "argument --n-boot: 1 is too small")
     from studies.link import analyse_link
     with pytest.raises(InvalidInputError, match="n_boot must be an int >= 20"):
         analyse_link(dem_reference.reference(55.5), n_boot=1)
 
 
 def test_scan_refuses_zero_workers(tmp_path, capsys):
-    refused(capsys, "alpha_scan", ["--out", str(tmp_path / "scan"), "--workers", "0", "--quick"],
+    assert_refused(capsys, "alpha_scan", ["--out", str(tmp_path / "scan"), "--workers", "0", "--quick"],
             "argument --workers: 0 is too small: give an integer >= 1")
     assert not (tmp_path / "scan").exists()
 
 
 @pytest.mark.parametrize("module", ["volumes", "forces", "link", "cluster_fne"])
 def test_a_missing_packing_folder_is_named(tmp_path, capsys, module):
-    refused(capsys, module, ["--out", str(tmp_path), "--packing", "/nonexistent"],
-            "/nonexistent: no such directory; give a packing folder")
+    out = tmp_path / "out"
+    err = assert_refused(capsys, module, ["--out", str(out), "--packing", "/nonexistent"],
+                         "/nonexistent: no such directory; give a packing folder")
+    assert "Traceback" not in err and not out.exists()     # refused before any work
 
 
 def test_a_folder_without_the_final_dumps_is_named(tmp_path, capsys):
     (tmp_path / "run" / "final").mkdir(parents=True)
     (tmp_path / "run" / "final" / "atoms.dump.gz").write_bytes(b"")
-    err = refused(capsys, "volumes", ["--out", str(tmp_path), "--packing", str(tmp_path / "run")],
+    err = assert_refused(capsys, "volumes", ["--out", str(tmp_path), "--packing", str(tmp_path / "run")],
                   "not a finished packing, it lacks pairs.dump, walls.dump, walls.txt")
     assert "atoms.dump," not in err
 
 
 def test_min_count_and_entropy_inputs(tmp_path, capsys):
-    refused(capsys, "forces", ["--out", str(tmp_path), "--min-count", "2"], "give an integer >= 3")
-    refused(capsys, "entropy", ["--volumes", "missing.json", "--forces", "f", "--link", "l"],
-            "missing.json: no such file")
+    out = tmp_path / "out"
+    err = assert_refused(capsys, "forces", ["--out", str(out), "--min-count", "2"],
+                         "give an integer >= 3")
+    assert "--min-count" in err and not out.exists()
+    err = assert_refused(capsys, "entropy", ["--volumes", "missing.json", "--forces", "f",
+                                             "--link", "l"], "missing.json: no such file")
+    assert "--volumes" in err
     other = tmp_path / "other.json"
     other.write_text('{"rows": []}')
-    refused(capsys, "entropy", ["--out", str(tmp_path), "--volumes", str(other), "--forces", str(other),
-                                "--link", str(other)], "not a study record (no 'packings')")
+    err = assert_refused(capsys, "entropy", ["--out", str(out), "--volumes", str(other),
+                                             "--forces", str(other), "--link", str(other)],
+                         "not a study record (no 'packings')")
+    assert str(other) in err and not out.exists()
 
 
 def test_python_m_study_with_a_missing_packing_exits_2_without_traceback(tmp_path):
