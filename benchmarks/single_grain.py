@@ -4,15 +4,18 @@
 
 Per case (frictionless z = 6, 8, 12 typical and near-degenerate, frictional z = 4, 6) and per
 variant: hit-and-run steps/s, ESS/s of p and of u = f_1/p over the sampling time, ESS_u per
-second of set-up + sampling on this grain (each variant on a fresh model, so its set-up is its
-own: construction + rounding or triangulation), the wall time of the whole sample() call (which
-also computes the ESS summary), set-up time per grain (median over several grains of the same
-kind, after a warm-up so numba's one-off loading is excluded), and the error of k-hat (moments)
-against the exact dof in units of its standard error. hopsy (optional) is run on the same grain:
-rounded slice, uniform coordinate hit-and-run, p drawn from Gamma; its best thinning (by ESS_u
-per second of set-up + sampling) is kept. The ratio columns divide by hopsy's: set-up + sampling
-("vs hopsy", the goal's measure) and sampling alone. Ratios between rows are what to read: the
-machines are shared and noisy. The row marked "auto" is the sampler ``method='auto'`` runs.
+second of user time (the wall clock of what a user waits for on a fresh model of this grain:
+construction, set-up (rounding or triangulation), sampling, packaging: "user s"), the time of
+the first read of the ESS summary (``s.ess``, computed on demand: "summary s"), set-up time per
+grain (median over several grains of the same kind, after a warm-up so numba's one-off loading
+is excluded), and the error of k-hat (moments) against the exact dof in units of its standard
+error. hopsy (optional) is run on the same grain: rounded slice, uniform coordinate hit-and-run,
+p drawn from Gamma; its user time is its set-up (constraints, rounding) + sampling, and its best
+thinning (by ESS_u per second of that) is kept. The ratio columns divide by hopsy's ESS_u per
+user second: ours by user time (the goal's measure, set-up included), ours with our ESS summary
+added (hopsy's ESS is computed outside its timing), and sampling alone. Ratios between rows are
+what to read: the machines are shared and noisy. The row marked "auto" is the sampler
+``method='auto'`` runs.
 """
 from __future__ import annotations
 
@@ -73,17 +76,24 @@ def khat_error(p, dof, ess_p):
 
 
 def run_ours(normals, mu, method, n):
-    """One variant on a fresh model of these normals: its set-up is its own."""
-    g = SingleGrain(normals, mu=mu)
+    """One variant on a fresh model of these normals: its set-up is its own. ``user_s`` is what a
+    user waits for, by the wall clock: the model's construction and the sample() call (set-up,
+    sampling, packaging); ``summary_s`` is the first read of ``s.ess`` (computed on demand)."""
     t0 = time.perf_counter()
+    g = SingleGrain(normals, mu=mu)
     s = g.sample(1.0, n, seed=1, method=method)
-    call = time.perf_counter() - t0
+    user = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    summary = s.ess
+    summary_s = time.perf_counter() - t0
     total = s.seconds + s.setup_seconds
+    ess_u = summary["f1_over_p"]
     return {"steps_per_s": s.steps / s.seconds if s.steps else float("nan"),
-            "ess_p_per_s": s.ess["pressure"] / s.seconds, "ess_u_per_s": s.ess["f1_over_p"] / s.seconds,
-            "ess_u_per_s_total": s.ess["f1_over_p"] / total, "ess_u": s.ess["f1_over_p"],
-            "k_err_sigma": khat_error(s.pressure, g.dof, s.ess["pressure"]), "seconds": s.seconds,
-            "grain_setup_s": s.setup_seconds, "call_s": call}
+            "ess_p_per_s": summary["pressure"] / s.seconds, "ess_u_per_s": ess_u / s.seconds,
+            "ess_u_per_s_total": ess_u / total, "ess_u": ess_u,
+            "ess_u_per_s_user": ess_u / user, "ess_u_per_s_user_summary": ess_u / (user + summary_s),
+            "k_err_sigma": khat_error(s.pressure, g.dof, summary["pressure"]), "seconds": s.seconds,
+            "grain_setup_s": s.setup_seconds, "user_s": user, "summary_s": summary_s}
 
 
 def run_hopsy(g, n):
@@ -110,7 +120,8 @@ def run_hopsy(g, n):
         row = {"steps_per_s": n * thinning / dt, "ess_p_per_s": ess(p) / dt, "ess_u_per_s": ess(u) / dt,
                "ess_u_per_s_total": ess(u) / (dt + setup), "ess_u": ess(u),
                "k_err_sigma": khat_error(p, g.dof, ess(p)), "seconds": dt, "grain_setup_s": setup,
-               "setup_ms": 1e3 * setup, "thinning": thinning, "call_s": float("nan")}
+               "setup_ms": 1e3 * setup, "thinning": thinning, "user_s": dt + setup,
+               "ess_u_per_s_user": ess(u) / (dt + setup), "summary_s": float("nan")}
         if best is None or row["ess_u_per_s_total"] > best["ess_u_per_s_total"]:
             best = row
     return best
@@ -130,11 +141,11 @@ def main(argv=None):
     SingleGrain(random_grain(6, 3, rng=0)).sample(1.0, 1000, seed=0)
     SingleGrain(random_grain(10, 3, rng=0)).sample(1.0, 1000, seed=0, method="exact")
     rows = []
-    header = ("| case | dof | t* z | variant | steps/s | ESS_p/s | ESS_u/s | ESS_u/s set-up incl. | "
-              "grain set-up ms | call s | set-up ms (median) | k-hat err (sigma) | "
-              "vs hopsy (set-up incl.) | vs hopsy (sampling) |")
+    header = ("| case | dof | t* z | variant | steps/s | ESS_p/s | ESS_u/s | ESS_u/s user | "
+              "user s | summary s | set-up ms (median) | k-hat err (sigma) | "
+              "vs hopsy (user time) | vs hopsy (user + our ESS summary) | vs hopsy (sampling) |")
     print(header)
-    print("|" + "---|" * 14)
+    print("|" + "---|" * 15)
     cases = [c for c in CASES if args.cases is None or any(k in c[0] for k in args.cases)]
     for name, z, d, mu, tz in cases:
         normals = make_grain(z, d, mu, tz, 7)
@@ -151,15 +162,17 @@ def main(argv=None):
         if h is not None:
             res["hopsy"] = h
         for method, r in res.items():
-            ratio = (f"{r['ess_u_per_s_total'] / h['ess_u_per_s_total']:.1f}x" if h is not None else "n/a")
-            ratio_s = (f"{r['ess_u_per_s'] / h['ess_u_per_s']:.1f}x" if h is not None else "n/a")
+            def vs(key, hkey="ess_u_per_s_user"):
+                return f"{r[key] / h[hkey]:.1f}x" if h is not None and key in r else "n/a"
             steps = "-" if not np.isfinite(r["steps_per_s"]) else f"{r['steps_per_s']:.3g}"
             label = method + (" (auto)" if method == auto else "")
-            call = "-" if not np.isfinite(r["call_s"]) else f"{r['call_s']:.2f}"
+            summary = "-" if not np.isfinite(r["summary_s"]) else f"{r['summary_s']:.2f}"
+            with_summary = vs("ess_u_per_s_user_summary") if method != "hopsy" else "1.0x"
             print(f"| {name} | {g.dof} | {g.t_star * z:.2g} | {label} | {steps} | "
-                  f"{r['ess_p_per_s']:.3g} | {r['ess_u_per_s']:.3g} | {r['ess_u_per_s_total']:.3g} | "
-                  f"{1e3 * r['grain_setup_s']:.1f} | {call} | {r['setup_ms']:.2f} | "
-                  f"{r['k_err_sigma']:+.1f} | {ratio} | {ratio_s} |", flush=True)
+                  f"{r['ess_p_per_s']:.3g} | {r['ess_u_per_s']:.3g} | {r['ess_u_per_s_user']:.3g} | "
+                  f"{r['user_s']:.2f} | {summary} | {r['setup_ms']:.2f} | "
+                  f"{r['k_err_sigma']:+.1f} | {vs('ess_u_per_s_user')} | {with_summary} | "
+                  f"{vs('ess_u_per_s', 'ess_u_per_s')} |", flush=True)
             rows.append({"case": name, "z": z, "d": d, "mu": mu, "dof": g.dof, "t_star_z": g.t_star * z,
                          "variant": method, "auto": method == auto, **r})
     if args.json:

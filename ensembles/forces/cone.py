@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import SamplerError
 from .geometry import tangent_basis
+from ..kernels.cone import tangential_vectors
 
 
 def _null_space(a: np.ndarray, m: int, rtol: float = 1e-10) -> np.ndarray:
@@ -76,8 +77,10 @@ class ForceCone:
         f = x[..., :z]
         if not self.frictional:
             return f, None
-        tau = x[..., z:].reshape(x.shape[:-1] + (z, d - 1))
-        return f, np.einsum("jab,...jb->...ja", self.tangents, tau)
+        flat = np.ascontiguousarray(x.reshape(-1, x.shape[-1]))
+        t = np.empty((flat.shape[0], z, d))
+        tangential_vectors(flat, z, np.ascontiguousarray(self.tangents), t)   # t_j = T_j tau_j
+        return f, t.reshape(x.shape[:-1] + (z, d))
 
 
 def build_cone(normals: np.ndarray, mu: float) -> ForceCone:

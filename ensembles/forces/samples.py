@@ -29,8 +29,20 @@ class ForceSamples:
     thin: int
     steps: int                         # steps taken (hit-and-run moves, reflections, integrator steps)
     seed: int | None
-    ess: dict = field(default_factory=dict)
+    #: the sampler's own diagnostics (stuck_fraction, per-chain records), also listed in ``ess``
+    diagnostics: dict = field(default_factory=dict)
     grain_pressure: np.ndarray | None = None   # (n, grains) per-grain pressures (clusters only)
+    point_slice: bool = False          # the slice {p = 1} is one point: every f_j / p is determined
+    _ess: dict | None = field(default=None, init=False, repr=False)
+
+    @property
+    def ess(self) -> dict:
+        """ESS of p, of u = f_1/p and the smallest over the f_j/p (``summary_ess``), with
+        ``diagnostics``. Computed on first access and kept: a caller that only wants the
+        draws does not pay for z + 1 autocorrelation analyses of long series."""
+        if self._ess is None:
+            self._ess = {**summary_ess(self, point_slice=self.point_slice), **self.diagnostics}
+        return self._ess
 
     @property
     def n(self) -> int:
@@ -57,8 +69,8 @@ def package(model, x, chains, seconds, setup, method, alpha, thin, steps, seed, 
     grain_pressure = getattr(model, "grain_pressures", None)
     if grain_pressure is not None:
         samples.grain_pressure = grain_pressure(samples.normal)
-    samples.ess = summary_ess(samples, point_slice=model.dof == 1 and not cone.affine)
-    samples.ess["stuck_fraction"] = stuck / max(steps if attempts is None else attempts, 1)
+    samples.point_slice = model.dof == 1 and not cone.affine
+    samples.diagnostics["stuck_fraction"] = stuck / max(steps if attempts is None else attempts, 1)
     return samples
 
 
@@ -69,7 +81,8 @@ CONSTANT_RTOL = 1e-12
 
 
 def _constant(v) -> bool:
-    return bool(np.ptp(v) <= CONSTANT_RTOL * max(float(np.abs(v).max()), 1e-300))
+    lo, hi = float(v.min()), float(v.max())
+    return hi - lo <= CONSTANT_RTOL * max(abs(lo), abs(hi), 1e-300)
 
 
 def series_ess(values: np.ndarray, determined: bool = False) -> float:
@@ -98,10 +111,10 @@ def summary_ess(s: ForceSamples, point_slice: bool = False) -> dict:
 
     ``point_slice``: the slice {p = 1} is one point (free boundaries, dof 1), so every f_j/p is
     determined and reports n; otherwise a stuck series reports 0 (``series_ess``)."""
-    ratios = s.ratios
+    ratios = np.empty(s.normal.shape[::-1])          # (z, n): each contact's series contiguous
+    np.divide(s.normal.T, s.pressure, out=ratios)
 
     def one(v, determined=False):
         return series_ess(s.per_chain(v), determined)
-    out = {"pressure": one(s.pressure), "f1_over_p": one(ratios[:, 0], point_slice)}
-    out["min_f_over_p"] = min(one(ratios[:, j], point_slice) for j in range(ratios.shape[1]))
-    return out
+    per_contact = [one(row, point_slice) for row in ratios]
+    return {"pressure": one(s.pressure), "f1_over_p": per_contact[0], "min_f_over_p": min(per_contact)}

@@ -106,3 +106,20 @@ def cone_gradient(x, j, idx, mu, out):
     out[0] = 2.0 * mu * mu * x[idx[j, 0]]
     for a in range(1, idx.shape[1]):
         out[a] = -2.0 * x[idx[j, a]]
+
+
+@njit(cache=True)
+def tangential_vectors(x, z, tangents, out):
+    """out[i, j] = T_j tau_j of each stored point x[i] (rows of length m: f, then tau):
+    the contact's tangential force in lab coordinates. tangents (z, d, d-1): T_j's columns;
+    out (n, z, d)."""
+    d = tangents.shape[1]
+    b = tangents.shape[2]
+    for i in range(x.shape[0]):
+        for j in range(z):
+            base = z + j * b
+            for a in range(d):
+                s = 0.0
+                for k in range(b):
+                    s += tangents[j, a, k] * x[i, base + k]
+                out[i, j, a] = s

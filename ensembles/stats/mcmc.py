@@ -1,6 +1,7 @@
-"""MCMC diagnostics (numpy only): autocorrelation time, ESS, MCSE, split R-hat, thinning.
+"""MCMC diagnostics (numpy and scipy.fft): autocorrelation time, ESS, MCSE, split R-hat, thinning.
 
-Chains are given as ``(n,)`` or ``(chains, n)``. Autocovariances come from a zero-padded FFT;
+Chains are given as ``(n,)`` or ``(chains, n)``. Autocovariances come from direct products for
+the first lags and a zero-padded FFT beyond;
 the multi-chain autocorrelation is the combined estimator of Stan / BDA3,
 rho_t = 1 - (W - mean_chain_autocov_t) / var_plus, truncated by Geyer's initial monotone
 sequence: Gamma_j = rho_2j + rho_2j+1 summed while positive and made non-increasing,
@@ -12,6 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import scipy.fft
 
 from ensembles.errors import InvalidInputError
 
@@ -38,27 +40,47 @@ def _as_chains(x):
     return arr
 
 
-def _autocov(x):
-    """Biased (1/n) autocovariance of each row for lags 0..n-1, by FFT with zero padding."""
-    n = x.shape[1]
-    d = x - x.mean(axis=1, keepdims=True)
-    nfft = 1 << (2 * n - 1).bit_length()
-    f = np.fft.rfft(d, n=nfft, axis=1)
-    return np.fft.irfft(f.real**2 + f.imag**2, n=nfft, axis=1)[:, :n] / n
+#: Lags computed by direct products before the FFT (cheaper while the autocorrelation is short).
+_DIRECT_LAGS = (16, 128)
+
+
+def _autocov(d, lags):
+    """Biased (1/n) autocovariances of the centred rows d (m, n) for lags 0..lags-1: direct
+    products for few lags, else a zero-padded FFT (length >= n + lags: no wrap-around)."""
+    m, n = d.shape
+    lags = min(lags, n)
+    if lags <= _DIRECT_LAGS[-1]:
+        out = np.empty((m, lags))
+        for i in range(m):
+            for t in range(lags):
+                out[i, t] = d[i, : n - t] @ d[i, t:]
+        return out / n
+    nfft = scipy.fft.next_fast_len(n + lags, real=True)
+    f = scipy.fft.rfft(d, n=nfft, axis=1)
+    return scipy.fft.irfft(f.real**2 + f.imag**2, n=nfft, axis=1)[:, :lags] / n
 
 
 def _tau(chains):
-    """Integrated autocorrelation time of validated chains (combined over chains)."""
+    """Integrated autocorrelation time of validated chains (combined over chains).
+
+    Geyer's truncation only reads the autocorrelations up to the first non-positive pair, so
+    they are computed for a few lags first (direct products) and for all lags only if the
+    sequence has not stopped by then: the same tau, without an FFT of every long iid chain."""
     m, n = chains.shape
-    acov = _autocov(chains)
-    if m == 1:
-        rho = acov[0] / acov[0, 0]
-    else:
+    d = chains - chains.mean(axis=1, keepdims=True)
+    if m > 1:
         w = chains.var(axis=1, ddof=1).mean()
         var_plus = (n - 1) / n * w + chains.mean(axis=1).var(ddof=1)
-        rho = 1.0 - (w - acov.mean(axis=0)) / var_plus
-    pairs = rho[: 2 * (n // 2)].reshape(-1, 2).sum(axis=1)
-    stop = np.flatnonzero(pairs <= 0)
+    for lags in _DIRECT_LAGS + (n,):
+        acov = _autocov(d, lags)
+        if m == 1:
+            rho = acov[0] / acov[0, 0]
+        else:
+            rho = 1.0 - (w - acov.mean(axis=0)) / var_plus
+        pairs = rho[: 2 * (rho.size // 2)].reshape(-1, 2).sum(axis=1)
+        stop = np.flatnonzero(pairs <= 0)
+        if stop.size or rho.size >= 2 * (n // 2):
+            break
     pairs = np.minimum.accumulate(pairs[: stop[0] if stop.size else pairs.size])
     tau = -1.0 + 2.0 * pairs.sum()
     return max(tau, 1.0 / math.log10(m * n))          # Stan's floor for antithetic chains

@@ -258,7 +258,7 @@ def sample(model, alpha, n, *, seed=None, chains: int = 1, progress: bool = Fals
         out = package(model, x, chains, seconds, model.setup_seconds + setup, method, alpha,
                       1 if thin is None else int(thin), steps, seed, refused,
                       attempts=sum(c["trajectories"] for c in chains_info))
-        out.ess[f"{method}_chains"] = chains_info
+        out.diagnostics[f"{method}_chains"] = chains_info
         return out
     if model.cone.sparse:
         from .local import sample_sparse
