@@ -333,6 +333,18 @@ def test_stuck_series_reports_zero_ess():
     assert one["pressure"] > 20 and one["f1_over_p"] == 0.0 and one["min_f_over_p"] == 0.0
 
 
+def test_ess_summary_is_computed_on_first_access():
+    """sample() returns without the ESS summary; the first read of ``ess`` computes it (the
+    same as ``summary_ess``), keeps it, and lists the sampler's diagnostics with it."""
+    from ensembles.forces.samples import summary_ess
+    s = SingleGrain(grain(6, 3, 1)).sample(1.0, 400, seed=1, method="rounded", chains=2)
+    assert s._ess is None and "stuck_fraction" in s.diagnostics
+    first = s.ess
+    assert {k: first[k] for k in ("pressure", "f1_over_p", "min_f_over_p")} == summary_ess(s)
+    assert first["stuck_fraction"] == s.diagnostics["stuck_fraction"]
+    assert s.ess is first                        # kept, not recomputed
+
+
 def test_one_point_slice_reports_n_exact_draws():
     """dof 1 (an isostatic grain): the slice is one point, f_j / p is the law itself (constant to
     round-off, not stuck): ESS n; the same series without the model's word is not trusted."""

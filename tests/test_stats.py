@@ -303,6 +303,37 @@ def test_autocorr_time_ar1():
     assert autocorr_time(x) == pytest.approx((1 + phi) / (1 - phi), rel=0.10)
 
 
+def _tau_full_fft(x):
+    """The integrated autocorrelation time from every lag at once (the textbook route): the
+    reference the staged computation in ``stats.mcmc`` must equal."""
+    x = np.atleast_2d(x)
+    m, n = x.shape
+    d = x - x.mean(axis=1, keepdims=True)
+    nfft = 1 << (2 * n - 1).bit_length()
+    f = np.fft.rfft(d, n=nfft, axis=1)
+    acov = np.fft.irfft(f.real**2 + f.imag**2, n=nfft, axis=1)[:, :n] / n
+    if m == 1:
+        rho = acov[0] / acov[0, 0]
+    else:
+        w = x.var(axis=1, ddof=1).mean()
+        rho = 1.0 - (w - acov.mean(axis=0)) / ((n - 1) / n * w + x.mean(axis=1).var(ddof=1))
+    pairs = rho[: 2 * (n // 2)].reshape(-1, 2).sum(axis=1)
+    stop = np.flatnonzero(pairs <= 0)
+    pairs = np.minimum.accumulate(pairs[: stop[0] if stop.size else pairs.size])
+    return max(-1.0 + 2.0 * pairs.sum(), 1.0 / math.log10(m * n))
+
+
+@pytest.mark.parametrize("phi, chains, n", [(0.0, 1, 5000), (0.0, 3, 3000), (0.7, 2, 4000),
+                                            (0.995, 1, 20000), (0.999, 2, 3000), (0.9, 1, 5)])
+def test_staged_lags_give_the_full_fft_tau(phi, chains, n):
+    """Few lags by direct products, then all by FFT when Geyer's sequence runs on: the same tau
+    as from every lag at once, for short (iid), medium and long correlations (beyond the 128
+    direct lags) and a chain shorter than the first stage."""
+    rng = np.random.default_rng(3)
+    x = lfilter([1.0], [1.0, -phi], rng.standard_normal((chains, n)), axis=1)
+    assert autocorr_time(x) == pytest.approx(_tau_full_fft(x), rel=1e-12)
+
+
 def test_ess_multichain_iid():
     chains, n = 4, 5000
     x = np.random.default_rng(32).standard_normal((chains, n))
