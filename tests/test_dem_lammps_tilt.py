@@ -1,0 +1,97 @@
+"""The LAMMPS tilt-servo deck (decks/compress_periodic_tilt_lammps.in) and its random start.
+
+The start: random sequential addition in a periodic cube, no two grains closer than GAP x 2 r by
+minimum image, refused when too dense or too small. The deck: a tiny real run (N = 60, short
+stages) keeps every grain, tilts the box (the servo acts on the shear stresses) and refuses a
+start file of another size.
+"""
+import re
+import shutil
+import subprocess
+from importlib import resources
+
+import numpy as np
+import pytest
+
+from dem_reference.random_start import GAP, main, random_spheres, write_data
+from ensembles.errors import InvalidInputError
+
+L_REF, N_REF, PHI = 0.3, 80000, 0.2
+
+
+def _side_radius(n):
+    side = L_REF * (n / N_REF) ** (1 / 3)
+    return side, (PHI * side**3 / (n * 4 / 3 * np.pi)) ** (1 / 3)
+
+
+def test_random_spheres_do_not_overlap_by_minimum_image():
+    side, r0 = _side_radius(500)
+    c = random_spheres(500, side, r0, seed=3)
+    assert c.shape == (500, 3) and c.min() >= 0 and c.max() < side
+    d = c[:, None] - c[None]
+    d -= side * np.round(d / side)
+    dist = np.sqrt((d**2).sum(-1))
+    np.fill_diagonal(dist, np.inf)
+    assert dist.min() >= GAP * 2 * r0
+    # uniform: each half of each axis holds about half the grains (binomial, 5 sigma)
+    for a in range(3):
+        assert abs((c[:, a] < side / 2).sum() - 250) < 5 * np.sqrt(125)
+    assert np.array_equal(c, random_spheres(500, side, r0, seed=3))
+
+
+@pytest.mark.parametrize("args, match", [((10, 0.01, 0.004, 1), "packing fraction"),
+                                         ((5, 0.02, 0.004, 1), "under 3 contact distances"),
+                                         ((0, 0.1, 0.004, 1), "n >= 1")])
+def test_random_spheres_refuses(args, match):
+    with pytest.raises(InvalidInputError, match=match):
+        random_spheres(*args)
+
+
+def test_data_file_round_trip(tmp_path):
+    side, r0 = _side_radius(40)
+    out = tmp_path / "start.data"
+    main(["40", repr(side), repr(r0), "5", "2500", str(out)])
+    text = out.read_text()
+    assert "40 atoms" in text and "0 0 0 xy xz yz" in text
+    rows = np.array([list(map(float, l.split())) for l in text.split("Atoms # sphere")[1].strip().splitlines()])
+    assert rows.shape == (40, 7) and np.allclose(rows[:, 2], 2 * r0) and np.allclose(rows[:, 3], 2500)
+    assert np.allclose(rows[:, 4:], random_spheres(40, side, r0, seed=5))
+
+
+def _deck(tmp_path):
+    deck = tmp_path / "in.tilt"
+    deck.write_text(resources.files("dem_reference").joinpath("decks/compress_periodic_tilt_lammps.in").read_text())
+    return deck
+
+
+SHORT = ["-var", "t_grow", "0.005", "-var", "t_relax", "0.002", "-var", "t_max", "0.04",
+         "-var", "check_every", "1000"]
+
+
+@pytest.mark.lammps
+@pytest.mark.skipif(shutil.which("lmp") is None, reason="LAMMPS (lmp) not on PATH (apt-get install -y lammps)")
+def test_tilt_deck_runs_keeps_grains_and_tilts(tmp_path):
+    n = 60
+    side, r0 = _side_radius(n)
+    write_data(tmp_path / "start.data", random_spheres(n, side, r0, seed=2), side, r0, 2500.0)
+    deck = _deck(tmp_path)
+    run = subprocess.run(["lmp", "-in", deck.name, "-log", "log.lammps", "-echo", "none", "-var", "N", str(n),
+                          "-var", "I", "5e-2"] + SHORT, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout[-2000:]
+    checks = re.findall(r"DEMCHECK step=(\d+) .*? xy=(\S+) xz=(\S+) yz=(\S+)", run.stdout)
+    assert len(checks) >= 3 and "DEMFINAL" in run.stdout
+    tilts = np.array([[float(v) for v in row[1:]] for row in checks])
+    assert np.abs(tilts[-1]).max() > 0              # the servo sheared the box
+    atoms = re.findall(r"^\s+\d+\s+(\d+)\s", run.stdout, re.M)        # thermo rows: step atoms ...
+    assert atoms and set(atoms) == {str(n)}
+
+
+@pytest.mark.lammps
+@pytest.mark.skipif(shutil.which("lmp") is None, reason="LAMMPS (lmp) not on PATH (apt-get install -y lammps)")
+def test_tilt_deck_refuses_a_start_of_another_size(tmp_path):
+    side, r0 = _side_radius(60)
+    write_data(tmp_path / "start.data", random_spheres(60, side, r0, seed=2), side, r0, 2500.0)
+    deck = _deck(tmp_path)
+    run = subprocess.run(["lmp", "-in", deck.name, "-log", "log.lammps", "-echo", "none", "-var", "N", "70"] + SHORT,
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert run.returncode != 0 and "DEMSTATUS bad_start: 60 grains" in run.stdout
