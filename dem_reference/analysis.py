@@ -318,7 +318,8 @@ def analyse(packing, *, rattler_rule: str = "load", force_threshold: float = 0.0
     box = np.asarray(packing.box, float)
     d = 2.0 * float(rad.mean())
     periodic = np.asarray(packing.periodic, bool)
-    cells = tessellate(pos, box, backend=voronoi_backend, periodic=periodic)
+    cells = tessellate(pos, box, backend=voronoi_backend, periodic=periodic,
+                       tilt=getattr(packing, "tilt", None))
 
     pr = _rows_of(packing, packing.pairs, "contacts")
     wr = _rows_of(packing, packing.wall_grain, "wall contacts")

@@ -15,6 +15,7 @@ import numpy as np
 
 from .analysis import (FACE_AREA_CUT, FORMAT, RATTLER_RULES, _SENSITIVITY, AnalysisInputError,
                        GrainTable, _check, _rows_of, analyse, force_bearing, rattlers)
+from . import cell
 from .errors import EnsembleError
 from .packing import Packing
 
@@ -37,16 +38,32 @@ def _invariants(sig):
             "asymmetry": float(np.linalg.norm(sig - sig.T) / (2 * norm)) if norm > 0 else 0.0}
 
 
+def _tilted(packing) -> bool:
+    tilt = getattr(packing, "tilt", None)
+    return tilt is not None and bool(np.any(np.asarray(tilt, float) != 0))
+
+
+def _box_coords(packing, y):
+    """Points in the coordinates regions and slabs are drawn in: the points themselves in an
+    orthorhombic box; in a triclinic one lo + s (hi - lo), s their fractional coordinates, so
+    that slabs and regions follow the tilted cell's faces."""
+    if not _tilted(packing):
+        return y
+    box = np.asarray(packing.box, float)
+    return box[:, 0] + cell.fractional(y, box, packing.tilt) * (box[:, 1] - box[:, 0])
+
+
 def _branches(packing, pr, pos, box):
     """Branch vectors x_j - x_i per contact (minimum image along periodic axes) and branch
-    midpoints (wrapped into the box along periodic axes)."""
+    midpoints (wrapped into the box along periodic axes; in a triclinic box in the coordinates
+    of ``_box_coords``)."""
     if not len(pr):
         return np.zeros((0, 3)), np.zeros((0, 3))
     per = np.asarray(packing.periodic, bool)
     if not per.any():
         return pos[pr[:, 1]] - pos[pr[:, 0]], 0.5 * (pos[pr[:, 0]] + pos[pr[:, 1]])
     bvec = np.asarray(packing.branch_vectors, float)
-    mid = pos[pr[:, 0]] + 0.5 * bvec
+    mid = _box_coords(packing, pos[pr[:, 0]] + 0.5 * bvec)
     lo, length = box[per, 0], box[per, 1] - box[per, 0]
     mid[:, per] = lo + np.mod(mid[:, per] - lo, length)
     return bvec, mid
@@ -84,7 +101,8 @@ def stress(packing: Packing, *, region=None, convention="midpoint", walls=True) 
         if convention == "midpoint":
             keep = inside(mid) if len(pr) else np.zeros(0, bool)
         elif convention == "both":
-            keep = inside(pos[pr[:, 0]]) & inside(pos[pr[:, 1]]) if len(pr) else np.zeros(0, bool)
+            at = _box_coords(packing, pos)
+            keep = inside(at[pr[:, 0]]) & inside(at[pr[:, 1]]) if len(pr) else np.zeros(0, bool)
         else:
             raise AnalysisInputError(f"convention must be 'midpoint' or 'both', got {convention!r}")
         walls = False

@@ -167,7 +167,7 @@ def assemble(path=None, *, frictionless_walls=None, repair=True, atoms=None, pai
     check_inside(at["ids"], at["positions"], at["radii"], box,
                  str(folder) if wfile is not None else str(files["atoms"]),
                  periodic=at["periodic"], sources=None if wfile is not None else sources)
-    pr = complete_contacts(pr, at, box, at["periodic"])
+    pr = complete_contacts(pr, at, box, at["periodic"], at.get("tilt"))
     wall = dict(wall, wall_index=wall_index)
     meta["files"] = {k: str(files[k]) for k in ("atoms", "pairs", "walls", "wall_file")
                      if files[k]}
@@ -189,4 +189,5 @@ def assemble(path=None, *, frictionless_walls=None, repair=True, atoms=None, pai
                    pairs=pr["pairs"], force=force, force_normal=pr["force_normal"],
                    force_tangential=force_t, contact_point=pr["contact_point"],
                    wall_index=wall["wall_index"], wall_grain=wall["wall_grain"],
-                   wall_force=wall_force, box=box, meta=meta, periodic=at["periodic"])
+                   wall_force=wall_force, box=box, meta=meta, periodic=at["periodic"],
+                   tilt=np.zeros(3) if at.get("tilt") is None else at["tilt"])

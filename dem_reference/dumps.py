@@ -23,7 +23,8 @@ from .layouts import column_names
 @dataclass
 class Dump:
     """One snapshot of a text dump: ``columns[name]`` is a float array (n,); ``box`` (3, 2) the
-    BOX BOUNDS; ``bounds`` their flags (e.g. ``["pp", "pp", "ff"]``; None if the header has none);
+    cell's lo/hi per axis (the BOX BOUNDS; for a triclinic box the cell's own, ``tilt`` its
+    tilt factors, see ``dem_reference.cell``); ``bounds`` their flags (e.g. ``["pp", "pp", "ff"]``; None if the header has none);
     ``kind`` "atoms" or "local"; ``steps`` the timesteps of every snapshot in the file."""
 
     path: str
@@ -33,6 +34,7 @@ class Dump:
     bounds: list | None = None
     kind: str = "atoms"
     steps: tuple = ()
+    tilt: np.ndarray | None = None      # (xy, xz, yz) of a triclinic box, None if orthogonal
 
     def __len__(self):
         return len(next(iter(self.columns.values()))) if self.columns else 0
@@ -211,15 +213,35 @@ def _short(steps):
 
 
 def _box(lines, i, path):
-    flags = lines[i + 4].split()[3:]
-    if len(flags) > 3:
-        raise DumpFormatError(f"{path}: a triclinic box ({lines[i + 4].strip()}); only orthogonal "
-                              "boxes are supported: write the run in an orthogonal box.")
+    """(box (3, 2) lo/hi, flags or None, tilt (xy, xz, yz) or None) of a snapshot header. A
+    triclinic header (``BOX BOUNDS xy xz yz pp pp pp``) gives each axis' bounding extent and a
+    tilt factor; the cell's own lo/hi follow as LAMMPS writes them (its dump documentation):
+    xlo = xlo_bound - min(0, xy, xz, xy + xz), xhi = xhi_bound - max(0, xy, xz, xy + xz),
+    ylo = ylo_bound - min(0, yz), yhi = yhi_bound - max(0, yz)."""
+    words = lines[i + 4].split()[3:]
+    triclinic = words[:3] == ["xy", "xz", "yz"]
+    flags = words[3:] if triclinic else words
+    if len(flags) > 3 or (not triclinic and any(w in ("xy", "xz", "yz") for w in words)):
+        raise DumpFormatError(f"{path}: unreadable BOX BOUNDS line ({lines[i + 4].strip()}): "
+                              "expected 'ITEM: BOX BOUNDS [xy xz yz] f1 f2 f3'")
+    ncol = 3 if triclinic else 2
     try:
-        box = np.array([[float(v) for v in lines[i + 5 + a].split()[:2]] for a in range(3)])
+        rows = np.array([[float(v) for v in lines[i + 5 + a].split()[:ncol]] for a in range(3)])
     except (ValueError, IndexError) as exc:
         raise DumpFormatError(f"{path}: malformed BOX BOUNDS near line {i + 5} ({exc})") from exc
-    return box, (flags if len(flags) == 3 else None)
+    if rows.shape != (3, ncol):
+        raise DumpFormatError(f"{path}: malformed BOX BOUNDS near line {i + 5}: {ncol} numbers per "
+                              "axis expected")
+    flags = flags if len(flags) == 3 else None
+    if not triclinic:
+        return rows, flags, None
+    xy, xz, yz = rows[:, 2]
+    box = rows[:, :2].copy()
+    box[0, 0] -= min(0.0, xy, xz, xy + xz)
+    box[0, 1] -= max(0.0, xy, xz, xy + xz)
+    box[1, 0] -= min(0.0, yz)
+    box[1, 1] -= max(0.0, yz)
+    return box, flags, np.array([xy, xz, yz])
 
 
 def read_dump(path, snapshot: int = -1, layouts=None, timestep: int | None = None) -> Dump:
@@ -232,7 +254,7 @@ def read_dump(path, snapshot: int = -1, layouts=None, timestep: int | None = Non
     lines = read_lines(path)
     snaps = _scan(lines, path)
     i, step, n = _pick(snaps, path, snapshot, timestep)
-    box, bounds = _box(lines, i, path)
+    box, bounds, tilt = _box(lines, i, path)
     head = lines[i + 8]
     kind = "atoms" if head.startswith("ITEM: ATOMS") else "local"
     start, stop = i + 9, i + 9 + n
@@ -248,7 +270,7 @@ def read_dump(path, snapshot: int = -1, layouts=None, timestep: int | None = Non
     except ValueError as exc:
         raise DumpFormatError(f"{path}: non-numeric value in the data rows ({exc})") from exc
     cols = {name: data[:, k].copy() for k, name in enumerate(names)}
-    return Dump(str(path), step, box, cols, bounds, kind, tuple(s[1] for s in snaps))
+    return Dump(str(path), step, box, cols, bounds, kind, tuple(s[1] for s in snaps), tilt)
 
 
 def header_names(path, layouts) -> list[str]:

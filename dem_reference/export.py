@@ -27,11 +27,22 @@ CONTACT_COLUMNS = ("id1", "id2", "fx", "fy", "fz", "fnx", "fny", "fnz", "ftx", "
                    "cpx", "cpy", "cpz")
 
 
-def _header(step, what, n, box, periodic, names):
+def _header(step, what, n, box, periodic, names, tilt=None):
+    """A LAMMPS dump header; a nonzero ``tilt`` writes the triclinic form (each axis' bounding
+    extent and its tilt factor, the inverse of ``dumps._box``)."""
     flags = " ".join("pp" if p else "ff" for p in periodic)
+    tilted = tilt is not None and np.any(np.asarray(tilt, float) != 0)
     lines = ["ITEM: TIMESTEP", str(int(step)), f"ITEM: NUMBER OF {what}", str(int(n)),
-             f"ITEM: BOX BOUNDS {flags}"]
-    lines += [f"{lo!r} {hi!r}" for lo, hi in np.asarray(box, float).tolist()]
+             f"ITEM: BOX BOUNDS {'xy xz yz ' if tilted else ''}{flags}"]
+    box = np.asarray(box, float)
+    if not tilted:
+        lines += [f"{lo!r} {hi!r}" for lo, hi in box.tolist()]
+    else:
+        xy, xz, yz = (float(v) for v in tilt)
+        bounds = box.copy()
+        bounds[0] += [min(0.0, xy, xz, xy + xz), max(0.0, xy, xz, xy + xz)]
+        bounds[1] += [min(0.0, yz), max(0.0, yz)]
+        lines += [f"{lo!r} {hi!r} {t!r}" for (lo, hi), t in zip(bounds.tolist(), (xy, xz, yz))]
     item = "ATOMS" if what == "ATOMS" else "ENTRIES"
     lines.append(f"ITEM: {item} " + " ".join(names))
     return lines
@@ -86,7 +97,8 @@ def write_grains(path, packing, table, fne=None) -> Path:
         kinds += ["float", "float"]
         names += ["fne_mean", "fne_std"]
     step = packing.meta.get("step", 0)
-    lines = _header(step, "ATOMS", packing.n_grains, packing.box, packing.periodic, names)
+    lines = _header(step, "ATOMS", packing.n_grains, packing.box, packing.periodic, names,
+                    getattr(packing, "tilt", None))
     return _write(path, lines + _rows(cols, kinds))
 
 
@@ -100,7 +112,7 @@ def write_contacts(path, packing) -> Path:
     kinds = ["int", "int"] + ["float"] * (len(CONTACT_COLUMNS) - 2)
     step = packing.meta.get("step", 0)
     lines = _header(step, "ENTRIES", packing.n_contacts, packing.box, packing.periodic,
-                    CONTACT_COLUMNS)
+                    CONTACT_COLUMNS, getattr(packing, "tilt", None))
     return _write(path, lines + _rows(cols, kinds))
 
 

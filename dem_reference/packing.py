@@ -5,6 +5,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .cell import minimum_image
+
 
 @dataclass
 class Packing:
@@ -16,7 +18,9 @@ class Packing:
     ``force_tangential``; ``contact_point[c]`` is the contact point. Wall contacts: ``wall_index[w]``
     (0..5 = xlo xhi ylo yhi zlo zhi), ``wall_grain[w]`` (atom id) and ``wall_force[w]`` (force on the
     grain). ``box[a] = (lo, hi)`` is the wall position along axis a, or the period along a
-    periodic axis (``periodic[a]`` True: no walls there, branch vectors by minimum image).
+    periodic axis (``periodic[a]`` True: no walls there, branch vectors by minimum image);
+    ``tilt`` = (xy, xz, yz) of a triclinic periodic box (zeros: orthorhombic; see
+    :mod:`dem_reference.cell`).
     ``meta`` holds provenance (pressure, LIGGGHTS version, deck parameters, time step, ...).
     """
 
@@ -34,6 +38,7 @@ class Packing:
     box: np.ndarray
     meta: dict = field(default_factory=dict)
     periodic: np.ndarray = field(default_factory=lambda: np.zeros(3, bool))
+    tilt: np.ndarray = field(default_factory=lambda: np.zeros(3))   # (xy, xz, yz), triclinic box
 
     @property
     def n_grains(self) -> int:
@@ -63,6 +68,5 @@ class Packing:
         b = self.positions[r[:, 1]] - self.positions[r[:, 0]]
         periodic = np.asarray(self.periodic, bool)
         if periodic.any():
-            length = np.asarray(self.box, float)[:, 1] - np.asarray(self.box, float)[:, 0]
-            b[:, periodic] -= length[periodic] * np.round(b[:, periodic] / length[periodic])
+            b = minimum_image(b, self.box, periodic, self.tilt)
         return b

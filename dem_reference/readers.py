@@ -19,7 +19,8 @@ from .errors import DumpFormatError
 from .layouts import COMPUTE_KEYWORDS, PAIR_KEYWORDS, WALL_KEYWORDS, local_names  # noqa: F401
 from .packing import Packing
 from .runfolder import ATOM_HINT, PAIR_HINT
-from .walls import FACES, minimum_image, wrap
+from .cell import cartesian, check_tilt, minimum_image, wrap
+from .walls import FACES
 
 WALL_NAMES = FACES
 _COORDS = (("x", "y", "z"), ("xu", "yu", "zu"), ("xs", "ys", "zs"), ("xsu", "ysu", "zsu"))
@@ -30,8 +31,8 @@ def _positions(d: Dump) -> np.ndarray:
     for names in _COORDS:
         if all(c in d.columns for c in names):
             x = np.column_stack([d.columns[c] for c in names])
-            if names[0].startswith("xs"):
-                x = d.box[:, 0] + x * (d.box[:, 1] - d.box[:, 0])
+            if names[0].startswith("xs"):              # scaled: fractional coordinates
+                x = cartesian(x, d.box, d.tilt)
             return x
     raise DumpFormatError(f"{d.path}: no grain positions (columns x y z, xu yu zu or xs ys zs; "
                           f"present: {' '.join(d.columns)}); write the atom dump as {ATOM_HINT}.")
@@ -42,7 +43,8 @@ def read_atoms(path, snapshot: int = -1, timestep: int | None = None) -> dict:
     sorted by id; positions wrapped into the box along periodic axes."""
     d = read_dump(path, snapshot=snapshot, timestep=timestep)
     ids = d.ints("id", hint=f"The atom dump needs atom ids: write it as {ATOM_HINT}.")
-    x = wrap(_positions(d), d.box, d.periodic)
+    check_tilt(d.tilt, d.periodic)
+    x = wrap(_positions(d), d.box, d.periodic, d.tilt)
     if "radius" in d.columns:
         radii = d.columns["radius"]
     elif "diameter" in d.columns:
@@ -58,7 +60,7 @@ def read_atoms(path, snapshot: int = -1, timestep: int | None = None) -> dict:
     order = np.argsort(ids)
     out = {"ids": ids[order], "positions": x[order], "radii": np.asarray(radii)[order],
            "step": d.timestep, "box": d.box, "periodic": d.periodic, "bounds": d.bounds,
-           "steps": d.steps}
+           "steps": d.steps, "tilt": d.tilt}
     for a, b in (("v", ("vx", "vy", "vz")), ("f", ("fx", "fy", "fz")),
                  ("omega", ("omegax", "omegay", "omegaz"))):
         if all(c in d.columns for c in b):
@@ -143,7 +145,7 @@ def check_inside(ids, positions, radii, box, path="atoms", max_overlap=0.5, peri
             "plates: check the steps and the walls (pass deck= or the wall dump).")
 
 
-def complete_contacts(pairs: dict, atoms: dict, box, periodic) -> dict:
+def complete_contacts(pairs: dict, atoms: dict, box, periodic, tilt=None) -> dict:
     """Fill what the contact dump lacks: force = normal + tangential; the normal/tangential split
     of the force along the line of centres (LIGGGHTS' definition); contact points at
     (x_i r_j + x_j r_i) / (r_i + r_j) with the minimum-image branch vector (LIGGGHTS' formula)."""
@@ -151,7 +153,7 @@ def complete_contacts(pairs: dict, atoms: dict, box, periodic) -> dict:
     ids = atoms["ids"]
     rows = np.searchsorted(ids, pairs["pairs"].ravel()).reshape(-1, 2)
     x, r = atoms["positions"], atoms["radii"]
-    branch = minimum_image(x[rows[:, 1]] - x[rows[:, 0]], box, periodic)
+    branch = minimum_image(x[rows[:, 1]] - x[rows[:, 0]], box, periodic, tilt)
     if out["force"] is None:
         out["force"] = out["force_normal"] + out["force_tangential"]
     if out["force_normal"] is None or out["force_tangential"] is None:

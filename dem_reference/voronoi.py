@@ -43,6 +43,7 @@ from itertools import chain
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import cell
 from .errors import InvalidInputError
 
 __all__ = ["Cells", "tessellate", "VoronoiInputError", "PointsOutsideBoxError",
@@ -131,11 +132,15 @@ class Cells:
 
 
 # --------------------------------------------------------------------------- input checks
-def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None, periodic=None):
+def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None, periodic=None,
+                 tilt=None):
     """Validated (points (n,3) float, box (3,2) float, length unit); raises VoronoiInputError.
 
     Along ``periodic`` axes the points are wrapped into the box (not refused) and the separation
-    check uses the minimum image."""
+    check uses the minimum image. A triclinic box (``tilt``, fully periodic): the points are
+    wrapped into the tilted cell and the separation is checked in its unsheared coordinates
+    (fractional times the side lengths: off by at most the tilt strain, harmless for a check of
+    coincident points)."""
     periodic = check_periodic(periodic)
     try:
         pts = np.asarray(points, dtype=float)
@@ -154,7 +159,10 @@ def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None
         raise VoronoiInputError(f"point row {bad} is not finite ({pts[bad].tolist()}); "
                                 "drop or fix NaN/inf positions")
     lo, hi = box[:, 0], box[:, 1]
-    if periodic.any():
+    tilted = tilt is not None and bool(np.any(np.asarray(tilt, float) != 0))
+    if tilted:
+        pts = cell.wrap(pts, box, periodic, tilt)
+    elif periodic.any():
         pts = _wrap(pts, box, periodic)
     outside = (pts < lo) | (pts > hi)
     outside[:, periodic] = False
@@ -173,7 +181,8 @@ def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None
     if pts.shape[0] > 1:
         if periodic.any():  # minimum image along the periodic axes (boxsize 0: not periodic)
             size = np.where(periodic, hi - lo, 0.0)
-            shifted = pts - np.where(periodic, lo, 0.0)
+            shifted = (cell.fractional(pts, box, tilt) * (hi - lo) if tilted
+                       else pts - np.where(periodic, lo, 0.0))
             shifted[:, periodic] = np.minimum(shifted[:, periodic], np.nextafter(size[periodic], 0))
             tree = cKDTree(shifted, boxsize=size)
         else:
@@ -233,15 +242,18 @@ def polygon_areas(vertices, face_len, face_vert):
 
 
 # --------------------------------------------------------------------------- backends
-def _pyvoro2_cells(x, ext, periodic=None):
+def _pyvoro2_cells(x, ext, periodic=None, vectors=None):
+    """``vectors`` (3, 3), rows a, b, c: a fully periodic triclinic cell (``ext`` unused)."""
     import pyvoro2
 
     n = x.shape[0]
-    bounds = tuple((0.0, float(e)) for e in ext)
-    if periodic is not None and np.any(periodic):
+    if vectors is not None:
+        domain = pyvoro2.PeriodicCell(tuple(tuple(float(v) for v in row) for row in vectors))
+    elif periodic is not None and np.any(periodic):
+        bounds = tuple((0.0, float(e)) for e in ext)
         domain = pyvoro2.OrthorhombicCell(bounds, periodic=tuple(bool(v) for v in periodic))
     else:
-        domain = pyvoro2.Box(bounds)
+        domain = pyvoro2.Box(tuple((0.0, float(e)) for e in ext))
     try:
         cells = pyvoro2.compute(x, domain=domain, return_adjacency=False, output="cells")
     except ValueError as exc:  # checked above; anything left is pyvoro2's own refusal
@@ -352,7 +364,7 @@ clip_cells.fallback = np.zeros(0, np.int64)
 
 
 def tessellate(points, box, *, backend: str = "pyvoro2", length_unit: float | None = None,
-               periodic=None) -> Cells:
+               periodic=None, tilt=None) -> Cells:
     """Voronoi cells of ``points`` (n, 3) inside the walls ``box`` (3, 2) of (lo, hi).
 
     ``periodic``: three booleans (e.g. ``Packing.periodic``); along a periodic axis the box is
@@ -369,11 +381,20 @@ def tessellate(points, box, *, backend: str = "pyvoro2", length_unit: float | No
         raise VoronoiInputError("the numba Voronoi backend handles walled boxes only; this box is "
                                 f"periodic along {''.join('xyz'[a] for a in np.flatnonzero(periodic))}"
                                 ": use backend='pyvoro2' (--voronoi-backend pyvoro2)")
-    pts, box, unit = check_points(points, box, length_unit=length_unit, periodic=periodic)
-    x, ext = _scaled(pts, box, unit)
-    if backend == "pyvoro2":
+    tilted = tilt is not None and bool(np.any(np.asarray(tilt, float) != 0))
+    if tilted and (backend != "pyvoro2" or not periodic.all()):
+        raise VoronoiInputError("a triclinic box (tilt != 0) needs a fully periodic box and the "
+                                f"pyvoro2 backend; got periodic {periodic.tolist()}, backend {backend!r}")
+    pts, box, unit = check_points(points, box, length_unit=length_unit, periodic=periodic,
+                                  tilt=tilt if tilted else None)
+    if tilted:                # the tilted cell from the origin, in length units
+        x = np.ascontiguousarray((pts - box[:, 0]) / unit)
+        volume, ptr, nb, area = _pyvoro2_cells(x, None, vectors=cell.lattice(box, tilt).T / unit)
+    elif backend == "pyvoro2":
+        x, ext = _scaled(pts, box, unit)
         volume, ptr, nb, area = _pyvoro2_cells(x, ext, periodic)
     else:
+        x, ext = _scaled(pts, box, unit)
         volume, ptr, nb, area = clip_cells(x, ext)
     return Cells(volume=volume * unit**3, face_ptr=ptr, face_neighbor=nb, face_area=area * unit**2,
                  box=box.copy(), length_unit=unit, backend=backend, periodic=periodic.copy())

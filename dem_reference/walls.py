@@ -88,21 +88,3 @@ def resolve_box(positions, radii, bounds_box, periodic, known, margin=0.0):
             box[axis, side] = value
             sources[FACES[face]] = f"the grains' extent + {margin:g} d"
     return box, sources
-
-
-def wrap(positions, box, periodic):
-    """Positions wrapped into the box along the periodic axes."""
-    out = np.array(positions, float)
-    for a in np.flatnonzero(periodic):
-        lo, length = box[a, 0], box[a, 1] - box[a, 0]
-        out[:, a] = lo + np.mod(out[:, a] - lo, length)
-    return out
-
-
-def minimum_image(vectors, box, periodic):
-    """Vectors shortened to their minimum image along the periodic axes."""
-    out = np.array(vectors, float)
-    for a in np.flatnonzero(periodic):
-        length = box[a, 1] - box[a, 0]
-        out[:, a] -= length * np.round(out[:, a] / length)
-    return out

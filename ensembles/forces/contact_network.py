@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
+from dem_reference.cell import minimum_image
+
 from ..errors import InvalidInputError
 
 _WALL_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], float)
@@ -64,24 +66,21 @@ def select_box(packing, box) -> np.ndarray:
     return np.asarray(packing.ids)[inside]
 
 
-def _periodic_lengths(packing):
-    """Box lengths along the packing's periodic axes (NaN along the others), or None when no
-    axis is periodic (a packing without ``periodic`` has none)."""
+def _periodic_cell(packing):
+    """(box, periodic, tilt) of a packing with periodic axes, or None when no axis is periodic
+    (a packing without ``periodic`` has none): what ``dem_reference.cell.minimum_image`` takes."""
     periodic = np.asarray(getattr(packing, "periodic", np.zeros(3, bool)), bool)
     if not periodic.any():
         return None
-    box = np.asarray(packing.box, float)
-    return np.where(periodic, box[:, 1] - box[:, 0], np.nan)
+    return np.asarray(packing.box, float), periodic, getattr(packing, "tilt", None)
 
 
-def _periodic_arms(centre, cp, branch, lengths):
+def _periodic_arms(centre, cp, branch, cell):
     """(normal, arm to the contact point from the grain at ``centre``, arm from the other grain)
     of a contact whose minimum-image ``branch`` vector runs from the grain at ``centre`` to the
     other: the contact point is taken at its image nearest the first grain, so both arms are
     short whichever image the dump wrote it at."""
-    arm = cp - centre
-    axes = np.isfinite(lengths)
-    arm[axes] -= lengths[axes] * np.round(arm[axes] / lengths[axes])
+    arm = minimum_image((cp - centre)[None, :], *cell)[0]
     return branch / np.linalg.norm(branch), arm, arm - branch
 
 
@@ -112,7 +111,7 @@ def _grain_contacts(packing, index, image):
     """Lists (a, b, normal, ra, rb, point, force, jump) of the grain-grain contacts touching the
     cluster (``index``: atom id -> cluster row), oriented from the cluster grain; ``jump`` is
     the periodic shift between b's stored position and its image beside a (zeros without
-    ``image``, the periodic box lengths)."""
+    ``image``, the periodic cell)."""
     pos = packing.positions
     out = [[] for _ in range(8)]
     prow = (packing.rows(packing.pairs.ravel()).reshape(-1, 2) if packing.n_contacts
@@ -153,7 +152,7 @@ def cluster_contacts(packing, grain_ids) -> tuple[np.ndarray, ClusterContacts]:
         raise InvalidInputError("some cluster ids are not grain ids of this packing")
     index = {int(g): k for k, g in enumerate(grain_ids)}
     pos, rad = packing.positions, packing.radii
-    image = _periodic_lengths(packing)
+    image = _periodic_cell(packing)
     a, b, normal, ra, rb, point, force, jump = _grain_contacts(packing, index, image)
     for w, g, f in zip(packing.wall_index, packing.wall_grain, packing.wall_force):
         k = index.get(int(g), -1)
