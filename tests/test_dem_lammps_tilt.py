@@ -2,8 +2,9 @@
 
 The start: random sequential addition in a periodic cube, no two grains closer than GAP x 2 r by
 minimum image, refused when too dense or too small. The deck: a tiny real run (N = 60, short
-stages) keeps every grain, tilts the box (the servo acts on the shear stresses) and refuses a
-start file of another size.
+stages, I = 1e-2, ~20 s) keeps every grain, tilts the box (the servo acts on the shear
+stresses), and its final state loads as a triclinic packing whose contact stress is the deck's
+own pressure tensor; a start file of another size is refused.
 """
 import re
 import shutil
@@ -64,8 +65,11 @@ def _deck(tmp_path):
     return deck
 
 
-SHORT = ["-var", "t_grow", "0.005", "-var", "t_relax", "0.002", "-var", "t_max", "0.04",
-         "-var", "check_every", "1000"]
+SHORT = {"t_grow": "0.005", "t_relax": "0.002", "t_max": "0.04", "check_every": "1000"}
+
+
+def _vars(**extra):
+    return [w for k, v in {**SHORT, **extra}.items() for w in ("-var", k, str(v))]
 
 
 @pytest.mark.lammps
@@ -75,8 +79,11 @@ def test_tilt_deck_runs_keeps_grains_and_tilts(tmp_path):
     side, r0 = _side_radius(n)
     write_data(tmp_path / "start.data", random_spheres(n, side, r0, seed=2), side, r0, 2500.0)
     deck = _deck(tmp_path)
-    run = subprocess.run(["lmp", "-in", deck.name, "-log", "log.lammps", "-echo", "none", "-var", "N", str(n),
-                          "-var", "I", "5e-2"] + SHORT, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    for sub in ("final", "restart"):
+        (tmp_path / sub).mkdir()
+    run = subprocess.run(["lmp", "-in", deck.name, "-log", "log.lammps", "-echo", "none"]
+                         + _vars(N=n, I="1e-2", t_max="1.5"), cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stdout[-2000:]
     checks = re.findall(r"DEMCHECK step=(\d+) .*? xy=(\S+) xz=(\S+) yz=(\S+)", run.stdout)
     assert len(checks) >= 3 and "DEMFINAL" in run.stdout
@@ -84,6 +91,21 @@ def test_tilt_deck_runs_keeps_grains_and_tilts(tmp_path):
     assert np.abs(tilts[-1]).max() > 0              # the servo sheared the box
     atoms = re.findall(r"^\s+\d+\s+(\d+)\s", run.stdout, re.M)        # thermo rows: step atoms ...
     assert atoms and set(atoms) == {str(n)}
+    # the final state loads as a triclinic periodic packing: the deck's tilt, its grains, and
+    # the contact stress of the dumped contacts equal to the deck's own pressure tensor
+    import dem_reference
+    from dem_reference.analysis_summary import stress
+    pk = dem_reference.load(tmp_path)
+    box = dict(line.split(None, 1) for line in (tmp_path / "final" / "box.txt").read_text().splitlines()
+               if not line.startswith("#"))
+    np.testing.assert_allclose(pk.tilt, [float(v) for v in box["tilt"].split()], rtol=1e-9)
+    np.testing.assert_allclose(pk.tilt, tilts[-1], rtol=1e-9)
+    assert pk.n_grains == n and pk.periodic.all()
+    deck = np.array([float(v) for v in box["stress"].split()])
+    ours = np.asarray(stress(pk)["tensor"])
+    p = deck[:3].mean()
+    assert p > 0.5 * 55.5                      # compressed to near the target
+    np.testing.assert_allclose(ours[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]], deck, atol=1e-3 * p)
 
 
 @pytest.mark.lammps
@@ -92,6 +114,6 @@ def test_tilt_deck_refuses_a_start_of_another_size(tmp_path):
     side, r0 = _side_radius(60)
     write_data(tmp_path / "start.data", random_spheres(60, side, r0, seed=2), side, r0, 2500.0)
     deck = _deck(tmp_path)
-    run = subprocess.run(["lmp", "-in", deck.name, "-log", "log.lammps", "-echo", "none", "-var", "N", "70"] + SHORT,
+    run = subprocess.run(["lmp", "-in", deck.name, "-log", "log.lammps", "-echo", "none"] + _vars(N=70),
                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert run.returncode != 0 and "DEMSTATUS bad_start: 60 grains" in run.stdout
