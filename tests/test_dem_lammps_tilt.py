@@ -101,11 +101,25 @@ def test_tilt_deck_runs_keeps_grains_and_tilts(tmp_path):
     np.testing.assert_allclose(pk.tilt, [float(v) for v in box["tilt"].split()], rtol=1e-9)
     np.testing.assert_allclose(pk.tilt, tilts[-1], rtol=1e-9)
     assert pk.n_grains == n and pk.periodic.all()
-    deck = np.array([float(v) for v in box["stress"].split()])
+    tensor = np.array([float(v) for v in box["stress"].split()])
     ours = np.asarray(stress(pk)["tensor"])
-    p = deck[:3].mean()
+    p = tensor[:3].mean()
     assert p > 0.5 * 55.5                      # compressed to near the target
-    np.testing.assert_allclose(ours[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]], deck, atol=1e-3 * p)
+    np.testing.assert_allclose(ours[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]], tensor, atol=1e-3 * p)
+    # resumed from its restart the packing stays where it was: the contact history (tangential
+    # springs) and the contact cutoff survive read_restart (a lost history let a static 60-grain
+    # packing slip from 55.5 to 44 Pa within 1000 steps)
+    final = re.search(r"DEMFINAL .*? kin=(\S+) .*? pc=(\S+)", run.stdout)
+    again = subprocess.run(["lmp", "-in", deck.name, "-log", "log.resume", "-echo", "none"]
+                           + _vars(N=n, I="1e-2", t_max="1.6", resume=1, resume_file="final.restart",
+                                   stop_step=int(checks[-1][0]) + 1500),
+                           cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0, again.stdout[-2000:]
+    later = re.findall(r"DEMCHECK .*? kin=(\S+) .*? pc=(\S+)", again.stdout)
+    assert later and "Communication cutoff is 0.0" not in again.stdout
+    kin0, p0 = (float(v) for v in final.groups())
+    kin1, p1 = (float(v) for v in later[-1])
+    assert abs(p1 / p0 - 1) < 0.01 and kin1 < 10 * kin0 + 1e-6
 
 
 @pytest.mark.lammps
