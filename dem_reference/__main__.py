@@ -3,7 +3,7 @@
   python -m dem_reference analyse DIR --csv OUT --json SUMMARY   (per-grain table and summary)
 
   python -m dem_reference run --grains N --pressure P --out DIR [--ranks R] [--seed S]
-                              [--boundary walls|periodic] [--insert-ranks auto|K]
+                              [--boundary walls|periodic|periodic_tilt] [--insert-ranks auto|K]
                               [--set NAME=VALUE ...] [--from RELAXED_DIR [--sequential]]
                               [--nice K] [--progress bar|plain|none]
 
@@ -11,6 +11,9 @@
 ``--boundary periodic`` runs decks/compress_periodic.in instead: a triply periodic box (no walls,
 every grain interior) compressed by a strain rate servo-controlled on the contact pressure, at the
 same inertial number and to the same static criteria (q/p of the full contact stress).
+``--boundary periodic_tilt`` runs decks/compress_periodic_tilt_lammps.in with LAMMPS (``lmp``):
+the periodic box whose tilts are also servoed on the contact shear stresses (LIGGGHTS 3.8 cannot
+run a triclinic box), from a random start written by ``dem_reference.random_start``.
 ``--from`` compresses the relaxed state (end of stage 3) of another run at a new pressure;
 ``--sequential`` continues from that run's final state instead. ``--set`` overrides any deck
 variable (e.g. ``--set t_max=30 --set mu_wall=0.5``). After stage 1 the runner checks that all N
@@ -58,10 +61,12 @@ def main(argv=None) -> int:
                         "fails on several ranks, stages 1-3 again on 1 rank. A number K: K ranks; "
                         "a failed check then stops the run")
     r.add_argument("--seed", type=int, default=1)
-    r.add_argument("--boundary", default=None, metavar="walls|periodic",
+    r.add_argument("--boundary", default=None, metavar="walls|periodic|periodic_tilt",
                    help="walls: decks/compress.in, six frictionless servo walls (the paper's "
                         "protocol). periodic: decks/compress_periodic.in, a triply periodic box "
                         "compressed by a strain rate servo-controlled on the contact pressure. "
+                        "periodic_tilt: decks/compress_periodic_tilt_lammps.in (LAMMPS), the "
+                        "periodic box with its tilts servoed on the shear stresses. "
                         "Default: the resumed run's (or the --from run's), else walls")
     r.add_argument("--set", type=_kv, action="append", default=[], metavar="NAME=VALUE")
     r.add_argument("--from", dest="source", help="run directory whose relaxed state is compressed")

@@ -61,6 +61,27 @@ def find_liggghts(ranks: int = 1) -> list[str]:
             "LIGGGHTS is not installed: no `liggghts` on PATH. Install it with "
             "`apt-get install -y liggghts` (Debian package, LIGGGHTS-PUBLIC 3.8.0) or set "
             "DEM_LIGGGHTS=/path/to/liggghts.")
+    return _on_ranks(exe, ranks)
+
+
+def find_lammps(ranks: int = 1) -> list[str]:
+    """Command prefix that starts LAMMPS (``lmp``, with the GRANULAR package) on ``ranks`` MPI
+    ranks; LiggghtsNotFoundError (the engine-not-found error) if absent."""
+    exe = os.environ.get("DEM_LAMMPS") or shutil.which("lmp")
+    if not exe or not os.access(exe, os.X_OK):
+        raise LiggghtsNotFoundError(
+            "LAMMPS is not installed: no `lmp` on PATH (the periodic_tilt boundary runs LAMMPS). "
+            "Install it with `apt-get install -y lammps` (Debian package, 29 Sep 2021, GRANULAR "
+            "included) or set DEM_LAMMPS=/path/to/lmp.")
+    return _on_ranks(exe, ranks)
+
+
+def find_engine(engine: str, ranks: int = 1) -> list[str]:
+    """:func:`find_liggghts` or :func:`find_lammps` by name ("liggghts", "lammps")."""
+    return find_lammps(ranks) if engine == "lammps" else find_liggghts(ranks)
+
+
+def _on_ranks(exe: str, ranks: int) -> list[str]:
     if ranks <= 1:
         return [exe]
     mpirun = shutil.which("mpirun")

@@ -19,11 +19,12 @@ from pathlib import Path
 STAGES = {1: "insert", 2: "grow", 3: "relax", 4: "compress"}
 #: boundary -> the bar's name of the deck's servo pressure ``pw``: the walls' mean normal stress,
 #: or (periodic box) the grain-grain contact pressure of the box
-PRESSURE_LABELS = {"walls": "p_wall", "periodic": "p_contacts"}
+PRESSURE_LABELS = {"walls": "p_wall", "periodic": "p_contacts", "periodic_tilt": "p_contacts"}
 _LABELS = {"qp": "q/p", "qpf": "q/p full", "kin": "KE/Pd3"}
 _KV = re.compile(r"(\w+)=(\S+)")
 _LOOP = re.compile(r"Loop time of (\S+) on (\d+) procs for (\d+) steps with (\d+) atoms")
-_VERSION = re.compile(r"^LIGGGHTS \(Version ([^,)]+)")
+#: the engine's banner: LIGGGHTS (Version ...) or LAMMPS (29 Sep 2021 - Update 2)
+_VERSION = re.compile(r"^(?:LIGGGHTS \(Version ([^,)]+)|(LAMMPS) \(([^)]+)\))")
 
 
 def _num(v):
@@ -102,7 +103,7 @@ class LogFollower:
         if not s:
             return
         if self.version is None and (m := _VERSION.match(s)):
-            self.version = m.group(1).strip()
+            self.version = (m.group(1) or f"LAMMPS {m.group(3)}").strip()
         elif s.startswith("DEMSTAGE"):
             k = int(s.split()[1])
             self.stages_seen.append(k)

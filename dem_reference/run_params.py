@@ -13,12 +13,18 @@ from .errors import InvalidInputError
 
 DECK = Path(__file__).with_name("decks") / "compress.in"
 DECK_PERIODIC = DECK.with_name("compress_periodic.in")
+DECK_TILT = DECK.with_name("compress_periodic_tilt_lammps.in")
 #: boundary -> the name of the deck (in decks/ and in the run directory's copy); "walls" is the
 #: default (the paper's protocol)
-DECK_NAMES = {"walls": "compress.in", "periodic": "compress_periodic.in"}
+DECK_NAMES = {"walls": "compress.in", "periodic": "compress_periodic.in",
+              "periodic_tilt": "compress_periodic_tilt_lammps.in"}
+#: boundary -> the DEM engine that runs its deck
+ENGINES = {"walls": "liggghts", "periodic": "liggghts", "periodic_tilt": "lammps"}
 BOUNDARY_HELP = ("'walls' (decks/compress.in: six frictionless servo walls, the paper's protocol; "
-                 "the default) or 'periodic' (decks/compress_periodic.in: a triply periodic box "
-                 "compressed by a strain rate servo-controlled on the contact pressure)")
+                 "the default), 'periodic' (decks/compress_periodic.in: a triply periodic box "
+                 "compressed by a strain rate servo-controlled on the contact pressure) or "
+                 "'periodic_tilt' (decks/compress_periodic_tilt_lammps.in, LAMMPS: the periodic "
+                 "box whose tilts are also servoed on the shear stresses, so none freezes in)")
 RUN_CONTROL = {"t_max", "stop_step", "restart_every", "thermo_every", "out", "stl", "resume",
                "resume_file", "compress_start", "ke_insert_tol"}
 PHYSICS_FROM_SOURCE_EXCLUDED = {"P", "t_max", "stop_step"}
@@ -45,6 +51,11 @@ def check_boundary(boundary) -> str | None:
 def boundary_of(record) -> str:
     """The boundary of a recorded run (runs recorded before the periodic deck: walls)."""
     return (record or {}).get("boundary") or "walls"
+
+
+def is_periodic(boundary: str) -> bool:
+    """A boundary without walls (``periodic``, ``periodic_tilt``)."""
+    return boundary in ("periodic", "periodic_tilt")
 
 
 def next_prime(n: int) -> int:
@@ -153,6 +164,20 @@ def protocol_choices(params, boundary) -> dict:
                     note="frictionless walls by default: with wall friction the walls carry "
                          "shear and the grains' mean stress falls below P_wall "
                          "(shared/notes/liggghts.md)")
+    if boundary == "periodic_tilt":
+        return dict(common,
+                    engine="LAMMPS (pair_style granular; the contact model matched to LIGGGHTS' "
+                           "hertz/history, decks/compress_periodic_tilt_lammps.in)",
+                    start="dem_reference.random_start: random sequential addition at phi_insert "
+                          f"(seed {params.get('seed1')})",
+                    servo="fix deform (variable style, every step, remap x): true strain rate "
+                          "-eps_dot * clamp(kp (P - P_aa)/P, -1, 1) of each axis, shear rate "
+                          "eps_dot * clamp(kt P_ab/P, -1, 1) of each tilt; P_ab = grain-grain "
+                          "pressure tensor (compute pressure NULL pair), eps_dot = I/(d sqrt(rho/P))",
+                    qp_criterion="q/p of the full grain-grain contact stress (shear included) < "
+                                 f"{params['qp_tol']}",
+                    pressure_criterion=f"|p_c/P - 1| < {params['p_tol']}",
+                    note="triply periodic triclinic box: no walls, every grain interior")
     return dict(common,
                 servo="fix deform (variable style, every step, remap x): true strain rate "
                       "-eps_dot * clamp(kp (P - p_c)/P, -1, 1) on "

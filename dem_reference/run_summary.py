@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .run_params import boundary_of, box_side
+from .run_params import boundary_of, box_side, is_periodic
 
 
 def finish(out: Path, record) -> None:
@@ -31,7 +31,7 @@ def finish(out: Path, record) -> None:
 
 def final_summary(out: Path, record) -> dict:
     """The final block of the run in ``out`` (walls or periodic, by its record's boundary)."""
-    if boundary_of(record) == "periodic":
+    if is_periodic(boundary_of(record)):
         return _summary_periodic(out, record)
     return _summary_walls(out, record)
 

@@ -5,8 +5,11 @@ Boundaries (``boundary``): ``"walls"`` (default, the paper's protocol): decks/co
 frictionless servo walls; ``"periodic"``: decks/compress_periodic.in, a triply periodic box whose
 strain rate is servo-controlled on the measured contact pressure (same material, insertion,
 growth, relaxation, inertial number and static criteria, q/p from the full contact stress; no
-STL plates, no mu_wall). run.json records ``boundary``; the final block of a periodic run reads
-``final/box.txt`` (box, the deck's contact stress) instead of ``walls.txt``.
+STL plates, no mu_wall); ``"periodic_tilt"``: decks/compress_periodic_tilt_lammps.in run by
+LAMMPS (``lmp``; ``engine`` in run.json), the periodic box with its tilts also servoed on the
+contact shear stresses, from a random start (``start.data``, ``dem_reference.random_start``, seed
+``seed1``) instead of LIGGGHTS' insertion. run.json records ``boundary``; the final block of a
+periodic run reads ``final/box.txt`` (box, the deck's contact stress) instead of ``walls.txt``.
 
 A run directory holds ``run.json`` (parameters and provenance, written atomically), ``stl/`` (the six
 wall plates), ``restart/ckpt.<step>.restart`` (checkpoints every ``restart_every`` steps and at the end
@@ -50,6 +53,7 @@ importable from here too.
 from __future__ import annotations
 
 import json
+import math
 import platform
 import shutil
 import subprocess
@@ -58,10 +62,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import LiggghtsRunError
-from .liggghts_invoke import check_insertion, find_liggghts, invoke
+from .liggghts_invoke import check_insertion, find_lammps, find_liggghts, invoke
 from .run_bookkeeping import (checkpoints, package_versions, reject_restarts, relative, sha256,
                               take_lock, write_json_atomic)
-from .run_params import (BOUNDARY_HELP, DECK, DECK_NAMES, DECK_PERIODIC,
+from .run_params import (BOUNDARY_HELP, DECK, DECK_NAMES, DECK_PERIODIC, DECK_TILT, ENGINES,
                          PHYSICS_FROM_SOURCE_EXCLUDED, RUN_CONTROL, box_side, check_boundary,
                          deck_defaults, next_prime, pick_boundary, protocol_choices, ranks_arg,
                          resolve_parameters, seed_primes, stage_steps)
@@ -70,7 +74,7 @@ from .stl import write_plates
 
 _finish = finish  # (the name the tests of the gated status use)
 
-__all__ = ["BOUNDARY_HELP", "DECK", "DECK_NAMES", "DECK_PERIODIC", "PHYSICS_FROM_SOURCE_EXCLUDED",
+__all__ = ["BOUNDARY_HELP", "DECK", "DECK_NAMES", "DECK_PERIODIC", "DECK_TILT", "PHYSICS_FROM_SOURCE_EXCLUDED",
            "RUN_CONTROL", "box_side", "check_boundary", "check_insertion", "checkpoints",
            "deck_defaults", "deck_of", "final_state_exists", "find_liggghts", "next_prime",
            "read_box_file", "run", "seed_primes", "stage_steps", "write_json_atomic"]
@@ -78,7 +82,23 @@ __all__ = ["BOUNDARY_HELP", "DECK", "DECK_NAMES", "DECK_PERIODIC", "PHYSICS_FROM
 
 def deck_of(boundary: str) -> Path:
     """The packaged deck of a boundary (this module's globals read at call time)."""
-    return DECK if boundary == "walls" else DECK_PERIODIC
+    return {"walls": DECK, "periodic": DECK_PERIODIC, "periodic_tilt": DECK_TILT}[boundary]
+
+
+def engine_command(boundary: str, ranks: int) -> list[str]:
+    """The command prefix of the boundary's DEM engine on ``ranks`` (this module's
+    ``find_liggghts`` / ``find_lammps`` read at call time)."""
+    return (find_lammps if ENGINES[boundary] == "lammps" else find_liggghts)(ranks)
+
+
+def _write_start(out: Path, params: dict) -> None:
+    """The random start of a LAMMPS run (``start.data``; written once, before stage 1)."""
+    from .random_start import random_spheres, write_data
+    n, side = int(params["N"]), box_side(params)
+    r0 = (float(params["phi_insert"]) * side ** 3 / (n * 4.0 / 3.0 * math.pi)) ** (1.0 / 3.0)
+    centres = random_spheres(n, side, r0, int(params["seed1"]))
+    write_data(out / "start.data", centres, side, r0, float(params["rho"]),
+               note=f"N={n} seed={params['seed1']}")
 
 
 @dataclass
@@ -96,6 +116,7 @@ class _Plan:
     progress: object
     nice: int
     max_attempts: int
+    boundary: str = "walls"
 
     @property
     def steps(self) -> dict:
@@ -120,12 +141,12 @@ def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overri
     ranks = ranks_arg(ranks, "ranks")
     auto = insert_ranks in (None, "auto")
     ins_ranks = ranks if auto else ranks_arg(insert_ranks, "insert_ranks")
-    find_liggghts(max(ranks, ins_ranks))
     out = Path(out).resolve()
     record = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else None
     source = None if source is None else Path(source).resolve()
     src_rec = None if source is None else json.loads((source / "run.json").read_text())
     boundary = pick_boundary(boundary, record, src_rec, out, source)
+    engine_command(boundary, max(ranks, ins_ranks))
     deck_src = deck_of(boundary)
     for sub in ("restart", "final", "logs") + (("stl",) if boundary == "walls" else ()):
         (out / sub).mkdir(parents=True, exist_ok=True)
@@ -141,8 +162,12 @@ def run(grains: int, pressure: float, out, ranks: int = 1, seed: int = 1, overri
     params["out"] = "."
     if boundary == "walls":
         params["stl"] = "stl"
+    if ENGINES[boundary] == "lammps":
+        params["start"] = "start.data"
+        if source is None and not (out / "start.data").exists() and not checkpoints(out):
+            _write_start(out, params)
     plan = _Plan(out, deck, params, int(grains), ranks, ins_ranks, auto, source, src_file,
-                 progress, nice, max_attempts)
+                 progress, nice, max_attempts, boundary)
     _describe(record, plan, pressure, boundary, origin)
     if boundary == "walls":
         write_plates(out / "stl", box_side(params))
@@ -193,6 +218,7 @@ def _describe(record, plan: _Plan, pressure, boundary, origin) -> None:
     params = plan.params
     record.update({"grains": plan.grains, "pressure": float(pressure), "ranks": plan.ranks,
                    "insert_ranks": "auto" if plan.auto else plan.ins_ranks, "boundary": boundary,
+                   "engine": ENGINES[boundary],
                    "parameters": {k: v for k, v in params.items() if k not in ("resume",
                                                                               "resume_file")},
                    "deck": {"path": plan.deck.name, "sha256": sha256(plan.deck),
@@ -202,7 +228,7 @@ def _describe(record, plan: _Plan, pressure, boundary, origin) -> None:
                    "choices": protocol_choices(params, boundary),
                    "packages": package_versions(), "host": platform.node()})
     if max(plan.ranks, plan.ins_ranks) > 1:
-        first = subprocess.run([find_liggghts(2)[0], "--version"], capture_output=True,
+        first = subprocess.run([engine_command(plan.boundary, 2)[0], "--version"], capture_output=True,
                                text=True).stdout
         record["packages"]["mpirun"] = (first.splitlines() or [""])[0]
 
@@ -217,7 +243,7 @@ def _invocations(plan: _Plan, record) -> None:
     try:
         while True:
             now, resume_file, extra = _next_invocation(plan, record)
-            status = invoke(find_liggghts(now), now, plan.deck, plan.out,
+            status = invoke(engine_command(plan.boundary, now), now, plan.deck, plan.out,
                             dict(plan.params, **extra), resume_file, record, plan.progress,
                             plan.nice, LogFollower)
             write_json_atomic(rec_path, record)

@@ -131,3 +131,57 @@ def test_tilt_deck_refuses_a_start_of_another_size(tmp_path):
     run = subprocess.run(["lmp", "-in", deck.name, "-log", "log.lammps", "-echo", "none"] + _vars(N=70),
                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert run.returncode != 0 and "DEMSTATUS bad_start: 60 grains" in run.stdout
+
+
+@pytest.mark.lammps
+@pytest.mark.skipif(shutil.which("lmp") is None, reason="LAMMPS (lmp) not on PATH (apt-get install -y lammps)")
+def test_runner_drives_the_tilt_deck_and_resumes(tmp_path):
+    """``run(..., boundary="periodic_tilt")``: the random start written once, stages 1-3 and part
+    of the compression, a stop, then the rest resumed from the newest checkpoint; run.json names
+    the engine and its version, the final block holds the gates from the dumped contacts."""
+    from dem_reference.runner import run, stage_steps
+    short = {"t_grow": "0.005", "t_relax": "0.002", "I": "1e-2", "t_max": "1.5", "check_every": "1000"}
+    s3 = stage_steps(dict(short, t_insert="0.001", dt="1e-5"))["s3"]
+    out = tmp_path / "run"
+    first = run(60, 55.5, out, boundary="periodic_tilt", progress=False,
+                overrides=dict(short, stop_step=str(s3 + 30000)))
+    assert first["status"] == "stopped" and first["engine"] == "lammps"
+    assert first["liggghts_version"].startswith("LAMMPS") and first["insertion"]["ok"]
+    assert (out / "start.data").exists() and (out / "relaxed.restart").exists()
+    start = (out / "start.data").read_text()
+    second = run(60, 55.5, out, progress=False, overrides=short)     # boundary from run.json
+    assert (out / "start.data").read_text() == start                 # written once
+    assert second["invocations"][-1]["resume_file"].startswith("restart/ckpt.")
+    assert second["deck_status"] in ("converged", "max_time")
+    gates = second["final"]["gates"]["gates"]
+    assert gates["interior_stress"]["value"] == pytest.approx(1.0, abs=0.05)
+    assert second["final"]["q_over_p_full"] == pytest.approx(second["final"]["q_over_p"], rel=1e-3)
+    assert "tilt" in second["choices"]["servo"]
+
+
+def test_periodic_tilt_without_lammps_is_a_clear_error(tmp_path, monkeypatch):
+    from dem_reference.errors import LiggghtsNotFoundError
+    from dem_reference.runner import run
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.delenv("DEM_LAMMPS", raising=False)
+    with pytest.raises(LiggghtsNotFoundError, match="apt-get install -y lammps"):
+        run(60, 55.5, tmp_path / "r", boundary="periodic_tilt", progress=False)
+    assert not (tmp_path / "r").exists()
+
+
+def test_tilt_deck_shares_the_periodic_protocol():
+    """One protocol, three boxes: the LAMMPS deck's defaults are the LIGGGHTS decks' (material,
+    stages, inertial number, criteria, seeds); its own are the contact-model constants."""
+    from dem_reference.runner import DECK_PERIODIC, DECK_TILT, deck_defaults
+    tilt, per = deck_defaults(DECK_TILT), deck_defaults(DECK_PERIODIC)
+    same = ("N", "P", "r", "Y", "nu", "e", "mu", "rho", "dt", "L_ref", "N_ref", "phi_insert",
+            "t_insert", "t_grow", "t_relax", "I", "kp", "t_max", "qp_tol", "ke_tol", "p_tol",
+            "n_ok", "check_every", "restart_every", "seed1", "seed2", "seed3", "ke_insert_tol",
+            "thermo_every", "skin_frac")
+    assert {k: tilt[k] for k in same} == {k: per[k] for k in same}
+    e, nu = float(tilt["e"]), float(tilt["nu"])
+    beta = abs(np.log(e)) / np.sqrt(np.log(e) ** 2 + np.pi ** 2)
+    c = float(tilt["etsuji"])        # LAMMPS' Tsuji polynomial of it = sqrt(5) |beta(e)|
+    alpha = np.polyval([4.8218, -18.022, 27.467, -22.348, 11.087, -4.2783, 1.2728], c)
+    assert alpha == pytest.approx(np.sqrt(5) * beta, rel=1e-4)
+    assert float(tilt["xgt"]) == pytest.approx(np.sqrt(2 * (1 - nu) / (2 - nu)), rel=1e-4)
