@@ -1,5 +1,6 @@
 """The reference packings: one folder per wall pressure, ``P<P>`` (N = 10000, in the package) and
-larger or other ones beside them, ``P<P>_N<grains>[_periodic]``.
+larger or other ones beside them, ``P<P>_N<grains>[_periodic|_tilt]`` (``_tilt``: the periodic
+box with its tilts servoed too, ``--boundary periodic_tilt``).
 
 Where they are looked for, in this order:
 
@@ -21,6 +22,8 @@ PACKINGS = Path(__file__).parent / "packings"
 #: the repository's data folder (exists in a checkout, not in an installed wheel)
 REPOSITORY_DATA = Path(__file__).resolve().parent.parent / "data" / "packings"
 DATA_ENV = "GRANULAR_ENSEMBLES_DATA"
+#: folder-name suffix of each boundary (the runner's ``--boundary``)
+SUFFIX = {"walls": "", "periodic": "_periodic", "periodic_tilt": "_tilt"}
 
 
 def search_path() -> list[Path]:
@@ -59,15 +62,16 @@ def reference(pressure: float, grains: int | None = None, boundary: str = "walls
     """Folder of the reference packing at wall pressure ``pressure`` (Pa): final dumps, deck,
     run.json, log excerpt. Load it with ``dem_reference.load(reference(55.5))``. ``grains``: one
     of the larger packings instead (``reference(55.5, grains=20000)``; read its README first);
-    ``boundary="periodic"``: a periodic-box packing of that size."""
-    if boundary not in ("walls", "periodic"):
-        raise InvalidInputError(f"boundary must be 'walls' or 'periodic', got {boundary!r}")
+    ``boundary="periodic"`` / ``"periodic_tilt"``: a periodic-box packing of that size (the
+    orthorhombic box / the box with its tilts servoed)."""
+    if boundary not in SUFFIX:
+        raise InvalidInputError(f"boundary must be one of {sorted(SUFFIX)}, got {boundary!r}")
     have = available()
     for p in have:
         if abs(p - float(pressure)) <= 1e-6 * max(1.0, p):
             if grains in (None, 10000) and boundary == "walls":
                 return next(f for f in packings() if f.name == f"P{p:g}")
-            name = f"P{p:g}_N{int(grains or 10000)}" + ("_periodic" if boundary == "periodic" else "")
+            name = f"P{p:g}_N{int(grains or 10000)}" + SUFFIX[boundary]
             for folder in packings(name):
                 if folder.name == name:
                     return folder

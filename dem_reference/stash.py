@@ -25,11 +25,12 @@ from pathlib import Path
 
 from .gates import deck_converged
 from .runfolder import layouts_for, read_decks, scan_decks
+from .run_params import DECK_NAMES
 from .runner import checkpoints
 from .slim import SHIPPED_COLUMNS, slim_dump
 
-#: what a run keeps wherever it goes: its record and its deck (walls or periodic; those present)
-KEEP = ("run.json", "compress.in", "compress_periodic.in")
+#: what a run keeps wherever it goes: its record and its deck (whichever boundary's is present)
+KEEP = ("run.json", *dict.fromkeys(DECK_NAMES.values()))
 
 
 def _gz(src: Path, dst: Path) -> None:

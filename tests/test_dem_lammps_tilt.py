@@ -133,23 +133,31 @@ def test_tilt_deck_refuses_a_start_of_another_size(tmp_path):
     assert run.returncode != 0 and "DEMSTATUS bad_start: 60 grains" in run.stdout
 
 
-@pytest.mark.lammps
-@pytest.mark.skipif(shutil.which("lmp") is None, reason="LAMMPS (lmp) not on PATH (apt-get install -y lammps)")
-def test_runner_drives_the_tilt_deck_and_resumes(tmp_path):
-    """``run(..., boundary="periodic_tilt")``: the random start written once, stages 1-3 and part
-    of the compression, a stop, then the rest resumed from the newest checkpoint; run.json names
-    the engine and its version, the final block holds the gates from the dumped contacts."""
+@pytest.fixture(scope="module")
+def runner_tilt_run(tmp_path_factory):
+    """``run(..., boundary="periodic_tilt")``: stages 1-3 and part of the compression, a stop,
+    then the rest resumed from the newest checkpoint (N = 60, ~25 s)."""
+    if shutil.which("lmp") is None:
+        pytest.skip("LAMMPS (lmp) not on PATH (apt-get install -y lammps)")
     from dem_reference.runner import run, stage_steps
     short = {"t_grow": "0.005", "t_relax": "0.002", "I": "1e-2", "t_max": "1.5", "check_every": "1000"}
     s3 = stage_steps(dict(short, t_insert="0.001", dt="1e-5"))["s3"]
-    out = tmp_path / "run"
+    out = tmp_path_factory.mktemp("tilt") / "P55.5"
     first = run(60, 55.5, out, boundary="periodic_tilt", progress=False,
                 overrides=dict(short, stop_step=str(s3 + 30000)))
-    assert first["status"] == "stopped" and first["engine"] == "lammps"
-    assert first["liggghts_version"].startswith("LAMMPS") and first["insertion"]["ok"]
-    assert (out / "start.data").exists() and (out / "relaxed.restart").exists()
     start = (out / "start.data").read_text()
     second = run(60, 55.5, out, progress=False, overrides=short)     # boundary from run.json
+    return out, first, second, start
+
+
+@pytest.mark.lammps
+def test_runner_drives_the_tilt_deck_and_resumes(runner_tilt_run):
+    """The random start written once; run.json names the engine and its version; the final
+    block holds the gates from the dumped contacts."""
+    out, first, second, start = runner_tilt_run
+    assert first["status"] == "stopped" and first["engine"] == "lammps"
+    assert first["liggghts_version"].startswith("LAMMPS") and first["insertion"]["ok"]
+    assert (out / "relaxed.restart").exists()
     assert (out / "start.data").read_text() == start                 # written once
     assert second["invocations"][-1]["resume_file"].startswith("restart/ckpt.")
     assert second["deck_status"] in ("converged", "max_time")
@@ -157,6 +165,36 @@ def test_runner_drives_the_tilt_deck_and_resumes(tmp_path):
     assert gates["interior_stress"]["value"] == pytest.approx(1.0, abs=0.05)
     assert second["final"]["q_over_p_full"] == pytest.approx(second["final"]["q_over_p"], rel=1e-3)
     assert "tilt" in second["choices"]["servo"]
+
+
+@pytest.mark.lammps
+def test_tilt_run_stashes_and_ships_slim(runner_tilt_run, tmp_path):
+    """A tilt run goes through the stash with its LAMMPS deck, and its shipped (slim) dumps load
+    to the same triclinic packing as the run folder (pair/local columns named by the deck)."""
+    import dem_reference
+    from dem_reference import stash
+    from dem_reference.runfolder import layouts_for, read_decks, scan_decks
+    from dem_reference.slim import slim_dump
+    out = runner_tilt_run[0]
+    assert stash.save(out.parent, tmp_path / "repo") == ["P55.5"]
+    assert (tmp_path / "repo" / "P55.5" / "compress_periodic_tilt_lammps.in").exists()
+    assert stash.restore(tmp_path / "back", tmp_path / "repo") == ["P55.5"]
+    assert (tmp_path / "back" / "P55.5" / "compress_periodic_tilt_lammps.in").read_text() == \
+        (out / "compress_periodic_tilt_lammps.in").read_text()
+    ship = tmp_path / "ship"                                         # what stash.ship writes
+    ship.mkdir()
+    layouts = layouts_for(read_decks(scan_decks(out)))
+    # the deck dumps only what the analysis reads: ids and normal / tangential force parts
+    assert slim_dump(out / "final" / "pairs.dump", ship / "pairs.dump.gz", "pairs.dump", layouts) == (8, 8)
+    assert slim_dump(out / "final" / "atoms.dump", ship / "atoms.dump.gz", "atoms.dump", layouts)[1] >= 8
+    shutil.copy2(out / "final" / "box.txt", ship)
+    shutil.copy2(out / "compress_periodic_tilt_lammps.in", ship)
+    a, b = dem_reference.load(out), dem_reference.load(ship)
+    np.testing.assert_array_equal(a.pairs, b.pairs)
+    np.testing.assert_allclose(b.positions, a.positions, rtol=1e-12)
+    np.testing.assert_allclose(b.force_normal, a.force_normal, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(b.tilt, a.tilt, rtol=1e-12)
+    assert np.any(a.tilt != 0)
 
 
 def test_periodic_tilt_without_lammps_is_a_clear_error(tmp_path, monkeypatch):

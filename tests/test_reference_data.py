@@ -79,8 +79,12 @@ def test_packings_are_found_in_the_repository_data_folder_and_the_environment(tm
         dem_reference.reference(55.5, grains=7000, boundary="periodic")
     monkeypatch.setenv("GRANULAR_ENSEMBLES_DATA", str(tmp_path))
     assert dem_reference.reference(55.5, grains=7000, boundary="periodic") == mine
+    tilt = tmp_path / "P55.5_N7000_tilt"
+    tilt.mkdir()
+    (tilt / "run.json").write_text("{}")
+    assert dem_reference.reference(55.5, grains=7000, boundary="periodic_tilt") == tilt
     names = [f.name for f in dem_reference.packings("P55.5_N")]
-    assert names[-1] == "P55.5_N7000_periodic" and "P55.5_N20000" in names
+    assert names[-2:] == ["P55.5_N7000_periodic", "P55.5_N7000_tilt"] and "P55.5_N20000" in names
     with pytest.raises(InvalidInputError, match="boundary must be"):
         dem_reference.reference(55.5, grains=7000, boundary="open")
 
