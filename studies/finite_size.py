@@ -63,8 +63,13 @@ def local_mean_normalised(values, positions, box, cells):
 
 
 def boundary_of(packing) -> str:
+    """walls, periodic, periodic_tilt (a periodic box with non-zero tilts: the tilt servo's) or
+    mixed (e.g. ``mixed (ppw)``)."""
     periodic = np.asarray(getattr(packing, "periodic", np.zeros(3, bool)), bool)
-    return "periodic" if periodic.all() else "walls" if not periodic.any() else \
+    if periodic.all():
+        return "periodic_tilt" if np.any(np.asarray(getattr(packing, "tilt", np.zeros(3))) != 0) \
+            else "periodic"
+    return "walls" if not periodic.any() else \
         "mixed (" + "".join("p" if p else "w" for p in periodic) + ")"
 
 
@@ -157,7 +162,7 @@ def markdown(rows) -> list:
 
 def default_folders():
     """Every reference packing at 55.5 Pa: N = 10000 and the others on the search path
-    (P55.5_N<grains>[_periodic], ``dem_reference.reference``), by size."""
+    (P55.5_N<grains>[_periodic|_tilt], ``dem_reference.reference``), by size."""
     import dem_reference
     base = dem_reference.reference(55.5)
     def grains(folder):          # P55.5_N20000, P55.5_N5000_periodic -> (20000, ''), (5000, '_periodic')

@@ -57,3 +57,11 @@ def test_bad_cells_exit_2(capsys):
     with pytest.raises(SystemExit) as err:
         finite_size.main(["--cells", "0"])
     assert err.value.code == 2 and ">= 1" in capsys.readouterr().err
+
+
+def test_boundary_names_walls_periodic_and_the_tilted_box():
+    from types import SimpleNamespace as NS
+    assert finite_size.boundary_of(NS(periodic=np.zeros(3, bool))) == "walls"
+    assert finite_size.boundary_of(NS(periodic=np.ones(3, bool), tilt=np.zeros(3))) == "periodic"
+    assert finite_size.boundary_of(NS(periodic=np.ones(3, bool), tilt=np.array([0, 1e-5, 0]))) == "periodic_tilt"
+    assert finite_size.boundary_of(NS(periodic=np.array([1, 1, 0], bool))) == "mixed (ppw)"
