@@ -7,8 +7,10 @@ import os
 
 __all__ = ["at_least", "existing_file", "packing_folder"]
 
-#: the final-state files a packing folder holds (each may be gzipped); see dem_reference.load
-PACKING_FILES = ("atoms.dump", "pairs.dump", "walls.dump", "walls.txt")
+#: the final-state files a packing folder holds (each may be gzipped; see dem_reference.load):
+#: the grains and contacts, and the walls' dump and forces or a periodic box's box.txt
+PACKING_FILES = ("atoms.dump", "pairs.dump")
+BOUNDARY_FILES = (("walls.dump", "walls.txt"), ("box.txt",))
 
 
 def at_least(minimum: int, why: str = ""):
@@ -35,8 +37,12 @@ def packing_folder(text):
             "folder of final dumps such as dem_reference/packings/P55.5), or leave --packing out for "
             "every shipped packing")
     final = os.path.join(text, "final") if os.path.isdir(os.path.join(text, "final")) else text
-    missing = [name for name in PACKING_FILES
-               if not any(os.path.exists(os.path.join(final, name + ext)) for ext in ("", ".gz"))]
+    def lacks(names):
+        return [n for n in names if not any(os.path.exists(os.path.join(final, n + e)) for e in ("", ".gz"))]
+    missing = lacks(PACKING_FILES)
+    boundary = [lacks(names) for names in BOUNDARY_FILES]
+    if all(boundary):            # neither the walls' files nor a periodic box's: name the walls'
+        missing += boundary[0] + [f"(or, periodic: {', '.join(BOUNDARY_FILES[1])})"]
     if missing:
         raise argparse.ArgumentTypeError(
             f"{final}: not a finished packing, it lacks {', '.join(missing)} (or .gz); did the run "

@@ -53,8 +53,19 @@ def test_a_folder_without_the_final_dumps_is_named(tmp_path, capsys):
     (tmp_path / "run" / "final").mkdir(parents=True)
     (tmp_path / "run" / "final" / "atoms.dump.gz").write_bytes(b"")
     err = assert_refused(capsys, "volumes", ["--out", str(tmp_path), "--packing", str(tmp_path / "run")],
-                  "not a finished packing, it lacks pairs.dump, walls.dump, walls.txt")
+                  "not a finished packing, it lacks pairs.dump, walls.dump, walls.txt, (or, periodic: box.txt)")
     assert "atoms.dump," not in err
+
+
+def test_a_periodic_packing_folder_is_accepted(tmp_path):
+    """A periodic box has box.txt in place of the walls' files (the shipped periodic packings)."""
+    from studies.args import packing_folder
+    folder = dem_reference.reference(55.5, grains=10000, boundary="periodic")
+    assert packing_folder(str(folder)) == str(folder)
+    (tmp_path / "atoms.dump").write_text("")
+    (tmp_path / "pairs.dump").write_text("")
+    (tmp_path / "box.txt").write_text("")
+    assert packing_folder(str(tmp_path)) == str(tmp_path)
 
 
 def test_min_count_and_entropy_inputs(tmp_path, capsys):
