@@ -1,6 +1,7 @@
 """Reproduce the paper's numbers from the shipped packings: one table, ours beside the paper's.
 
     granular-ensembles reproduce --out results
+    granular-ensembles reproduce --out results_tilt --packing data/packings/P*_N10000_tilt   # other references
 
 Runs the volume (Fig. 1), pressure (Fig. 2) and s-z link (Fig. 3) studies on every shipped
 packing, then writes ``paper_table.csv`` / ``paper_table.md`` / ``reproduce.json``: each number
@@ -24,7 +25,7 @@ import dem_reference
 from ensembles.provenance import provenance, write_json_atomic
 
 from . import entropy, forces, link, paper, volumes
-from .args import at_least
+from .args import at_least, packing_folder
 from .results import EntropyResult, ForcesResult, LinkResult, Value, VolumesResult, fits_of
 
 #: the table's rows: quantity -> its dotted path in studies/paper_targets.json (studies.paper)
@@ -79,12 +80,14 @@ def n_sigma(p, pe, o, oe):
     return abs(o - p) / s if s > 0 else None
 
 
-def run_studies(out, n_boot):
-    """Run the four studies into ``out``/<study>; their output folders by name."""
+def run_studies(out, n_boot, packings=None):
+    """Run the four studies into ``out``/<study> on ``packings`` (folders; None: the shipped
+    ones); their output folders by name."""
     sub = {name: os.path.join(out, name) for name in ("volumes", "forces", "link", "entropy")}
-    volumes.main(["--out", sub["volumes"]])
-    forces.main(["--out", sub["forces"]])
-    link.main(["--out", sub["link"], "--n-boot", str(n_boot)])
+    given = ["--packing", *map(str, packings)] if packings else []
+    volumes.main(["--out", sub["volumes"]] + given)
+    forces.main(["--out", sub["forces"]] + given)
+    link.main(["--out", sub["link"], "--n-boot", str(n_boot)] + given)
     entropy.main(["--out", sub["entropy"]] + [a for name in ("volumes", "forces", "link")
                                               for a in (f"--{name}", os.path.join(sub[name], f"{name}.json"))])
     return sub
@@ -134,11 +137,13 @@ def _variation_note(ent):
     return f"not defined: {ent.why_undefined}{const}"
 
 
-def table_rows(at, mine, ent):
+def table_rows(at, mine, ent, pressures=None):
     """One row per paper number: ours beside it, chi^2/dof of our fits, the distance in sigma,
-    agreement within 2 sigma, or why there is no number of ours (pending, not defined)."""
+    agreement within 2 sigma, or why there is no number of ours (pending, not defined).
+    ``pressures``: those of the packings used (default: the shipped ones)."""
     rows = []
-    pending = f"pending: needs all five pressures (shipped: {dem_reference.available()})"
+    used = dem_reference.available() if pressures is None else sorted(pressures)
+    pending = f"pending: needs all five pressures (used: {used})"
     for key, target in paper_values().items():
         across = key in PENDING
         where = "all" if across else at
@@ -171,10 +176,14 @@ def main(argv=None) -> int:
     ap.add_argument("--n-boot", default=200,
                     type=at_least(link.MIN_BOOT, "the sd of fewer replicates is uncertain by > 16%"),
                     help=f"bootstrap replicates of the link study, >= {link.MIN_BOOT} (default: %(default)s)")
+    ap.add_argument("--packing", nargs="+", default=None, type=packing_folder,
+                    help="packing folders, one per pressure (default: the five shipped packings), "
+                         "e.g. another reference set such as data/packings/P*_N10000_tilt")
     args = ap.parse_args(argv)
-    sub = run_studies(args.out, args.n_boot)
+    sub = run_studies(args.out, args.n_boot, args.packing)
     at, mine, ent = our_values(sub)
-    rows = table_rows(at, mine, ent)
+    pressures = sorted(r["P_wall"] for r in _load(sub, "volumes")["packings"])
+    rows = table_rows(at, mine, ent, pressures)
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "paper_table.csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=["quantity", "paper", "paper_err", "ours", "ours_err", "chi2_dof",
@@ -183,7 +192,9 @@ def main(argv=None) -> int:
         w.writerows(rows)
     md = markdown(rows)
     with open(os.path.join(args.out, "paper_table.md"), "w") as fh:
-        fh.write(f"Shipped packings at P_wall = {dem_reference.available()} Pa; table at {at} Pa.\n\n")
+        which = "Shipped packings" if args.packing is None else \
+            "Packings " + ", ".join(r["folder"] for r in _load(sub, "volumes")["packings"])
+        fh.write(f"{which} at P_wall = {pressures} Pa; table at {at} Pa.\n\n")
         fh.write("\n".join(md + ["", NOTE]) + "\n")
     write_json_atomic(os.path.join(args.out, "reproduce.json"),
                       {"rows": rows, "provenance": provenance(**vars(args))})

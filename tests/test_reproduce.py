@@ -45,3 +45,23 @@ def test_reproduce_writes_the_paper_table(tmp_path):
             assert var["note"].startswith("not defined: " + c["why_undefined"]) and var["agree_2sigma"] == ""
     md = (tmp_path / "paper_table.md").read_text()
     assert "| quantity | paper | ours | chi^2/dof of our fits |" in md and "Birge ratio" in md
+
+
+def test_reproduce_on_other_packings_names_them(tmp_path):
+    """``--packing``: the table from another reference set (here the periodic, tilted N = 10000
+    packing alone): its header names the folders, the numbers are that packing's, and the rows
+    that need several pressures say which were used."""
+    folder = dem_reference.reference(55.5, grains=10000, boundary="periodic_tilt")
+    assert main(["reproduce", "--out", str(tmp_path), "--n-boot", "20", "--packing", str(folder)]) == 0
+    md = (tmp_path / "paper_table.md").read_text()
+    assert md.startswith("Packings data/packings/P55.5_N10000_tilt at P_wall = [55.5] Pa")
+    by = {r["quantity"]: r for r in csv.DictReader(open(tmp_path / "paper_table.csv"))}
+    frc = json.loads((tmp_path / "forces" / "forces.json").read_text())["packings"]
+    assert [p["folder"] for p in frc] == ["data/packings/P55.5_N10000_tilt"]
+    assert by["Fig. 4 slope (log alpha^-1 vs log chi)"]["note"] == "pending: needs all five pressures (used: [55.5])"
+    from ensembles.stats import fit_moments
+    from studies.data import analysed
+    table = analysed(folder)[1]
+    g = table.select(interior=True, rattler=False)
+    assert table.interior.all() and len(g) == frc[0]["n"]      # a periodic box: every grain interior
+    assert float(by["global k (pressure)"]["ours"]) == pytest.approx(fit_moments(g.pressure).k, rel=1e-6)
