@@ -282,7 +282,8 @@ def _set_aside(plan: _Plan, record, resume_file: Path, bad: int) -> None:
     """Rename the ``bad``-th unreadable checkpoint ``*.bad`` (the next invocation takes the one
     before); LiggghtsRunError for an unreadable source restart or after ``max_attempts``."""
     if resume_file.parent != plan.out / "restart":
-        raise LiggghtsRunError(f"LIGGGHTS cannot read {resume_file}: "
+        engine = {"lammps": "LAMMPS"}.get(ENGINES[plan.boundary], "LIGGGHTS")
+        raise LiggghtsRunError(f"{engine} cannot read {resume_file}: "
                                f"{record['invocations'][-1].get('error')}")
     resume_file.rename(resume_file.with_name(resume_file.name + ".bad"))
     if bad >= plan.max_attempts:

@@ -197,6 +197,27 @@ def test_tilt_run_stashes_and_ships_slim(runner_tilt_run, tmp_path):
     assert np.any(a.tilt != 0)
 
 
+@pytest.mark.lammps
+def test_a_truncated_checkpoint_is_set_aside_and_the_one_before_taken(runner_tilt_run, tmp_path):
+    """A run killed while LAMMPS wrote its newest checkpoint: that file is renamed *.bad and the
+    run resumes from the checkpoint before it, to the end."""
+    from dem_reference.runner import checkpoints, run
+    out = tmp_path / "P55.5"
+    shutil.copytree(runner_tilt_run[0], out)
+    shutil.rmtree(out / "final")
+    (out / "final.restart").unlink()
+    (out / "final").mkdir()
+    newest = checkpoints(out)[-1][1]
+    newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])
+    short = {"t_grow": "0.005", "t_relax": "0.002", "I": "1e-2", "t_max": "1.5", "check_every": "1000"}
+    rec = run(60, 55.5, out, progress=False, overrides=short)
+    bad, good = rec["invocations"][-2:]
+    assert bad["status"] == "bad_restart" and "Unexpected end of file" in bad["error"]
+    assert newest.with_name(newest.name + ".bad").exists()
+    assert good["resume_file"] != bad["resume_file"] and rec["deck_status"] in ("converged", "max_time")
+    assert (out / "final" / "atoms.dump").exists()
+
+
 def test_periodic_tilt_without_lammps_is_a_clear_error(tmp_path, monkeypatch):
     from dem_reference.errors import LiggghtsNotFoundError
     from dem_reference.runner import run
