@@ -8,7 +8,7 @@
 # The code is snapshot once into $ROOT/code from git HEAD (commit in $ROOT/code/COMMIT; later
 # edits do not reach running runs; remove that folder to take new code); every run also keeps its
 # own copy of the deck. INSERT_RANKS: ranks of stages 1-3 (default auto, see --insert-ranks).
-# BOUNDARY: walls or periodic (compress_periodic.in); unset: a new run has walls, a resumed run
+# BOUNDARY: walls, periodic (compress_periodic.in) or periodic_tilt (LAMMPS, the tilt deck); unset: a new run has walls, a resumed run
 # (or a --from run) keeps its own.
 set -u
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
