@@ -53,27 +53,30 @@ def check_insertion(insertion: dict | None, grains: int, ranks: int, ke_tol: flo
             "processor plane: keep `check_dist_from_subdomain_border yes` in the deck. " + fix)
 
 
+def _find(env: str, name: str, ranks: int, missing: str) -> list[str]:
+    """Command prefix of the executable ``$env`` or ``name`` on PATH on ``ranks`` MPI ranks;
+    LiggghtsNotFoundError (the engine-not-found error) saying ``missing`` if absent."""
+    exe = os.environ.get(env) or shutil.which(name)
+    if not exe or not os.access(exe, os.X_OK):
+        raise LiggghtsNotFoundError(missing)
+    return _on_ranks(exe, ranks)
+
+
 def find_liggghts(ranks: int = 1) -> list[str]:
     """Command prefix that starts LIGGGHTS on ``ranks`` MPI ranks; LiggghtsNotFoundError if absent."""
-    exe = os.environ.get("DEM_LIGGGHTS") or shutil.which("liggghts")
-    if not exe or not os.access(exe, os.X_OK):
-        raise LiggghtsNotFoundError(
-            "LIGGGHTS is not installed: no `liggghts` on PATH. Install it with "
-            "`apt-get install -y liggghts` (Debian package, LIGGGHTS-PUBLIC 3.8.0) or set "
-            "DEM_LIGGGHTS=/path/to/liggghts.")
-    return _on_ranks(exe, ranks)
+    return _find("DEM_LIGGGHTS", "liggghts", ranks,
+                 "LIGGGHTS is not installed: no `liggghts` on PATH. Install it with "
+                 "`apt-get install -y liggghts` (Debian package, LIGGGHTS-PUBLIC 3.8.0) or set "
+                 "DEM_LIGGGHTS=/path/to/liggghts.")
 
 
 def find_lammps(ranks: int = 1) -> list[str]:
     """Command prefix that starts LAMMPS (``lmp``, with the GRANULAR package) on ``ranks`` MPI
-    ranks; LiggghtsNotFoundError (the engine-not-found error) if absent."""
-    exe = os.environ.get("DEM_LAMMPS") or shutil.which("lmp")
-    if not exe or not os.access(exe, os.X_OK):
-        raise LiggghtsNotFoundError(
-            "LAMMPS is not installed: no `lmp` on PATH (the periodic_tilt boundary runs LAMMPS). "
-            "Install it with `apt-get install -y lammps` (Debian package, 29 Sep 2021, GRANULAR "
-            "included) or set DEM_LAMMPS=/path/to/lmp.")
-    return _on_ranks(exe, ranks)
+    ranks; LiggghtsNotFoundError if absent."""
+    return _find("DEM_LAMMPS", "lmp", ranks,
+                 "LAMMPS is not installed: no `lmp` on PATH (the periodic_tilt boundary runs LAMMPS). "
+                 "Install it with `apt-get install -y lammps` (Debian package, 29 Sep 2021, GRANULAR "
+                 "included) or set DEM_LAMMPS=/path/to/lmp.")
 
 
 def find_engine(engine: str, ranks: int = 1) -> list[str]:
