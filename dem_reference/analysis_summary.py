@@ -146,6 +146,46 @@ def stress_profile(packing: Packing, bins: int = 6, region=None) -> dict:
     return out
 
 
+def slab_noise(packing: Packing, region, slabs: int = 4, min_cell_d: float = 4.0) -> dict:
+    """How much a slab's contact p scatters by chance: the region cut into C^3 equal cells
+    (C a multiple of ``slabs``, cells at least ``min_cell_d`` mean diameters wide where the
+    region allows), each cell's p from the contacts whose branch midpoint lies in it; the
+    cells' spread about an additive profile (the mean of each layer of cells along x, y and z,
+    so that graded slabs do not count as scatter) over the square root of the cells per slab,
+    relative to the region's p. Force chains correlate cells a few
+    d apart, so this is a lower bound of the noise (on the tilted N = 10000 references 0.016-0.017
+    with 1 d cells, 0.019-0.026 with the default's 5.2 d cells). Returns {"relative_sd",
+    "cells", "cell_diameters", "cells_per_slab"}; relative_sd None when the region's p is not
+    positive."""
+    region = np.asarray(region, float)
+    pr = _rows_of(packing, packing.pairs, "contacts")
+    pos = np.asarray(packing.positions, float)
+    bvec, mid = _branches(packing, pr, pos, np.asarray(packing.box, float))
+    trace = -np.einsum("ca,ca->c", np.asarray(packing.force, float), bvec) / 3.0
+    d = 2.0 * float(np.mean(packing.radii))
+    side = region[:, 1] - region[:, 0]
+    per_slab = max(1, int(np.min(side) / (slabs * min_cell_d * d)))
+    n = slabs * per_slab
+    cell = side / n
+    idx = np.floor((mid - region[:, 0]) / cell).astype(np.int64) if len(pr) else \
+        np.zeros((0, 3), np.int64)
+    ok = np.all((idx >= 0) & (idx < n), axis=1)
+    cells = np.zeros((n, n, n))
+    np.add.at(cells, tuple(idx[ok].T), trace[ok])
+    cells /= float(np.prod(cell))
+    mean = float(cells.mean())
+    # residuals of an additive profile (the cells' mean per layer along each axis): a gradient
+    # along y or z is not counted as scatter of the x slabs
+    layers = [cells.mean(axis=tuple(b for b in range(3) if b != a)) for a in range(3)]
+    resid = cells - layers[0][:, None, None] - layers[1][None, :, None] \
+        - layers[2][None, None, :] + 2.0 * mean
+    dof = n ** 3 - 3 * (n - 1) - 1
+    count = n ** 3 // slabs
+    sd = float(np.sqrt(np.sum(resid ** 2) / dof / count))
+    return {"relative_sd": sd / mean if mean > 0 else None, "cells": n,
+            "cell_diameters": float(np.min(cell) / d), "cells_per_slab": count}
+
+
 # --------------------------------------------------------------------------- summary
 DEFINITIONS = {
     "d": "mean grain diameter 2<r>",

@@ -9,7 +9,11 @@ softer at the centre or is sheared (issue #18). The gates read the Love-Weber co
   ``INTERIOR_DIAMETERS`` mean diameters from every wall, over the run's target pressure P_target
   (``packing.meta["pressure"]``, the deck's P = P_wall); passes if within ``STRESS_TOL`` of 1.
 * **quarters**: that interior cut into four equal slabs along each axis; each slab's p over the
-  mean of its axis' four; passes if all twelve lie within ``QUARTERS_TOL`` of 1.
+  mean of its axis' four; passes if all twelve lie within ``QUARTERS_TOL`` of 1. Beside it,
+  the slabs' chance scatter (``analysis_summary.slab_noise``: a lower bound from cells of
+  >= 4 d) and the largest deviation in its units: on the homogeneous N = 10000 references that
+  scatter is ~0.02, so a 5% limit at that size is ~2.5 sd, and a homogeneous packing of 10000
+  grains can miss it by chance (at N = 80000 it is ~7 sd).
 * **q_over_p**: q/p of the interior stress tensor from its eigenvalues (shear included, the
   paper's definition); passes if <= :func:`q_over_p_limit` (N).
 
@@ -26,7 +30,7 @@ import math
 import numpy as np
 
 from .analysis import AnalysisInputError
-from .analysis_summary import stress, stress_profile
+from .analysis_summary import slab_noise, stress, stress_profile
 from .errors import InvalidInputError
 
 # ---------------------------------------------------------------------------- targets
@@ -114,6 +118,7 @@ def measure(packing, target=None) -> dict:
     means = {k: float(np.mean(v)) for k, v in prof.items()}
     if all(m > 0 for m in means.values()):
         out["quarters"] = {k: [float(v) / means[k] for v in prof[k]] for k in "xyz"}
+        out["quarters_noise"] = slab_noise(packing, region, slabs=QUARTERS)
     return out
 
 
@@ -121,6 +126,15 @@ def _gate(value, deviation, limit, why=None) -> dict:
     if value is None:
         return {"value": None, "limit": limit, "pass": False, "reason": why or "not measurable"}
     return {"value": value, "deviation": deviation, "limit": limit, "pass": bool(deviation <= limit)}
+
+
+def _noise_ratio(deviation, noise) -> dict:
+    """The quarters' largest deviation in units of a slab's chance scatter
+    (``analysis_summary.slab_noise``): context for the verdict, which stays the issue's 5%."""
+    sd = (noise or {}).get("relative_sd")
+    if deviation is None or not sd:
+        return {}
+    return {"noise_sd": sd, "deviation_over_noise": deviation / sd}
 
 
 def judge(measured: dict) -> dict:
@@ -139,7 +153,8 @@ def judge(measured: dict) -> dict:
     qdev = max(abs(v - 1.0) for k in "xyz" for v in q[k]) if q else None
     qp = m["q_over_p"]
     gates = {"interior_stress": stress_gate,
-             "quarters": dict(_gate(q, qdev, QUARTERS_TOL, why), rule=f"{QUARTERS} slabs per axis"),
+             "quarters": dict(_gate(q, qdev, QUARTERS_TOL, why), rule=f"{QUARTERS} slabs per axis",
+                              **_noise_ratio(qdev, m.get("quarters_noise"))),
              "q_over_p": dict(_gate(qp, qp, q_over_p_limit(m["n_grains"]), why),
                               rule=Q_OVER_P_RULE)}
     failed = [k for k in NAMES if gates[k]["pass"] is False]
@@ -200,7 +215,9 @@ def format_gates(block: dict | None) -> str:
     q = g["quarters"]
     quarters = m["quarters"]
     lines.append(f"  {word[q['pass']]} quarters         " + (
-        f"max |p_q/mean-1| = {q['deviation']:.4f}  limit {q['limit']:g};  " + " / ".join(
+        f"max |p_q/mean-1| = {q['deviation']:.4f}  limit {q['limit']:g}"
+        + (f" (slab noise sd >= {q['noise_sd']:.4f}: {q['deviation_over_noise']:.1f} sd)"
+           if "noise_sd" in q else "") + ";  " + " / ".join(
             f"{k} " + " ".join(f"{v:.3f}" for v in quarters[k]) for k in "xyz")
         if q["value"] is not None else f"{q.get('reason', '-')}  limit {q['limit']:g}"))
     r = g["q_over_p"]

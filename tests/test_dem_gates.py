@@ -84,6 +84,44 @@ def test_graded_stress_fails_quarters(geometry):
     assert "FAIL quarters" in gates.format_gates(block)
 
 
+def test_slab_noise_matches_independent_contact_scatter_and_ignores_a_grade(geometry):
+    """analysis_summary.slab_noise against a case with a known answer: each contact's force
+    times 1 + eps with eps iid N(0, 1), which adds 1.0 sqrt(sum t^2) / sum t over a slab's
+    contacts' trace contributions t to the relative sd in quadrature with the geometry's own
+    scatter (slab_noise of the packing without eps); a grade along x must not count as
+    scatter."""
+    from dem_reference.analysis_summary import _branches, slab_noise
+    base = with_stress(geometry, np.eye(3) * P0)
+    eps = np.random.default_rng(5).normal(0.0, 1.0, len(base.pairs))
+    region = gates.interior_region(base)
+
+    def noisy(pk):
+        f = pk.force * (1.0 + eps)[:, None]
+        return dataclasses.replace(pk, force=f, force_normal=pk.force_normal * (1.0 + eps)[:, None])
+
+    pk = noisy(base)
+    got = slab_noise(pk, region)
+    _, mid = _branches(pk, pk.rows(pk.pairs.ravel()).reshape(-1, 2), pk.positions, pk.box)
+    r = pk.rows(pk.pairs.ravel()).reshape(-1, 2)
+    t = np.einsum("ca,ca->c", base.force, pk.positions[r[:, 0]] - pk.positions[r[:, 1]]) / 3.0
+    x = mid[:, 0]
+    edges = np.linspace(region[0, 0], region[0, 1], 5)
+    inside = np.all((mid >= region[:, 0]) & (mid <= region[:, 1]), axis=1)
+    expect = [np.sqrt(np.sum(t[s] ** 2)) / np.sum(t[s]) for s in
+              (inside & (x >= lo) & (x < hi) for lo, hi in zip(edges[:-1], edges[1:]))]
+    assert got["cells"] % 4 == 0 and got["cells_per_slab"] == got["cells"] ** 3 // 4
+    geometry_sd = slab_noise(base, region)["relative_sd"]
+    assert np.mean(expect) > geometry_sd          # the added scatter dominates
+    assert got["relative_sd"] == pytest.approx(np.hypot(geometry_sd, np.mean(expect)), rel=0.3)
+    graded = slab_noise(noisy(with_stress(geometry, np.eye(3) * P0, grade=0.4)), region)
+    assert graded["relative_sd"] == pytest.approx(got["relative_sd"], rel=0.15)
+    block = gates.evaluate(noisy(with_stress(geometry, np.eye(3) * P0, grade=0.4)))
+    q = block["gates"]["quarters"]
+    assert q["noise_sd"] == pytest.approx(graded["relative_sd"])
+    assert q["deviation_over_noise"] == pytest.approx(q["deviation"] / q["noise_sd"])
+    assert q["deviation_over_noise"] > 3 and "slab noise sd" in gates.format_gates(block)
+
+
 def test_sheared_stress_fails_q_over_p(geometry):
     block = gates.evaluate(with_stress(geometry, shear(0.05 * P0)))
     g = block["gates"]["q_over_p"]
