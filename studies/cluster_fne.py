@@ -168,15 +168,23 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
            "inner_grains_per_z": {int(c): int(n) for c, n in zip(*np.unique(z_in, return_counts=True))}}
     if boundary == "free":
         res["alpha_matching_mean_p"] = alpha / scale
-    lines = [c for c in sampled if sampled[c]["grains"] >= MIN_PLOT_GRAINS]
-    if len(lines) >= 2:
-        from ensembles.stats import linear_fit
-        x = np.array(lines, float)
-        res["k_f_of_z_sampled"] = linear_fit(x, np.array([sampled[c]["k"] for c in lines]),
-                                             np.array([sampled[c]["k_err"] for c in lines])).as_dict()
     res["k_f_of_z_dem"] = dem_all.line("moments").as_dict()
+    # the sampled line through the classes drawn (>= MIN_PLOT_GRAINS inner grains), and through
+    # the classes the DEM's line takes (like for like: its slope beside the DEM's)
+    drawn = [c for c in sampled if sampled[c]["grains"] >= MIN_PLOT_GRAINS]
+    same = [c for c in drawn if c in dem_all.fits["moments"]]
+    for key, classes in (("k_f_of_z_sampled", drawn), ("k_f_of_z_sampled_dem_classes", same)):
+        if len(classes) >= 2:
+            res[key] = _line(sampled, classes)
     res["_p"], res["_z"], res["_dem_p"] = p_s, z_in, dem_p
     return res
+
+
+def _line(sampled, classes):
+    """Weighted line k = a z + b through the sampled classes ``classes`` (Birge-scaled)."""
+    from ensembles.stats import linear_fit
+    return linear_fit(np.array(classes, float), np.array([sampled[c]["k"] for c in classes]),
+                      np.array([sampled[c]["k_err"] for c in classes])).as_dict()
 
 
 def too_few(res, minimum=MIN_FIT_GRAINS, need="a fit"):
@@ -262,6 +270,13 @@ def report_lines(everything, failed):
                      f"{r['ess_median']:.0f}, split R-hat median / max {r['rhat_median']:.3f} / "
                      f"{r['rhat_max']:.3f} ({r['method']}); set-up {r['setup_s']:.1f} s, sampling "
                      f"{r['sample_s']:.1f} s")
+        s, d = r.get("k_f_of_z_sampled_dem_classes"), r.get("k_f_of_z_dem")
+        if s and d:
+            gap = abs(s["slope"] - d["slope"]) / np.hypot(s["slope_err"], d["slope_err"])
+            lines.append(f"k_f(z) slope over the DEM's classes: sampled {s['slope']:.2f}"
+                         f"({s['slope_err']:.2f}) [chi^2/dof {s['chi2']:.0f}/{s['dof']}], DEM "
+                         f"{d['slope']:.2f}({d['slope_err']:.2f}) [{d['chi2']:.0f}/{d['dof']}]: "
+                         f"{gap:.1f} combined sigma apart (errors Birge-scaled; paper 0.63)")
     from .cluster_fne_figure import CAPTION
     return lines + plots.caption_lines("fig2_sampler_P*", CAPTION)
 

@@ -21,13 +21,23 @@ def test_pooled_class_fits_recover_gamma_shape():
 
 
 def test_cluster_study_writes_table_json_and_figure(tmp_path):
-    assert cluster_fne.main(["--out", str(tmp_path), "--shells", "2", "--samples", "400",
+    assert cluster_fne.main(["--out", str(tmp_path), "--shells", "4", "--samples", "400",
                              "--boundary", "free"]) == 0
     res = json.load(open(tmp_path / "cluster_fne.json"))["clusters"][0]
     assert res["boundary"] == "free" and res["dof"] > 0 and res["inner_grains"] > 0
     assert -1 <= res["corr_dem_p_vs_sampled_mean"] <= 1
     assert all(np.isfinite(v["k"]) and v["k"] > 0 and v["k_ess"] > 1 for v in res["sampled"].values())
     assert (tmp_path / "fig2_sampler_P55.5.png").stat().st_size > 0
+    # the like-for-like line: the sampled classes the DEM's line takes, the same weighted fit
+    same = sorted(int(c) for c in res["sampled"] if int(c) in {int(d) for d in res["dem_interior"]}
+                  and res["sampled"][c]["grains"] >= cluster_fne.MIN_PLOT_GRAINS)
+    line = res["k_f_of_z_sampled_dem_classes"]           # 4 shells: 3 such classes
+    from ensembles.stats import linear_fit
+    ref = linear_fit(np.array(same, float), np.array([res["sampled"][str(c)]["k"] for c in same]),
+                     np.array([res["sampled"][str(c)]["k_err"] for c in same]))
+    assert len(same) >= 2 and line["n"] == len(same) and line["slope"] == pytest.approx(ref.slope)
+    assert res["k_f_of_z_sampled"]["n"] >= line["n"]
+    assert "k_f(z) slope over the DEM's classes" in (tmp_path / "cluster_fne.md").read_text()
 
 
 def test_cluster_without_interior_or_dof_is_reported_not_sampled(tmp_path):
