@@ -90,9 +90,9 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=
     kw = ({"options": local, "method": "local"} if method == "sparse" else
           {"method": method, "burn": burn} if method in ("rhmc", "billiard") else {"method": method})
     if method == "billiard" and billiard is not None:
-        factor, workers = billiard
-        kw["options"] = BilliardOptions(workers=workers, length=None if factor is None
-                                        else factor * np.sqrt(cl.dof))
+        factor, workers, dtype = billiard
+        kw["options"] = BilliardOptions(workers=workers, cache_dtype=dtype,
+                                        length=None if factor is None else factor * np.sqrt(cl.dof))
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
     v = cl.mixing_values(s)
     e = np.array([ess(s.per_chain(v[:, i])) for i in range(cl.n_grains)])
@@ -146,6 +146,9 @@ def main(argv=None):
                          "both, or METHOD:N each (e.g. rhmc:10 billiard:40)")
     ap.add_argument("--workers", type=int, default=1,
                     help="billiard: chains run at a time, each in its own process (BilliardOptions.workers)")
+    ap.add_argument("--cache-dtype", default="float64", choices=("float64", "float32"),
+                    help="billiard: the projector columns' type (BilliardOptions.cache_dtype; "
+                         "float32 halves the cache)")
     ap.add_argument("--length-factors", nargs="+", type=float, default=[None],
                     help="billiard: path lengths l = F sqrt(dof) to run side by side (default: the "
                          "sampler's, 5 sqrt(dof)); ESS per reflection is printed per row")
@@ -170,8 +173,9 @@ def main(argv=None):
                        args.billiard_samples if method == "billiard" and args.billiard_samples else
                        args.samples)
             r = run(packing, target, args.mu, samples, args.boundary, method, args.global_moves,
-                    burn_for(args.burn, method), (factor, args.workers))
+                    burn_for(args.burn, method), (factor, args.workers, args.cache_dtype))
             r["length_factor"], r["workers"] = factor, args.workers if method == "billiard" else 1
+            r["cache_dtype"] = args.cache_dtype if method == "billiard" else None
             if r["billiard_chains"]:
                 k = sum(c["reflections_per_step"] * c["trajectories"] for c in r["billiard_chains"])
                 r["reflections"] = k
