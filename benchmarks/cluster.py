@@ -90,8 +90,8 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=
     kw = ({"options": local, "method": "local"} if method == "sparse" else
           {"method": method, "burn": burn} if method in ("rhmc", "billiard") else {"method": method})
     if method == "billiard" and billiard is not None:
-        factor, workers, dtype = billiard
-        kw["options"] = BilliardOptions(workers=workers, cache_dtype=dtype,
+        factor, workers, dtype, rounds = billiard
+        kw["options"] = BilliardOptions(workers=workers, cache_dtype=dtype, rounds=rounds,
                                         length=None if factor is None else factor * np.sqrt(cl.dof))
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
     v = cl.mixing_values(s)
@@ -149,6 +149,9 @@ def main(argv=None):
     ap.add_argument("--cache-dtype", default="float64", choices=("float64", "float32"),
                     help="billiard: the projector columns' type (BilliardOptions.cache_dtype; "
                          "float32 halves the cache)")
+    ap.add_argument("--rounds", type=int, default=BilliardOptions.rounds,
+                    help="billiard: re-roundings of the metric in burn-in (BilliardOptions.rounds; "
+                         "each refills every contact's columns)")
     ap.add_argument("--length-factors", nargs="+", type=float, default=[None],
                     help="billiard: path lengths l = F sqrt(dof) to run side by side (default: the "
                          "sampler's, 5 sqrt(dof)); ESS per reflection is printed per row")
@@ -173,9 +176,11 @@ def main(argv=None):
                        args.billiard_samples if method == "billiard" and args.billiard_samples else
                        args.samples)
             r = run(packing, target, args.mu, samples, args.boundary, method, args.global_moves,
-                    burn_for(args.burn, method), (factor, args.workers, args.cache_dtype))
+                    burn_for(args.burn, method), (factor, args.workers, args.cache_dtype,
+                                                          args.rounds))
             r["length_factor"], r["workers"] = factor, args.workers if method == "billiard" else 1
             r["cache_dtype"] = args.cache_dtype if method == "billiard" else None
+            r["rounds"] = args.rounds if method == "billiard" else None
             if r["billiard_chains"]:
                 k = sum(c["reflections_per_step"] * c["trajectories"] for c in r["billiard_chains"])
                 r["reflections"] = k
