@@ -157,6 +157,11 @@ def slab_noise(packing: Packing, region, slabs: int = 4, min_cell_d: float = 4.0
     with 1 d cells, 0.019-0.026 with the default's 5.2 d cells). Returns {"relative_sd",
     "cells", "cell_diameters", "cells_per_slab"}; relative_sd None when the region's p is not
     positive."""
+    if isinstance(slabs, bool) or not isinstance(slabs, (int, np.integer)) or slabs < 1:
+        raise AnalysisInputError(f"slabs must be an int >= 1, got {slabs!r}")
+    if not (np.isfinite(min_cell_d) and min_cell_d > 0):
+        raise AnalysisInputError(f"min_cell_d must be a finite number of diameters > 0, got "
+                                 f"{min_cell_d!r}")
     region = np.asarray(region, float)
     pr = _rows_of(packing, packing.pairs, "contacts")
     pos = np.asarray(packing.positions, float)
@@ -167,8 +172,7 @@ def slab_noise(packing: Packing, region, slabs: int = 4, min_cell_d: float = 4.0
     per_slab = max(1, int(np.min(side) / (slabs * min_cell_d * d)))
     n = slabs * per_slab
     cell = side / n
-    idx = np.floor((mid - region[:, 0]) / cell).astype(np.int64) if len(pr) else \
-        np.zeros((0, 3), np.int64)
+    idx = np.floor((mid - region[:, 0]) / cell).astype(np.int64)
     ok = np.all((idx >= 0) & (idx < n), axis=1)
     cells = np.zeros((n, n, n))
     np.add.at(cells, tuple(idx[ok].T), trace[ok])

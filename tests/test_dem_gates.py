@@ -101,8 +101,8 @@ def test_slab_noise_matches_independent_contact_scatter_and_ignores_a_grade(geom
 
     pk = noisy(base)
     got = slab_noise(pk, region)
-    _, mid = _branches(pk, pk.rows(pk.pairs.ravel()).reshape(-1, 2), pk.positions, pk.box)
     r = pk.rows(pk.pairs.ravel()).reshape(-1, 2)
+    _, mid = _branches(pk, r, pk.positions, pk.box)
     t = np.einsum("ca,ca->c", base.force, pk.positions[r[:, 0]] - pk.positions[r[:, 1]]) / 3.0
     x = mid[:, 0]
     edges = np.linspace(region[0, 0], region[0, 1], 5)
@@ -112,6 +112,7 @@ def test_slab_noise_matches_independent_contact_scatter_and_ignores_a_grade(geom
     assert got["cells"] % 4 == 0 and got["cells_per_slab"] == got["cells"] ** 3 // 4
     geometry_sd = slab_noise(base, region)["relative_sd"]
     assert np.mean(expect) > geometry_sd          # the added scatter dominates
+    # 4^3 cells: the sd comes from ~54 residual dof, so its own relative error is ~10%; 3 of those
     assert got["relative_sd"] == pytest.approx(np.hypot(geometry_sd, np.mean(expect)), rel=0.3)
     graded = slab_noise(noisy(with_stress(geometry, np.eye(3) * P0, grade=0.4)), region)
     assert graded["relative_sd"] == pytest.approx(got["relative_sd"], rel=0.15)
@@ -120,6 +121,16 @@ def test_slab_noise_matches_independent_contact_scatter_and_ignores_a_grade(geom
     assert q["noise_sd"] == pytest.approx(graded["relative_sd"])
     assert q["deviation_over_noise"] == pytest.approx(q["deviation"] / q["noise_sd"])
     assert q["deviation_over_noise"] > 3 and "slab noise sd" in gates.format_gates(block)
+
+
+@pytest.mark.parametrize("kw, word", [({"slabs": 0}, "slabs"), ({"slabs": 2.5}, "slabs"),
+                                      ({"min_cell_d": 0.0}, "min_cell_d"),
+                                      ({"min_cell_d": float("nan")}, "min_cell_d")])
+def test_slab_noise_refuses_bad_arguments(geometry, kw, word):
+    from dem_reference.analysis import AnalysisInputError
+    from dem_reference.analysis_summary import slab_noise
+    with pytest.raises(AnalysisInputError, match=word):
+        slab_noise(geometry, gates.interior_region(geometry), **kw)
 
 
 def test_sheared_stress_fails_q_over_p(geometry):
