@@ -7,8 +7,8 @@ One cluster (as in benchmarks/cluster.py), one chain at the Dikin metric with ev
 column cached (the default cap). First ``--warm`` paths, timing the column fills (one sparse solve
 with w right-hand sides per contact) apart from the rest; then ``--paths`` paths with a warm cache
 (reflections per path, seconds per reflection), and micro-timings of the kernel's parts on the
-chain's own states: ``first_hit`` (one sweep over the contacts' cone quadratics), the reflection
-(u -= coef S P E_j h: a pass over one contact's cached columns, m x w doubles), the flight
+chain's own states: ``first_exit`` (one sweep over the contacts' cone quadratics), the reflection
+(u -= coef S P E_j h: a pass over one contact's cached columns, w x m numbers), the flight
 x += s u, one projection (the path's direction), and a read of the cache's memory (bytes per
 second of one core, for the bandwidth a reflection needs). One process, one core.
 """
@@ -23,15 +23,8 @@ from numba import njit
 from cluster import cluster_parser, free_cluster
 from ensembles.forces.samplers import billiard
 from ensembles.forces.barrier_metric import constraint_rows
-from ensembles.kernels.billiard import _reflect
-from ensembles.kernels.hit_and_run import first_hit
+from ensembles.kernels.billiard import _reflect, first_exit, flight
 from ensembles.provenance import provenance, write_json_atomic
-
-
-@njit(cache=True)
-def _flight(x, u, s):
-    for i in range(x.shape[0]):
-        x[i] += s * u[i]
 
 
 @njit(cache=True)
@@ -99,21 +92,21 @@ def main(argv=None):
         print(phase, {a: round(b, 4) if isinstance(b, float) else b for a, b in rows[phase].items()},
               flush=True)
     # kernel parts on the chain's own state (a point inside, a direction from the sampler)
-    x = chain.x.copy()
+    x = chain.x[chain._perm]                         # the kernel's component-major layout
     w = chain.proj.project(rng.standard_normal(cone.m))
-    u = chain._s @ (w / np.linalg.norm(w))
-    dm1 = max(cone.d - 1, 1)
-    s, j = first_hit(x, u, cone.z, dm1, cone.mu, -1)
-    _flight(x, u, s)
+    u = (chain._s @ (w / np.linalg.norm(w)))[chain._perm]
+    width, out = chain._kidx.shape[1], np.empty(cone.z)
+    s, j = first_exit(x, u, cone.z, width, cone.mu, -1, out)
+    flight(x, u, s)
     cached = np.flatnonzero(chain._slot_of >= 0)
     jj = int(j) if chain._slot_of[j] >= 0 else int(cached[0])
     sl = chain._slot_of[jj]
     uu = u.copy()
     parts = {
-        "first_hit_us": 1e6 * best_of(lambda: first_hit(x, u, cone.z, dm1, cone.mu, jj)),
+        "first_hit_us": 1e6 * best_of(lambda: first_exit(x, u, cone.z, width, cone.mu, jj, out)),
         "reflect_us": 1e6 * best_of(lambda: _reflect(x, uu, jj, chain._cache[sl], chain._pjj[sl],
-                                                    chain._idx, chain.blocks, chain._inverse, cone.mu)),
-        "flight_us": 1e6 * best_of(lambda: _flight(uu, u, 0.0)),
+                                                    chain._kidx, chain.blocks, chain._inverse, cone.mu)),
+        "flight_us": 1e6 * best_of(lambda: flight(uu, u, 0.0)),
         "projection_us": 1e6 * best_of(lambda: chain.proj.project(rng.standard_normal(cone.m)), 3, 5),
     }
     # reflections move from contact to contact: the reflection's column is read from memory
@@ -128,7 +121,7 @@ def main(argv=None):
                   "reflect_random_column_us": 0.0})
     t = time.perf_counter()
     for k in order[:50]:
-        _reflect(x, uu, jj, chain._cache[k], chain._pjj[k], chain._idx, chain.blocks,
+        _reflect(x, uu, jj, chain._cache[k], chain._pjj[k], chain._kidx, chain.blocks,
                  chain._inverse, cone.mu)
     parts["reflect_random_column_us"] = 1e6 * (time.perf_counter() - t) / 50
     kern = parts["first_hit_us"] + parts["reflect_random_column_us"] + 2 * parts["flight_us"]

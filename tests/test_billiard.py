@@ -12,7 +12,7 @@ from ensembles.forces import Cluster, SingleGrain, random_grain
 from ensembles.forces.samplers import billiard, chains
 from ensembles.forces.samplers.hit_and_run import HitAndRunOptions
 from ensembles.forces.barrier_metric import constraint_rows
-from ensembles.kernels.hit_and_run import first_hit
+from ensembles.kernels.billiard import component_major, first_exit
 from stat_checks import assert_cluster_law
 from test_cluster import fcc_ball, two_grains
 
@@ -24,21 +24,30 @@ def _inside(cone, x):
 
 
 @pytest.mark.parametrize("d,mu", [(3, 0.5), (2, 0.3), (3, 0.0)])
-def test_first_hit_is_where_the_line_leaves_the_cones(d, mu):
-    """Against bisection on the membership test, for random directions from an interior point;
-    a point on a cone's boundary moving inward is not stopped there (``last``)."""
+def test_first_exit_is_where_the_line_leaves_the_cones(d, mu):
+    """Against bisection on the membership test, for random directions from an interior point
+    (the kernel's component-major layout); a point on a cone's boundary moving inward is not
+    stopped there (``last``); rays that stay inside (a cone's own axis) never leave."""
     g = SingleGrain(random_grain(6 if d == 3 else 5, d=d, rng=np.random.default_rng(2)), mu=mu)
     cone, x = g.cone, g.interior.x
+    width = d if mu > 0 else 1
+    perm, out = component_major(cone.z, width), np.empty(cone.z)
+
+    def exit_(x, u, last=-1):
+        return first_exit(x[perm], u[perm], cone.z, width, mu, last, out)
     rng = np.random.default_rng(3)
     for _ in range(20):
         u = rng.standard_normal(cone.m)
-        s, j = first_hit(x, u, cone.z, max(d - 1, 1), mu, -1)
+        s, j = exit_(x, u)
         assert 0 < s < np.inf and 0 <= j < cone.z
         assert _inside(cone, x + (1 - 1e-9) * s * u) and not _inside(cone, x + (1 + 1e-6) * s * u)
         # from the hit point back along -u (its cone taken as active): the whole chord
-        behind, _ = first_hit(x, -u, cone.z, max(d - 1, 1), mu, -1)
-        back, _ = first_hit(x + s * u, -u, cone.z, max(d - 1, 1), mu, j)
+        behind, _ = exit_(x, -u)
+        back, _ = exit_(x + s * u, -u, j)
         assert back == pytest.approx(s + behind, rel=1e-9)
+    axis = np.zeros(cone.m)
+    axis[:cone.z] = 1.0                       # every f grows, tau fixed: inside for ever
+    assert exit_(x, axis) == (np.inf, -1)
 
 
 @pytest.fixture()

@@ -63,6 +63,39 @@ def soc_interval(a, h, c, f, b, lo, hi):
     return halfspace(f, b, lo, hi)  # only the nappe condition binds
 
 
+#: fastmath flags of the vectorised loops (``exit_time`` and its callers): contraction and
+#: reassociation only; not nnan / ninf, since exit times are inf where a ray never leaves.
+VECTOR_FLAGS = {"nsz", "contract", "reassoc"}
+
+
+@njit(cache=True, inline="always", fastmath=VECTOR_FLAGS, error_model="numpy")
+def exit_time(a, h, c, f, b):
+    """The s >= 0 at which x + s u first leaves contact j's cone, from the coefficients of its g
+    along the ray (``cone_quadratic``: g = a s^2 + 2 h s + c, c >= 0 with x inside), its normal
+    force f and rate b = u_j; inf if it never does. Without branches on the data, so that a loop
+    over contacts vectorises. ``soc_interval``'s upper end, except where that stops a ray at 0
+    which moves towards the other nappe with g rising (round-off; it stalled billiard paths):
+
+    - a < 0 (concave, a bounded chord): the positive root, c / (sqrt(h^2 - a c) - h) for h < 0,
+      (h + sqrt(h^2 - a c)) / (-a) for h >= 0 (cancellation-free);
+    - a >= 0, b > 0 (a direction inside the cone, into its nappe): never;
+    - a >= 0, b <= 0 (towards the other nappe): the smaller positive root when g falls (h < 0)
+      and has real roots, else where f reaches 0 (-f / b: g never falls there, or only by
+      round-off, as for a contact whose velocity is round-off or a ray through the apex).
+    """
+    disc = h * h - a * c
+    sq = np.sqrt(max(disc, 0.0))
+    neg = h < 0.0
+    r = (c if neg else h + sq) / (sq - h if neg else -a)
+    if a < 0.0:
+        return r
+    if b > 0.0:
+        return INF
+    nappe = f / (-b) if b < 0.0 else INF
+    root = min(r, (sq - h) / a) if (neg and disc > 0.0) else INF
+    return max(min(root, nappe), 0.0)
+
+
 @njit(cache=True, inline="always")
 def cone_quadratic(x, u, j, z, dm1, mu2):
     """Coefficients (a, h, c) of mu^2 f^2 - |tau|^2 = a s^2 + 2 h s + c along x + s u, contact j."""

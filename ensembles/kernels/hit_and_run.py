@@ -1,5 +1,5 @@
 """Numba kernels of hit-and-run on force cones: chord ends, the exact step along a chord, chains;
-and the exit time along a ray (``first_hit``, the billiard sampler). The cone itself: ``cone``.
+(the billiard's exit times along a ray: ``billiard.first_exit``). The cone itself: ``cone``.
 
 Pure functions on arrays. Layout of a point x (length m): normal magnitudes f_0..f_{z-1}, then,
 when mu > 0, tangential coordinates tau_j (d-1 each). Units are scaled so that alpha = 1: the
@@ -222,34 +222,6 @@ def run_local_chain(x, cptr, con, blk, local_rates, directions, rates, z, dm1, m
         for a in range(m):
             out[it, a] = x[a]
     return stuck
-
-
-@njit(cache=True)
-def first_hit(x, u, z, dm1, mu, last):
-    """Smallest s >= 0 at which x + s u leaves the product of cones, and the contact whose cone it
-    leaves (-1: never, s = inf). ``last``: a contact x lies on the boundary of (just reflected
-    from, -1 if none): its constraint is taken as exactly active there, so that round-off in its
-    margin cannot stop the path at s = 0 (the billiard sampler)."""
-    best = INF
-    hit = -1
-    mu2 = mu * mu
-    for j in range(z):
-        f = x[j]
-        b = u[j]
-        if mu > 0.0:
-            a, h, c = cone_quadratic(x, u, j, z, dm1, mu2)
-            if j == last:
-                c = 0.0
-            lo, hi = soc_interval(a, h, c, f, b, -INF, INF)
-            hi = max(hi, 0.0)        # round-off just outside: stop here, never go back
-        else:
-            hi = INF
-            if b < 0.0:
-                hi = 0.0 if j == last else max(-f / b, 0.0)
-        if hi < best:
-            best = hi
-            hit = j
-    return best, hit
 
 
 @njit(cache=True)

@@ -40,7 +40,8 @@ import numpy as np
 
 from ...convex import inverse_sqrt
 from ...errors import InvalidInputError, SamplerError
-from ...kernels.billiard import DONE, NEED_COLUMNS, billiard_path, normal_dot, section_normal
+from ...kernels.billiard import (DONE, NEED_COLUMNS, billiard_path, component_major, normal_dot,
+                                 section_normal)
 from ..barrier import barrier, block_indices, block_matrix
 from ..barrier_metric import constraint_rows
 from ..cone import to_force_units
@@ -88,6 +89,10 @@ class BilliardChain:
         self.cone = cone
         self.options = options or BilliardOptions()
         self._idx = block_indices(cone)
+        z, width = self._idx.shape
+        self._perm = component_major(z, width)        # the kernel's layout (kernels.billiard)
+        self._unperm = np.argsort(self._perm)
+        self._kidx = np.arange(z)[:, None] + z * np.arange(width)[None, :]
         self.x = np.asarray(x, dtype=float).copy()
         self.length = float(length)
         self.burn = int(burn)
@@ -115,7 +120,7 @@ class BilliardChain:
         dtype = np.dtype(opt.cache_dtype)
         slots = int(min(cone.z, opt.cache_limit() // (dtype.itemsize * m * width)))
         self._cache = None                                   # the previous metric's memory back
-        shape = (max(slots, 1), m, width)
+        shape = (max(slots, 1), width, m)
         self._cache = (huge_empty(shape, dtype=dtype) if opt.huge_pages
                        else np.empty(shape, dtype=dtype))
         self._pjj = np.empty((max(slots, 1), width, width))
@@ -144,7 +149,7 @@ class BilliardChain:
         t = time.perf_counter()
         cols = self._unit_columns(j)
         self._pjj[slot] = cols[self._idx[j]]
-        self._cache[slot] = self._s @ cols
+        self._cache[slot] = (self._s @ cols)[self._perm].T
         self._slot_of[j] = slot
         self.fills += 1
         self.fill_seconds += time.perf_counter() - t
@@ -158,8 +163,8 @@ class BilliardChain:
         for first in range(0, z, batch):
             js = np.arange(first, min(first + batch, z))
             cols = self.proj.unit_columns(self._idx[js].ravel())          # (m, len(js) w)
-            scaled = (self._s @ cols).reshape(self.cone.m, len(js), width)
-            self._cache[js] = scaled.transpose(1, 0, 2)
+            scaled = (self._s @ cols)[self._perm].reshape(self.cone.m, len(js), width)
+            self._cache[js] = scaled.transpose(1, 2, 0)
             own = cols.reshape(self.cone.m, len(js), width)
             self._pjj[js] = own[self._idx[js], np.arange(len(js))[:, None], :]
         self._assigned = np.arange(z, dtype=np.int64)
@@ -170,33 +175,31 @@ class BilliardChain:
 
     def _reflect_here(self, x, u, j):
         """Reflect u at contact j when its columns have no room in the cache: n = P E_j h from
-        one projection (as many solves as one column)."""
-        idx = self._idx[j]
-        h = section_normal(x, j, self._idx, self.blocks, self.cone.mu)
+        one projection (as many solves as one column); x, u component-major."""
+        h = section_normal(x, j, self._kidx, self.blocks, self.cone.mu)
         e = np.zeros(self.cone.m)
-        e[idx] = h
+        e[self._idx[j]] = h
         n = self.proj.project(e)
         nn = n @ n
         if not nn > 0.0:
             return False
-        u -= (2.0 * normal_dot(u, j, h, self._idx, self._inverse) / nn) * (self._s @ n)
+        u -= (2.0 * normal_dot(u, j, h, self._kidx, self._inverse) / nn) * (self._s @ n)[self._perm]
         return True
 
     def _path(self, w, ell):
         """Follow the billiard from self.x along y-direction w for length ell
         (``ensembles.kernels.billiard.billiard_path``). Returns (end point or None if refused, reflections)."""
         cone = self.cone
-        x = self.x.copy()
-        u = self._s @ w
+        x = self.x[self._perm]                  # component-major in the kernel
+        u = (self._s @ w)[self._perm]
         k, last, pending = 0, -1, -1
         while True:
             status, ell, k, last, j = billiard_path(
-                x, u, ell, k, self.max_reflections, last, pending, self._idx, self.blocks,
-                self._inverse, cone.z, max(cone.d - 1, 1), cone.mu, self._slot_of, self._cache,
-                self._pjj)
+                x, u, ell, k, self.max_reflections, last, pending, self._kidx, self.blocks,
+                self._inverse, cone.z, cone.mu, self._slot_of, self._cache, self._pjj)
             pending = -1
             if status == DONE:
-                return x, k
+                return x[self._unperm], k
             if status != NEED_COLUMNS:
                 return None, k
             if self._assigned[j] < 0 and self._used < self._slots:
