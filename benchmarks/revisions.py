@@ -80,8 +80,10 @@ def main(argv=None):
     table = {}
     for key in args.keys:
         med = {rev: float(np.median([_get(r["output"], key) for r in runs[rev]])) for rev in runs}
-        table[key] = {"median": med, "ratio_to_" + ref: {rev: med[rev] / med[ref] for rev in med}}
-        print(key, " | ".join(f"{rev}: {med[rev]:.4g} ({med[rev] / med[ref]:.3f}x {ref})" for rev in med))
+        ratio = {rev: med[rev] / med[ref] if med[ref] else None for rev in med}
+        table[key] = {"median": med, "ratio_to_" + ref: ratio}
+        print(key, " | ".join(f"{rev}: {med[rev]:.4g}" + ("" if ratio[rev] is None else
+                                                          f" ({ratio[rev]:.3f}x {ref})") for rev in med))
     if args.json:
         write_json_atomic(args.json, {"revisions": dict(zip(args.revisions, commits)),
                                       "command": command, "runs": runs, "compared": table,
