@@ -74,7 +74,9 @@ def grains_near(packing, target):
 
 
 def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=None,
-        billiard=None):
+        billiard=None, length_factor=None):
+    """One row. ``billiard``: BilliardOptions fields (dict) for method 'billiard';
+    ``length_factor``: its path length in units of sqrt(dof) (None: the sampler's)."""
     seed, shells, ids = grains_near(packing, target)
     t0 = time.perf_counter()
     sparse = method in ("sparse", "rhmc", "billiard")
@@ -89,10 +91,9 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=
     local = LocalOptions() if global_moves is None else LocalOptions(global_moves=global_moves)
     kw = ({"options": local, "method": "local"} if method == "sparse" else
           {"method": method, "burn": burn} if method in ("rhmc", "billiard") else {"method": method})
-    if method == "billiard" and billiard is not None:
-        factor, workers, dtype, rounds = billiard
-        kw["options"] = BilliardOptions(workers=workers, cache_dtype=dtype, rounds=rounds,
-                                        length=None if factor is None else factor * np.sqrt(cl.dof))
+    if method == "billiard":
+        length = None if length_factor is None else length_factor * np.sqrt(cl.dof)
+        kw["options"] = BilliardOptions(**(billiard or {}), length=length)
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
     v = cl.mixing_values(s)
     e = np.array([ess(s.per_chain(v[:, i])) for i in range(cl.n_grains)])
@@ -152,6 +153,9 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=BilliardOptions.rounds,
                     help="billiard: re-roundings of the metric in burn-in (BilliardOptions.rounds; "
                          "each refills every contact's columns)")
+    ap.add_argument("--share-metric", action="store_true",
+                    help="billiard: one metric adapted from the pooled chains, one cache, chains "
+                         "in threads (BilliardOptions.share_metric)")
     ap.add_argument("--length-factors", nargs="+", type=float, default=[None],
                     help="billiard: path lengths l = F sqrt(dof) to run side by side (default: the "
                          "sampler's, 5 sqrt(dof)); ESS per reflection is printed per row")
@@ -175,12 +179,13 @@ def main(argv=None):
             samples = (args.rhmc_samples if method == "rhmc" and args.rhmc_samples else
                        args.billiard_samples if method == "billiard" and args.billiard_samples else
                        args.samples)
+            billiard = dict(workers=args.workers, cache_dtype=args.cache_dtype, rounds=args.rounds,
+                            share_metric=args.share_metric)
             r = run(packing, target, args.mu, samples, args.boundary, method, args.global_moves,
-                    burn_for(args.burn, method), (factor, args.workers, args.cache_dtype,
-                                                          args.rounds))
+                    burn_for(args.burn, method), billiard, factor)
             r["length_factor"], r["workers"] = factor, args.workers if method == "billiard" else 1
-            r["cache_dtype"] = args.cache_dtype if method == "billiard" else None
-            r["rounds"] = args.rounds if method == "billiard" else None
+            for key in ("cache_dtype", "rounds", "share_metric"):
+                r[key] = billiard[key] if method == "billiard" else None
             if r["billiard_chains"]:
                 k = sum(c["reflections_per_step"] * c["trajectories"] for c in r["billiard_chains"])
                 r["reflections"] = k

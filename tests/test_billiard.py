@@ -304,3 +304,58 @@ def test_cache_dtype_is_checked():
         billiard.BilliardOptions(cache_dtype="float16")
     with pytest.raises(InvalidInputError, match="fill_batch must be"):
         billiard.BilliardOptions(fill_batch=0)
+
+
+def test_shared_metric_same_law_one_fill_per_metric(monkeypatch):
+    """share_metric: the chains pool their burn-in windows into one metric and share its
+    projector and cache (threads). The same law tests; 3 metrics (start + 2 re-roundings) cost 3
+    fills of every column for the 2 chains, not 6."""
+    fills = {"n": 0}
+    fill_all = billiard.BilliardChain._fill_all
+
+    def counted(self):
+        fills["n"] += 1
+        return fill_all(self)
+    monkeypatch.setattr(billiard.BilliardChain, "_fill_all", counted)
+    assert_same_law_as_factorised(0.5, 2000, billiard.BilliardOptions(share_metric=True,
+                                                                      workers=2))
+    assert fills["n"] == 1 + billiard.BilliardOptions().rounds
+
+
+def test_shared_metric_threads_and_checkpoints_give_the_same_samples(tmp_path, monkeypatch,
+                                                                     short_burn):
+    """share_metric with 1 or 2 threads: bitwise the same samples; killed during burn-in and
+    again while sampling, a checkpointed run resumes to them; a cache too small for every
+    contact is refused."""
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
+    kw = dict(seed=3, chains=2, method="billiard", burn=20)
+    one = cl.sample(1.0, 30, options=dataclasses.replace(short_burn, share_metric=True), **kw)
+    par = dataclasses.replace(short_burn, share_metric=True, workers=2)
+    two = cl.sample(1.0, 30, options=par, **kw)
+    assert np.array_equal(one.normal, two.normal) and np.array_equal(one.tangential, two.tangential)
+    assert one.ess["billiard_chains"] == two.ess["billiard_chains"]
+    plain = cl.sample(1.0, 30, options=short_burn, **kw)
+    assert not np.array_equal(plain.normal, one.normal)           # pooled adaptation: another chain
+    path = tmp_path / "run.npz"
+    monkeypatch.setattr(chains, "CHECKPOINT_SECONDS", 0.0)
+    step = billiard.BilliardChain.step
+    for die_at in (20, 50):   # burn-in (saved at its first re-rounding, 7 paths each), sampling
+        calls = {"n": 0}
+
+        def dying_step(self, rng, adapt=False):
+            calls["n"] += 1
+            if calls["n"] == die_at:
+                raise KeyboardInterrupt
+            return step(self, rng, adapt)
+        monkeypatch.setattr(billiard.BilliardChain, "step", dying_step)
+        with pytest.raises(KeyboardInterrupt):
+            cl.sample(1.0, 30, options=par, checkpoint=path, **kw)
+    monkeypatch.setattr(billiard.BilliardChain, "step", step)
+    resumed = cl.sample(1.0, 30, options=par, checkpoint=path, **kw)
+    assert np.array_equal(resumed.normal, one.normal)
+    assert resumed.ess["billiard_chains"] == one.ess["billiard_chains"]
+    small = dataclasses.replace(par, cache_bytes=8 * cl.cone.m * 3 * 3)
+    with pytest.raises(InvalidInputError, match="share_metric needs"):
+        cl.sample(1.0, 30, options=small, **kw)
+    with pytest.raises(InvalidInputError, match="share_metric"):
+        billiard.BilliardOptions(share_metric=1)

@@ -151,7 +151,7 @@ def _reflect(x, u, j, cols, pjj, idx, blocks, inverse, mu):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def billiard_path(x, u, ell, k, max_k, last, pending, idx, blocks, inverse, z, mu, slot_of,
                   cache, pjj):
     """Advance the path from x with force-space velocity u = S w (both component-major, updated
@@ -163,7 +163,8 @@ def billiard_path(x, u, ell, k, max_k, last, pending, idx, blocks, inverse, z, m
     DEGENERATE (refuse the path), or NEED_COLUMNS: x is on the cone of ``contact``, whose columns
     are not in the cache; the caller reflects there (or fills a slot and calls again with
     ``pending`` = contact). A path that makes more than ``MAX_STALLED`` reflections in a row
-    without moving is DEGENERATE too (a property of the path and of its reverse alike)."""
+    without moving is DEGENERATE too (a property of the path and of its reverse alike). Releases
+    the GIL: chains in threads share one cache (``samplers.billiard_group``)."""
     width = idx.shape[1]
     out = np.empty(z)
     stalled = 0

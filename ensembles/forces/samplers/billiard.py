@@ -32,6 +32,7 @@ prescribed boundary forces (density exp(-alpha p) on an affine set: rhmc).
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import mmap
 import time
@@ -46,6 +47,7 @@ from ..barrier import barrier, block_indices, block_matrix
 from ..barrier_metric import constraint_rows
 from ..cone import to_force_units
 from ..null_projector import NullProjector
+from .billiard_group import run_group
 from .billiard_options import BilliardOptions
 from .chains import run_chains, signature
 
@@ -99,8 +101,11 @@ class BilliardChain:
         self.trajectories = self.accepted = self.rejected = self.reflections = 0
         self.fills, self.fill_seconds = 0, 0.0     # column fills (not part of the state)
         self.max_reflections = self.options.max_reflections_burn
+        self.shared = False        # True: a group re-rounds the metric (billiard_group), not the chain
+        self._lock = contextlib.nullcontext()    # around the projector's solves (threads share it)
         self._reset_window()       # reflections, paths, sum x_j, sum x_j x_j^T since the last rounding
-        self._set_metric(blocks)
+        if blocks is not None:     # None: a metric comes later (restart, adopt_metric)
+            self._set_metric(blocks)
 
     def _set_metric(self, blocks):
         if not np.all(np.isfinite(blocks)):
@@ -217,7 +222,9 @@ class BilliardChain:
                 return None, k
 
     def step(self, rng, adapt=False):
-        w = self.proj.project(rng.standard_normal(self.cone.m))
+        g = rng.standard_normal(self.cone.m)
+        with self._lock:
+            w = self.proj.project(g)
         w /= np.linalg.norm(w)
         x, k = self._path(w, self.length * rng.uniform(0.5, 1.5))
         self.trajectories += 1
@@ -228,8 +235,9 @@ class BilliardChain:
             self.rejected += 1
         else:
             self.accepted += 1
-            if self.proj.residual(x) > self.options.restore_above:
-                self.proj.restore(x)
+            with self._lock:
+                if self.proj.residual(x) > self.options.restore_above:
+                    self.proj.restore(x)
             self.x = x / (self.cone.c @ x)
         if adapt:
             self._adapt(k)
@@ -240,23 +248,46 @@ class BilliardChain:
                                                max(1000, 2 * opt.max_reflection_factor * mean_k)))
 
     def _adapt(self, k):
-        """Collect this window's per-contact moments; re-round at the window's end."""
-        t = self.trajectories
+        """Collect this window's per-contact moments; re-round at the window's end (a chain
+        in a group leaves that to the group: ``billiard_group``)."""
         win = self._window
         win[0] += k
         win[1] += 1
         xb = self.x[self._idx]
         win[2] += xb
         win[3] += xb[:, :, None] * xb[:, None, :]
-        rounds, min_window = self.options.rounds, self.options.min_window
-        every = max(1, (3 * self.burn) // (4 * max(rounds, 1)))
-        if rounds and t % every == 0 and t // every <= rounds and win[1] >= min_window:
-            mean = win[2] / win[1]
-            cov = win[3] / win[1] - mean[:, :, None] * mean[:, None, :]
-            prior = np.einsum("cij,ckj->cik", self.blocks, self.blocks)      # S_prev^2
-            cov = (win[1] * cov + min_window * prior) / (win[1] + min_window)
-            self._set_metric(_sqrt_blocks(cov, self.blocks))
-            self._reset_window()
+        if not self.shared and self.round_due():
+            self.reround([win])
+
+    def round_due(self):
+        """Whether the metric is re-estimated now: at equal intervals of the burn-in's first 3/4,
+        ``rounds`` times, when the window holds at least ``min_window`` paths."""
+        t, opt = self.trajectories, self.options
+        every = max(1, (3 * self.burn) // (4 * max(opt.rounds, 1)))
+        return bool(opt.rounds and t % every == 0 and t // every <= opt.rounds
+                    and self._window[1] >= opt.min_window)
+
+    def reround(self, windows):
+        """A new metric from the per-contact covariance of the pooled ``windows`` (this chain's,
+        or a group's), shrunk towards the current one by ``min_window`` pseudo-paths; the windows
+        start afresh."""
+        n = sum(w[1] for w in windows)
+        mean = sum(w[2] for w in windows) / n
+        cov = sum(w[3] for w in windows) / n - mean[:, :, None] * mean[:, None, :]
+        prior = np.einsum("cij,ckj->cik", self.blocks, self.blocks)      # S_prev^2
+        m0 = self.options.min_window
+        self._set_metric(_sqrt_blocks((n * cov + m0 * prior) / (n + m0), self.blocks))
+        self._reset_window()
+
+    _METRIC = ("blocks", "proj", "_s", "_inverse", "_cache", "_pjj", "_slots", "_admit", "_misses",
+               "_assigned", "_slot_of", "_used")
+
+    def adopt_metric(self, other):
+        """Use ``other``'s metric, projector and column cache (the same objects: one cache for
+        a group), and start a fresh window."""
+        for name in self._METRIC:
+            setattr(self, name, getattr(other, name))
+        self._reset_window()
 
     def end_adaptation(self):
         win = self._window
@@ -275,19 +306,22 @@ class BilliardChain:
                 "window": [win[0], win[1], win[2].tolist(), win[3].tolist()],
                 "slots": self._assigned.tolist(), "misses": self._misses.tolist()}
 
-    def restart(self, x, state):
+    def restart(self, x, state, metric=True):
+        """Counters, window, metric (unless ``metric`` is False: a group's chains share the
+        first's) and point from ``state()``."""
         for k in self._COUNTERS:
             setattr(self, k, state[k])
+        if metric:
+            self._set_metric(np.array(state["blocks"]))
         win = state["window"]
         self._window = [win[0], win[1], np.array(win[2]), np.array(win[3])]
-        self._set_metric(np.array(state["blocks"]))
-        if "slots" in state and self._used == 0:   # the cache's assignment (filled again as
+        if metric and "slots" in state and self._used == 0:   # the cache's assignment (filled again as
             # contacts are hit; a prefilled cache has every contact in its own slot already)
             assigned = np.array(state["slots"], dtype=np.int64)
             assigned[assigned >= self._slots] = -1          # a machine with a smaller cache
             self._assigned = assigned
             self._used = int(assigned.max() + 1)
-        if "misses" in state:
+        if metric and "misses" in state:
             self._misses = np.array(state["misses"], dtype=np.int64)
         self.x = np.asarray(x, dtype=float).copy()
 
@@ -305,8 +339,8 @@ def dikin_blocks(cone, x):
     return inverse_sqrt(hb)
 
 
-def _make_chain(cone, starts, blocks, ell, burn, options, c):
-    return BilliardChain(cone, starts[c % 2], blocks, ell, burn, options)
+def _make_chain(cone, starts, blocks, ell, burn, options, c, with_metric=True):
+    return BilliardChain(cone, starts[c % 2], blocks if with_metric else None, ell, burn, options)
 
 
 def sample_billiard(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress, total_pressure,
@@ -329,14 +363,15 @@ def sample_billiard(ens, alpha, n, chains, ss, chain_seeds, thin, burn, progress
     sig = signature(ens, alpha, n, chains, chain_seeds, thin, burn, sampler="billiard", length=ell,
                     rounds=options.rounds, max_reflection_factor=options.max_reflection_factor,
                     prefill=options.prefill, fill_batch=options.fill_batch,
-                    cache_dtype=options.cache_dtype)
+                    cache_dtype=options.cache_dtype,
+                    **({"share_metric": True} if options.share_metric else {}))
 
     make_chain = functools.partial(_make_chain, cone, tuple(starts[:2]), blocks, ell, burn * thin,
                                    options)
-    stored, seconds, summaries = run_chains(make_chain, cone.m, n, chains, chain_seeds, thin, burn,
-                                            sig=sig, name=f"billiard dof={ens.dof}",
-                                            progress=progress, checkpoint=checkpoint,
-                                            workers=options.workers)
+    run = run_group if options.share_metric else run_chains
+    stored, seconds, summaries = run(make_chain, cone.m, n, chains, chain_seeds, thin, burn,
+                                     sig=sig, name=f"billiard dof={ens.dof}", progress=progress,
+                                     checkpoint=checkpoint, workers=options.workers)
     to_force_units(stored, cone, ens.dof, alpha, ss, total_pressure, "billiard sampler")
     reflections = sum(s["reflections_per_step"] * s["trajectories"] for s in summaries)
     rejected = sum(s["rejected"] for s in summaries)

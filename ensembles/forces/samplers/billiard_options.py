@@ -42,8 +42,13 @@ class BilliardOptions:
       back onto the slice.
     - ``huge_pages``: the cache in memory advised for transparent huge pages (``huge_empty``).
     - ``workers``: chains run at a time, each in its own process (``chains.run_chains``; each
-      keeps its own cache, so the memory is ``workers`` times one chain's); 1: one after the
-      other in this process. The samples are the same either way.
+      keeps its own cache, so the memory is ``workers`` times one chain's), or with
+      ``share_metric`` in threads of this process; 1: one after the other in this process. The
+      samples are the same either way.
+    - ``share_metric``: the chains adapt one metric from their pooled burn-in windows and share
+      its projector and column cache (``billiard_group``): one fill per metric for all chains
+      and one cache in memory. Needs a cache that holds every contact, prefilled. Another
+      sampler than the default (pooled adaptation): the samples differ from ``False``'s.
     - ``prefill``: when the cache holds every contact, fill all their columns as soon as a
       metric is set, ``fill_batch`` contacts per block solve, instead of one contact at its
       first reflection (a block solve costs less per column; on a whole interior nearly every
@@ -68,6 +73,7 @@ class BilliardOptions:
     prefill: bool = True
     fill_batch: int = 32
     cache_dtype: str = "float64"
+    share_metric: bool = False
 
     def __post_init__(self):
         if self.length is not None and not (np.isfinite(self.length) and self.length > 0):
@@ -78,6 +84,8 @@ class BilliardOptions:
         if self.cache_dtype not in ("float64", "float32"):
             raise InvalidInputError(f"cache_dtype must be 'float64' or 'float32', got "
                                     f"{self.cache_dtype!r}")
+        if not isinstance(self.share_metric, bool):
+            raise InvalidInputError(f"share_metric must be True or False, got {self.share_metric!r}")
         for name in ("rounds", "min_window", "max_reflections_burn", "admit_after", "workers",
                      "fill_batch"):
             v = getattr(self, name)

@@ -75,6 +75,24 @@ def check_checkpoint_path(checkpoint):
                                 "first; the run would fail at its first save)")
 
 
+def load_checkpoint(checkpoint, sig, stored, chains):
+    """(states, points, summaries, seconds) of a run's checkpoint, its samples copied into
+    ``stored``; (None per chain, empty points, [], 0) where there is none yet. A checkpoint of
+    another run (``sig``) is refused."""
+    check_checkpoint_path(checkpoint)
+    if checkpoint is None or not os.path.exists(checkpoint):
+        return [None] * chains, [np.zeros(0)] * chains, [], 0.0
+    with np.load(checkpoint) as saved:
+        meta = json.loads(str(saved["state"]))
+        if meta["signature"] != sig:
+            raise InvalidInputError(
+                f"the checkpoint {checkpoint} belongs to another run (other cluster, seed or "
+                "arguments): pass another path, or remove it to start afresh")
+        stored[:] = saved["stored"]
+        return (meta["chains"], [saved[f"x{c}"] for c in range(chains)], meta["summaries"],
+                float(meta.get("seconds", 0.0)))
+
+
 def _advance(chain, rng, done, burn, thin, per_chain, keep, save):
     """Chain loop of one chain from ``done`` = [burn-in steps, stored points]: ``keep(kept, x)``
     stores a point, ``save(done, finished)`` is called after every step (it decides whether to
@@ -156,23 +174,7 @@ def run_chains(make_chain, m, n, chains, chain_seeds, thin, burn, *, sig, name, 
     sequential run, so the samples are bitwise the same; the seconds are then the wall time."""
     per_chain = n // chains
     stored = np.empty((n, m))
-    states = [None] * chains                  # per chain: state, done (burn, samples), rng
-    points = [np.zeros(0)] * chains
-    summaries = []
-    before = 0.0                              # sampling seconds of the runs before a resume
-    check_checkpoint_path(checkpoint)
-    if checkpoint is not None and os.path.exists(checkpoint):
-        with np.load(checkpoint) as saved:
-            meta = json.loads(str(saved["state"]))
-            if meta["signature"] != sig:
-                raise InvalidInputError(
-                    f"the checkpoint {checkpoint} belongs to another run (other cluster, seed or "
-                    "arguments): pass another path, or remove it to start afresh")
-            stored[:] = saved["stored"]
-            states = meta["chains"]
-            points = [saved[f"x{c}"] for c in range(chains)]
-            summaries = meta["summaries"]
-            before = float(meta.get("seconds", 0.0))
+    states, points, summaries, before = load_checkpoint(checkpoint, sig, stored, chains)
     # progress in transitions, burn-in included (a long burn-in shows as progress too)
     done_total = sum(0 if st is None else st["done"][0] + st["done"][1] * thin for st in states)
     bar = tqdm(total=chains * (burn + per_chain) * thin, initial=done_total, disable=not progress,
