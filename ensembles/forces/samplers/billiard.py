@@ -282,6 +282,11 @@ class BilliardChain:
     _METRIC = ("blocks", "proj", "_s", "_inverse", "_cache", "_pjj", "_slots", "_admit", "_misses",
                "_assigned", "_slot_of", "_used")
 
+    def drop_metric(self):
+        """Let go of the metric's projector and cache (a group's chains, before the first sets
+        the next metric: otherwise two caches would be held at once)."""
+        self.proj = self._cache = self._pjj = None
+
     def adopt_metric(self, other):
         """Use ``other``'s metric, projector and column cache (the same objects: one cache for
         a group), and start a fresh window."""

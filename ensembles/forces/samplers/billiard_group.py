@@ -116,6 +116,8 @@ def run_group(build, m, n, chains, chain_seeds, thin, burn, *, sig, name, progre
             until = min(steps_burn, (t // every + 1) * every)
             list(pool.map(lambda c: burn_segment(c, until), range(chains)))
             if group[0].round_due():
+                for ch in group[1:]:
+                    ch.drop_metric()
                 group[0].reround([ch._window for ch in group])
                 for ch in group[1:]:
                     ch.adopt_metric(group[0])
