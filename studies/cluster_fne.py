@@ -19,14 +19,16 @@ On clusters of 1000+ grains the samplers that mix are the billiard walk (free bo
 ensembles.forces.samplers.billiard) and Riemannian HMC (ensembles.forces.samplers.rhmc); ``--method auto`` picks
 the billiard with free boundaries at every size, rhmc with fixed stress on large clusters.
 Their runs show progress and checkpoint each cluster in --out (checkpoint_P*.npz: rerun the same
-command to resume a killed run). ``--cache-gb``: the billiard's column cache per chain (a whole
-interior of 8780 grains needs 34 GB for all its contacts; the default, a quarter of the memory,
-holds 18% of them).
+command to resume a killed run). The billiard runs with float32 columns and, where every
+contact's columns fit its cache, one metric and cache shared by the chains (``billiard_options``).
+``--cache-gb``: the billiard's column cache (per chain where it cannot hold every contact: a
+whole interior of 8780 grains needs 17 GB in float32; the default is a quarter of the memory).
 Writes cluster_fne.json, cluster_fne.md and fig2_sampler_P*.png/pdf (studies.cluster_fne_figure).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 
 import numpy as np
@@ -104,6 +106,19 @@ def _kt(x):
     return m * m / v, v / m
 
 
+def billiard_options(cl, cache_bytes, chains):
+    """The billiard's settings here: float32 columns; when every contact's columns fit the cache,
+    one metric and one cache shared by the chains, which run in threads
+    (``BilliardOptions.share_metric``; on the whole interior of a 10000-grain packing 361 s of
+    sampling against 472 s with a cache per chain, records/benchmarks/RESULTS.md); else each
+    chain its own cache, filled as its contacts are hit."""
+    opt = BilliardOptions(cache_bytes=cache_bytes, cache_dtype="float32")
+    width = cl.cone.d if cl.cone.frictional else 1
+    if cl.cone.z * cl.cone.m * width * np.dtype(np.float32).itemsize <= opt.cache_limit():
+        return dataclasses.replace(opt, share_metric=True, workers=chains)
+    return opt
+
+
 def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto", burn=None,
                 checkpoint_dir=None, cache_bytes=None):
     pk, table = data.analysed(folder)
@@ -121,8 +136,8 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     kw = {}
     if long_run:              # progress bar, and a checkpoint to resume from
         kw = {"progress": True}
-        if chosen == "billiard" and cache_bytes is not None:
-            kw["options"] = BilliardOptions(cache_bytes=cache_bytes)
+        if chosen == "billiard":
+            kw["options"] = billiard_options(cl, cache_bytes, chains)
         if checkpoint_dir is not None:
             kw["checkpoint"] = os.path.join(checkpoint_dir, f"checkpoint_P{pk.meta.get('pressure')}_"
                                             f"{boundary}_{'interior' if shells is None else shells}_{chosen}"
