@@ -9,7 +9,7 @@ before / after of a change as ratios side by side (the machines are shared and n
 Each revision is checked out (``git worktree``, detached) in a temporary folder; the benchmark
 script runs there, as that revision has it, with the worktree first on PYTHONPATH (its own
 ``ensembles``) and a fresh numba cache (a kernel cached by another revision is never reused),
-with ``--json`` pointing to a temporary file. Runs alternate between the revisions, ``--repeat``
+with ``--json`` a file in the worktree (a relative path: no machine path in the record). Runs alternate between the revisions, ``--repeat``
 rounds. The record holds every run's output and the ratios of the ``--keys`` (dotted paths into
 the outputs) of each revision to the first's, from their medians.
 """
@@ -64,14 +64,14 @@ def main(argv=None):
             for k in range(args.repeat):
                 order = args.revisions if k % 2 == 0 else args.revisions[::-1]
                 for rev in order:
-                    out = os.path.join(tmp, f"out_{k}_{rev.replace('/', '_')}.json")
+                    out = f"revision_output_{k}.json"          # in the worktree: a relative path
                     env = dict(os.environ, PYTHONPATH=trees[rev] + os.pathsep + os.environ.get("PYTHONPATH", ""),
                                NUMBA_CACHE_DIR=os.path.join(tmp, f"numba_{commits[args.revisions.index(rev)][:12]}"))
                     print(f"[round {k + 1}] {rev}: {' '.join(command)}", flush=True)
                     t = time.perf_counter()
                     subprocess.run([sys.executable, *command, "--json", out], cwd=trees[rev], env=env,
                                    check=True)
-                    with open(out) as fh:
+                    with open(os.path.join(trees[rev], out)) as fh:
                         runs[rev].append({"wall_s": time.perf_counter() - t, "output": json.load(fh)})
         finally:
             for tree in trees.values():
