@@ -9,9 +9,10 @@ before / after of a change as ratios side by side (the machines are shared and n
 Each revision is checked out (``git worktree``, detached) in a temporary folder; the benchmark
 script runs there, as that revision has it, with the worktree first on PYTHONPATH (its own
 ``ensembles``) and a fresh numba cache (a kernel cached by another revision is never reused),
-with ``--json`` a file in the worktree (a relative path: no machine path in the record). Runs alternate between the revisions, ``--repeat``
-rounds. The record holds every run's output and the ratios of the ``--keys`` (dotted paths into
-the outputs) of each revision to the first's, from their medians.
+with ``--json`` a file in the worktree (a relative path: no machine path in the record). Runs
+alternate between the revisions, ``--repeat`` rounds. The record holds every run's output and
+the ratios of the ``--keys`` (dotted paths into the outputs) of each revision to the first's,
+from their medians.
 """
 from __future__ import annotations
 
