@@ -359,3 +359,19 @@ def test_shared_metric_threads_and_checkpoints_give_the_same_samples(tmp_path, m
         cl.sample(1.0, 30, options=small, **kw)
     with pytest.raises(InvalidInputError, match="share_metric"):
         billiard.BilliardOptions(share_metric=1)
+
+
+@pytest.mark.parametrize("width", [2, 3])
+def test_exit_times_at_round_off_cases(width):
+    """A contact whose velocity is zero never leaves (a balance-fixed force); a ray down a cone's
+    axis leaves at the apex, s = f / |b|; one at the apex moving towards the other nappe leaves
+    at once; one moving into the cone from the apex never."""
+    from ensembles.kernels.billiard import exit_times
+    z, mu = 4, 0.5
+    x = np.zeros(z * width)
+    u = np.zeros(z * width)
+    x[:z] = [1.0, 2.0, 0.0, 0.0]            # f; tau = 0: on the axes, contacts 2, 3 at the apex
+    u[:z] = [0.0, -0.5, -1.0, 1.0]          # contact 0 still; 1 down its axis; 2, 3 at the apex
+    out = np.empty(z)
+    exit_times(x, u, z, width, mu, out)
+    assert out[0] == np.inf and out[1] == pytest.approx(4.0) and out[2] == 0.0 and out[3] == np.inf
