@@ -34,7 +34,10 @@ KEEP = ("run.json", *dict.fromkeys(DECK_NAMES.values()))
 
 
 def _gz(src: Path, dst: Path) -> None:
-    with open(src, "rb") as fi, gzip.open(dst, "wb", compresslevel=6) as fo:
+    """gzip with no name or time in its header: the same file gives the same bytes, so a state
+    stashed again unchanged (the relaxed state) is no new blob in git."""
+    with open(src, "rb") as fi, open(dst, "wb") as raw, \
+            gzip.GzipFile(filename="", mode="wb", fileobj=raw, compresslevel=6, mtime=0) as fo:
         shutil.copyfileobj(fi, fo)
 
 

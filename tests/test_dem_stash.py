@@ -58,12 +58,17 @@ def test_ship_takes_gated_runs_and_periodic_files(tmp_path):
     assert (dst / "compress_periodic.in").exists() and not (dst / "walls.txt.gz").exists()
 
 
-def test_save_then_restore_round_trip(tmp_path):
+def test_save_then_restore_round_trip(tmp_path, monkeypatch):
     runs, repo, back = tmp_path / "runs", tmp_path / "repo", tmp_path / "back"
     fake_run(runs, "P27.8", "running", step=1000)
     assert stash.save(runs, repo) == ["P27.8"]
     assert stash.restore(back, repo) == ["P27.8"]
     assert (back / "P27.8" / "restart" / "ckpt.1000.restart").read_bytes() == b"restart bytes"
+    stashed = sorted(repo.rglob("*.gz"))
+    before = [f.read_bytes() for f in stashed]
+    monkeypatch.setattr(gzip.time, "time", lambda: 1.0e9)   # a later save, same contents:
+    assert stash.save(runs, repo) == ["P27.8"]        # the same bytes (no time in the header)
+    assert [f.read_bytes() for f in stashed] == before
 
 
 
