@@ -113,8 +113,7 @@ def billiard_options(cl, cache_bytes, chains):
     sampling against 472 s with a cache per chain, records/benchmarks/RESULTS.md); else each
     chain its own cache, filled as its contacts are hit."""
     opt = BilliardOptions(cache_bytes=cache_bytes, cache_dtype="float32")
-    width = cl.cone.d if cl.cone.frictional else 1
-    if cl.cone.z * cl.cone.m * width * np.dtype(np.float32).itemsize <= opt.cache_limit():
+    if opt.cache_slots(cl.cone) == cl.cone.z:
         return dataclasses.replace(opt, share_metric=True, workers=chains)
     return opt
 

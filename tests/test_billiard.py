@@ -375,3 +375,14 @@ def test_exit_times_at_round_off_cases(width):
     out = np.empty(z)
     exit_times(x, u, z, width, mu, out)
     assert out[0] == np.inf and out[1] == pytest.approx(4.0) and out[2] == 0.0 and out[3] == np.inf
+
+
+def test_study_shares_the_metric_only_where_every_column_fits():
+    """studies.cluster_fne's billiard settings: the shared metric where the float32 columns of
+    every contact fit the cache (``BilliardOptions.cache_slots``), a cache per chain otherwise."""
+    from studies.cluster_fne import billiard_options
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
+    roomy = billiard_options(cl, None, 2)
+    assert roomy.share_metric and roomy.workers == 2 and roomy.cache_dtype == "float32"
+    small = billiard_options(cl, 4 * cl.cone.m * 3 * 2, 2)      # two contacts' columns
+    assert not small.share_metric and small.cache_slots(cl.cone) == 2

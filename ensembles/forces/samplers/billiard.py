@@ -123,7 +123,7 @@ class BilliardChain:
         opt = self.options
         m, width = cone.m, self._idx.shape[1]
         dtype = np.dtype(opt.cache_dtype)
-        slots = int(min(cone.z, opt.cache_limit() // (dtype.itemsize * m * width)))
+        slots = opt.cache_slots(cone)
         self._cache = None                                   # the previous metric's memory back
         shape = (max(slots, 1), width, m)
         self._cache = (huge_empty(shape, dtype=dtype) if opt.huge_pages
@@ -289,10 +289,9 @@ class BilliardChain:
 
     def adopt_metric(self, other):
         """Use ``other``'s metric, projector and column cache (the same objects: one cache for
-        a group), and start a fresh window."""
+        a group); the chain's window is left as it is."""
         for name in self._METRIC:
             setattr(self, name, getattr(other, name))
-        self._reset_window()
 
     def end_adaptation(self):
         win = self._window

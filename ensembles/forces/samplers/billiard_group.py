@@ -29,8 +29,8 @@ from . import chains as chains_mod
 
 
 def _group(build, chains, states, points):
-    """The chains (``build(c, blocks)``), chain 0's metric shared by all: the start's, or a
-    checkpoint's."""
+    """The chains (``build(c, with_metric)``), chain 0's metric shared by all: the start's, or
+    a checkpoint's."""
     lock = threading.Lock()
     group = []
     for c in range(chains):
@@ -39,10 +39,7 @@ def _group(build, chains, states, points):
         if st is not None:
             chain.restart(points[c], st["chain"], metric=c == 0)
         if c:
-            window = chain._window
             chain.adopt_metric(group[0])
-            if st is not None:
-                chain._window = window
         chain.shared, chain._lock = True, lock
         group.append(chain)
     first = group[0]
@@ -118,9 +115,10 @@ def run_group(build, m, n, chains, chain_seeds, thin, burn, *, sig, name, progre
             if group[0].round_due():
                 for ch in group[1:]:
                     ch.drop_metric()
-                group[0].reround([ch._window for ch in group])
+                group[0].reround([ch._window for ch in group])    # its window starts afresh
                 for ch in group[1:]:
                     ch.adopt_metric(group[0])
+                    ch._reset_window()
             save()
         every_s = chains_mod.CHECKPOINT_SECONDS if checkpoint is not None else np.inf
         while any(d[1] < per_chain for d in done):

@@ -92,6 +92,13 @@ class BilliardOptions:
             if isinstance(v, bool) or int(v) != v or v < (0 if name == "rounds" else 1):
                 raise InvalidInputError(f"{name} must be a positive integer, got {v!r}")
 
+    def cache_slots(self, cone) -> int:
+        """Contacts whose projector columns (m x w numbers of ``cache_dtype`` each, w = d, or 1
+        with mu = 0) fit the cache; ``cone.z`` when all do."""
+        width = cone.d if cone.frictional else 1
+        per_contact = np.dtype(self.cache_dtype).itemsize * cone.m * width
+        return int(min(cone.z, self.cache_limit() // per_contact))
+
     def cache_limit(self) -> int:
         """The column cache's size in bytes: ``cache_bytes``, or a quarter of physical memory."""
         if self.cache_bytes is not None:
