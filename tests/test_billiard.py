@@ -386,3 +386,27 @@ def test_study_shares_the_metric_only_where_every_column_fits():
     assert roomy.share_metric and roomy.workers == 2 and roomy.cache_dtype == "float32"
     small = billiard_options(cl, 4 * cl.cone.m * 3 * 2, 2)      # two contacts' columns
     assert not small.share_metric and small.cache_slots(cl.cone) == 2
+
+
+def test_hit_and_run_chords_end_where_billiard_rays_leave():
+    """One cone, two readings: a hit-and-run chord's upper end (``soc_interval``) is where the
+    billiard's ray leaves (``exit_time``), and its lower end where the reversed ray leaves, on
+    random lines through points inside the cone and in the round-off case where g rises towards
+    the other nappe (a line through the apex: the end is where f reaches 0, not the point itself)."""
+    from ensembles.kernels.cone import exit_time, soc_interval
+    rng = np.random.default_rng(5)
+    mu = 0.5
+    cases = [(0.1, 0.01, 0.0, 1.0, -1.0), (0.1, -0.01, 0.0, 1.0, 1.0)]   # round-off: g rises
+    for _ in range(2000):
+        f = rng.uniform(0.1, 2.0)
+        tau = rng.standard_normal(2)
+        tau *= mu * f * rng.uniform(0.0, 0.99) / np.linalg.norm(tau)
+        b, du = rng.standard_normal(), rng.standard_normal(2)
+        cases.append((mu * mu * b * b - du @ du, mu * mu * f * b - tau @ du,
+                      mu * mu * f * f - tau @ tau, f, b))
+    for a, h, c, f, b in cases:
+        lo, hi = soc_interval(a, h, c, f, b, -np.inf, np.inf)
+        up, down = exit_time(a, h, c, f, b), exit_time(a, -h, c, f, -b)
+        assert hi == pytest.approx(up, rel=1e-9) and -lo == pytest.approx(down, rel=1e-9)
+    assert soc_interval(*cases[0], -np.inf, np.inf)[1] == pytest.approx(1.0)
+    assert soc_interval(*cases[1], -np.inf, np.inf)[0] == pytest.approx(-1.0)

@@ -53,10 +53,13 @@ def soc_interval(a, h, c, f, b, lo, hi):
         qq = -(h + np.sqrt(disc)) if h >= 0.0 else -(h - np.sqrt(disc))
         r1 = qq / a
         r2 = c / qq if qq != 0.0 else 0.0
+        # the end towards the other nappe is the root nearer 0 where g falls that way; where g
+        # rises that way (only by round-off: a line through the apex) it is where f reaches 0,
+        # as in exit_time (the roots would put the end at 0 and shorten the chord)
         if b > 0.0:
-            lo = max(lo, max(r1, r2))
+            lo = max(lo, max(r1, r2) if h > 0.0 else -f / b)
         else:
-            hi = min(hi, min(r1, r2))
+            hi = min(hi, min(r1, r2) if h < 0.0 else -f / b)
         return lo, hi
     if a == 0.0 and h != 0.0:        # g linear
         lo, hi = halfspace(c, 2.0 * h, lo, hi)
@@ -73,8 +76,9 @@ def exit_time(a, h, c, f, b):
     """The s >= 0 at which x + s u first leaves contact j's cone, from the coefficients of its g
     along the ray (``cone_quadratic``: g = a s^2 + 2 h s + c, c >= 0 with x inside), its normal
     force f and rate b = u_j; inf if it never does. Without branches on the data, so that a loop
-    over contacts vectorises. ``soc_interval``'s upper end, except where that stops a ray at 0
-    which moves towards the other nappe with g rising (round-off; it stalled billiard paths):
+    over contacts vectorises. ``soc_interval``'s upper end (tested to agree), including where a
+    ray moves towards the other nappe with g rising (round-off; stopping it at 0 stalled billiard
+    paths):
 
     - a < 0 (concave, a bounded chord): the positive root, c / (sqrt(h^2 - a c) - h) for h < 0,
       (h + sqrt(h^2 - a c)) / (-a) for h >= 0 (cancellation-free);
