@@ -410,3 +410,29 @@ def test_hit_and_run_chords_end_where_billiard_rays_leave():
         assert hi == pytest.approx(up, rel=1e-9) and -lo == pytest.approx(down, rel=1e-9)
     assert soc_interval(*cases[0], -np.inf, np.inf)[1] == pytest.approx(1.0)
     assert soc_interval(*cases[1], -np.inf, np.inf)[0] == pytest.approx(-1.0)
+
+
+def test_kernel_caches_are_dropped_when_any_kernel_source_changes(tmp_path):
+    """numba would keep a caller's compiled code after an edit of a kernel it calls from another
+    file; ``ensembles.kernels`` drops every kernel cache when the sources' digest changes, and
+    keeps them while it does not."""
+    import os
+    import subprocess
+    import sys
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    run = "import ensembles.kernels.cone as c; c.exit_time(0.1, 0.01, 0.0, 1.0, -1.0)"
+
+    def caches():
+        return sorted(p.name for p in tmp_path.rglob("cone.*.nb[ic]"))
+
+    subprocess.run([sys.executable, "-c", run], env=env, check=True)
+    first = caches()
+    stamps = list(tmp_path.rglob("ensembles-kernels.sha256"))
+    assert first and len(stamps) == 1
+    subprocess.run([sys.executable, "-c", "import ensembles.kernels"], env=env, check=True)
+    assert caches() == first                         # same sources: kept
+    stamps[0].write_text("an older digest")
+    subprocess.run([sys.executable, "-c", "import ensembles.kernels"], env=env, check=True)
+    assert caches() == []                            # sources changed: dropped
+    from ensembles.kernels import sources_digest
+    assert stamps[0].read_text() == sources_digest()
