@@ -17,7 +17,7 @@ import pytest
 
 import dem_reference
 from dem_reference.errors import DumpFormatError, InvalidInputError
-from dem_reference.packing import Packing
+from lattices import cubic_lattice
 from dem_reference.voronoi import CoincidentPointsError, VoronoiInputError, tessellate
 
 HAVE = shutil.which("liggghts") is not None
@@ -82,38 +82,11 @@ def test_periodic_refusals():
 
 
 # --------------------------------------------------------------------------- a lattice packing
-def _lattice(n=8, a=1e-2, overlap=1e-3, f=2e-3, shift=0.3):
-    """Simple cubic lattice of n^3 grains, spacing a, radius a/2 (1 + overlap), normal force f on
-    every bond, in the periodic box [0, n a)^3; centres at (i + 0.5 + shift) a, wrapped."""
-    idx = np.array(np.meshgrid(*[np.arange(n)] * 3, indexing="ij")).reshape(3, -1).T
-    box = np.array([[0.0, n * a]] * 3)
-    pos = np.mod((idx + 0.5 + shift) * a, n * a)
-    ids = np.arange(1, n ** 3 + 1)
-    lin = lambda v: np.ravel_multi_index(tuple(np.mod(v, n).T), (n, n, n))   # noqa: E731
-    pairs, force = [], []
-    for axis in range(3):
-        step = np.zeros(3, int)
-        step[axis] = 1
-        j = lin(idx + step)
-        pairs.append(np.column_stack([ids, ids[j]]))
-        fv = np.zeros((len(ids), 3))
-        fv[:, axis] = -f                          # force on i (at -step from j): pushed away from j
-        force.append(fv)
-    pairs, force = np.concatenate(pairs), np.concatenate(force)
-    zero = np.zeros_like(force)
-    packing = Packing(ids=ids, positions=pos, radii=np.full(len(ids), 0.5 * a * (1 + overlap)),
-                      pairs=pairs, force=force, force_normal=force.copy(),
-                      force_tangential=zero, contact_point=zero.copy(),
-                      wall_index=np.zeros(0, np.int64), wall_grain=np.zeros(0, np.int64),
-                      wall_force=np.zeros((0, 3)), box=box, meta={"pressure": f / a ** 2},
-                      periodic=PER.copy())
-    return packing, a, f
-
-
 def test_periodic_lattice_analysis_and_gates():
     from dem_reference.analysis_summary import stress
     from dem_reference.gates import evaluate, format_gates
-    packing, a, f = _lattice()
+    a, f = 1e-2, 2e-3
+    packing, _ = cubic_lattice(a=a, f=f)
     b = packing.branch_vectors
     np.testing.assert_allclose(np.linalg.norm(b, axis=1), a, rtol=1e-12)  # minimum images
     raw = packing.positions[packing.rows(packing.pairs[:, 1])] - \

@@ -10,7 +10,7 @@ from dem_reference import cell
 from dem_reference.dumps import read_dump
 from dem_reference.errors import InvalidInputError
 from dem_reference.export import write_contacts, write_grains
-from dem_reference.packing import Packing
+from lattices import cubic_lattice
 from dem_reference.voronoi import VoronoiInputError, tessellate
 
 PER = np.array([True, True, True])
@@ -51,31 +51,9 @@ def test_tilt_needs_the_sheared_axis_periodic():
         cell.minimum_image(np.zeros((1, 3)), BOX, [True, True, False], [0, 0, 0.1])
 
 
-def _sheared_lattice(n=8, a=1e-2, gamma=0.04, f=2e-3):
-    """A simple cubic lattice sheared by gamma in xy (x += gamma y), in its tilted periodic cell
-    (tilt xy = gamma n a); every bond carries a normal force f along the sheared bond."""
-    idx = np.array(np.meshgrid(*[np.arange(n)] * 3, indexing="ij")).reshape(3, -1).T
-    box = np.array([[0.0, n * a]] * 3)
-    tilt = np.array([gamma * n * a, 0.0, 0.0])
-    s = (idx + 0.5 + 0.3) / n                              # fractional, straddling the faces
-    pos = cell.wrap(cell.cartesian(s, box, tilt), box, PER, tilt)
-    shear = np.array([[1.0, gamma, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-    ids = np.arange(1, n ** 3 + 1)
-    lin = lambda v: np.ravel_multi_index(tuple(np.mod(v, n).T), (n, n, n))   # noqa: E731
-    pairs, force = [], []
-    for axis in range(3):
-        step = np.zeros(3, int)
-        step[axis] = 1
-        pairs.append(np.column_stack([ids, ids[lin(idx + step)]]))
-        bond = shear @ (step * a)
-        force.append(np.tile(-f * bond / np.linalg.norm(bond), (len(ids), 1)))
-    pairs, force = np.concatenate(pairs), np.concatenate(force)
-    zero = np.zeros_like(force)
-    pk = Packing(ids=ids, positions=pos, radii=np.full(len(ids), 0.5 * a * 1.001), pairs=pairs,
-                 force=force, force_normal=force.copy(), force_tangential=zero,
-                 contact_point=zero.copy(), wall_index=np.zeros(0, np.int64),
-                 wall_grain=np.zeros(0, np.int64), wall_force=np.zeros((0, 3)), box=box,
-                 meta={"pressure": 1.0}, periodic=PER.copy(), tilt=tilt)
+def _sheared_lattice(gamma=0.04, a=1e-2, f=2e-3):
+    """A simple cubic lattice sheared by gamma in xy in its tilted periodic cell (tests/lattices)."""
+    pk, shear = cubic_lattice(a=a, f=f, gamma=gamma)
     return pk, a, gamma, f, shear
 
 
