@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .cell import minimum_image
+from .errors import InvalidInputError
 
 
 @dataclass
@@ -55,10 +56,23 @@ class Packing:
         return float(self.meta.get("parameters", {}).get("mu", 0.5))
 
     def rows(self, ids) -> np.ndarray:
-        """Row indices of the given LIGGGHTS atom ids."""
+        """Row indices of the given LIGGGHTS atom ids (integers; InvalidInputError names the ids
+        that are not in the packing, instead of another grain's row)."""
+        ids = np.asarray(ids)
+        if ids.size and (ids.dtype.kind not in "iu" and not (
+                ids.dtype.kind == "f" and np.all(np.isfinite(ids)) and np.all(ids == np.round(ids)))):
+            raise InvalidInputError(f"grain ids must be integers (atom ids), got dtype {ids.dtype}"
+                                    + (": for a mask use packing.ids[mask]" if ids.dtype == bool else ""))
         order = np.argsort(self.ids)
-        pos = np.searchsorted(self.ids, ids, sorter=order)
-        return order[pos]
+        pos = np.minimum(np.searchsorted(self.ids, ids, sorter=order), len(order) - 1)
+        rows = order[pos]
+        absent = self.ids[rows] != ids
+        if np.any(absent):
+            missing = np.unique(np.asarray(ids)[absent])
+            raise InvalidInputError(f"{missing.size} id(s) are not grain ids of this packing: "
+                                    f"{missing[:5].tolist()}{' ...' if missing.size > 5 else ''} "
+                                    f"(ids run {int(self.ids.min())}..{int(self.ids.max())})")
+        return rows
 
     @property
     def branch_vectors(self) -> np.ndarray:

@@ -280,6 +280,28 @@ def test_no_dof_and_bad_arguments():
         Cluster.from_packing(star(n))
 
 
+def test_grain_ids_are_checked_not_coerced():
+    """A bool mask would have been read as ids 0 and 1 (a one-grain cluster), fractional ids
+    truncated, an id beyond the largest an IndexError, seed_grain=True grain 1 and shells=1.9
+    one shell: each is refused with what to give instead."""
+    pk = fcc_ball()
+    cases = [(dict(grains=np.ones(len(pk.ids), bool)), "packing.ids\[mask\]"),
+             (dict(grains=np.array([1.0, 2.6])), "must be integers"),
+             (dict(grains=[1, 2, 999]), "not grain ids of this packing: \[999\]"),
+             (dict(grains=[]), "grains is empty"),
+             (dict(seed_grain=True), "seed_grain must be an integer"),
+             (dict(seed_grain=1.5), "seed_grain must be an integer"),
+             (dict(seed_grain=1, shells=1.9), "shells must be an integer >= 0"),
+             (dict(seed_grain=1, shells=-1), "shells must be an integer >= 0")]
+    for kw, match in cases:
+        with pytest.raises(InvalidInputError, match=match):
+            Cluster.from_packing(pk, **kw)
+    whole = Cluster.from_packing(pk, grains=np.array([1.0, 2.0, 3.0, 4.0]), mu=0.5)
+    assert whole.grain_ids.tolist() == [1, 2, 3, 4]
+    with pytest.raises(InvalidInputError, match="not grain ids"):
+        pk.rows([0])
+
+
 def test_frictionless_model_on_a_frictional_packing():
     cl0 = Cluster.from_packing(two_grains(7), grains=[1, 2], mu=0.0)
     cl5 = Cluster.from_packing(two_grains(7), grains=[1, 2], mu=0.5)

@@ -164,3 +164,21 @@ def test_grain_report_takes_the_larger_of_ess_and_between_chain_errors():
     one = grain_report(SimpleNamespace(**{**vars(s), "pressure": p[:5000], "n": 5000, "chains": 1,
                                           "ess": {**s.ess, "pressure": 5000.0}}), g)
     assert one["error_inflation"] == 1.0 and "ESS" in one["error_bars"]
+
+
+def test_interior_point_and_random_grain_check_their_input():
+    """interior_point used to call six zero normals feasible (t* 0.167), read mu = -0.5 or NaN as
+    frictionless and fail inside numpy on NaN normals or a 1D array; random_grain took any mu."""
+    from ensembles.errors import ContactGeometryError
+    from ensembles.forces import interior_point, random_grain
+    g = random_grain(6, 3, rng=np.random.default_rng(0))
+    for normals, match in ((np.zeros((6, 3)), "zero length"), (np.full((6, 3), np.nan), "NaN"),
+                           (g[:, 0], "shape")):
+        with pytest.raises(ContactGeometryError, match=match):
+            interior_point(normals)
+    for mu in (-0.5, float("nan"), True, "x"):
+        with pytest.raises(InvalidInputError, match="mu must be"):
+            interior_point(g, mu=mu)
+        with pytest.raises(InvalidInputError, match="mu must be"):
+            random_grain(6, mu=mu)
+    assert interior_point(g, mu=0.5).t_star > 0

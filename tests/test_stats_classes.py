@@ -40,3 +40,23 @@ def test_fixed_location_and_bad_input():
         fit_by_class(np.r_[p[:-1], np.nan], z)
     with pytest.raises(InvalidInputError, match="one length"):
         fit_by_class(p, z[:-1])
+
+
+def test_class_labels_must_be_integers_never_merged():
+    """Labels 4.2 and 4.7 would both become class 4 (one class of 100 where there are two):
+    refused, as are strings, NaN and bools; whole floats are classes; a bare method name and a
+    non-integer min_count are refused."""
+    rng = np.random.default_rng(0)
+    v = np.r_[rng.gamma(5, 1, 100), rng.gamma(20, 1, 100)]
+    for labels in (np.r_[np.full(100, 4.2), np.full(100, 4.7)], np.array(["a"] * 200),
+                   np.r_[np.full(100, np.nan), np.full(100, 4.0)], np.ones(200, bool)):
+        with pytest.raises(InvalidInputError, match="integer labels"):
+            fit_by_class(v, labels, methods=("moments",))
+    whole = fit_by_class(v, np.r_[np.full(100, 4.0), np.full(100, 5.0)], methods=("moments",))
+    assert whole.counts == {4: 100, 5: 100}
+    ints = np.r_[np.full(100, 4), np.full(100, 5)]
+    with pytest.raises(InvalidInputError, match="sequence of method names"):
+        fit_by_class(v, ints, methods="mle")
+    for bad in ("50", 2, 50.5, True):
+        with pytest.raises(InvalidInputError, match="min_count"):
+            fit_by_class(v, ints, min_count=bad)

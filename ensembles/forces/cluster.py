@@ -34,7 +34,7 @@ from .cone import ForceCone
 from .contact_network import (balance_matrix, cluster_contacts, dem_cone_excess, dem_moment,
                               dem_variables, incidence, moment_rows, select_box, select_shells)
 from .feasibility import slice_interior_point
-from .geometry import tangent_basis
+from .geometry import friction_coefficient, tangent_basis
 from .local_moves import LocalDirections, local_directions
 from .model import ForceModel
 from .null_projector import NullProjector
@@ -94,8 +94,7 @@ class Cluster(ForceModel):
             raise InvalidInputError(f"boundary must be one of {BOUNDARIES}, got {boundary!r}")
         if basis not in ("auto", "dense", "sparse"):
             raise InvalidInputError(f"basis must be 'auto', 'dense' or 'sparse', got {basis!r}")
-        if not np.isfinite(mu) or mu < 0:
-            raise InvalidInputError(f"mu must be finite and >= 0, got {mu!r}")
+        mu = friction_coefficient(mu)
         given = [name for name, v in (("grains", grains), ("seed_grain", seed_grain), ("box", box))
                  if v is not None]
         if len(given) != 1:
@@ -105,6 +104,11 @@ class Cluster(ForceModel):
             grains = select_box(packing, box)
         elif grains is None:
             grains = select_shells(packing, seed_grain, shells)
+        else:    # masks, fractional ids and ids not in the packing are refused here
+            grains = np.unique(np.asarray(grains))
+            if grains.size == 0:
+                raise InvalidInputError("grains is empty: give the atom ids of the cluster's grains")
+            grains = packing.ids[packing.rows(grains)]
         pinned_out = np.zeros(0, dtype=np.int64)
         for _ in range(_PINNED_ROUNDS):
             try:

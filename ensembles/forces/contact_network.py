@@ -36,6 +36,9 @@ class ClusterContacts:
 
 def select_shells(packing, seed_grain: int, shells: int) -> np.ndarray:
     """Atom ids of ``seed_grain`` and the grains within ``shells`` contact steps of it."""
+    for name, v, low in (("seed_grain", seed_grain, 0), ("shells", shells, 0)):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < low:
+            raise InvalidInputError(f"{name} must be an integer >= {low}, got {v!r}")
     ids = set([int(seed_grain)])
     if int(seed_grain) not in set(packing.ids.tolist()):
         raise InvalidInputError(f"seed_grain {seed_grain} is not a grain id of this packing")
@@ -144,12 +147,11 @@ def cluster_contacts(packing, grain_ids) -> tuple[np.ndarray, ClusterContacts]:
     periodic axes of a periodic packing (``packing.periodic``) normals and arms are minimum
     images, and the contact points lie beside the cluster's grains unwrapped into one image
     (``_image_offsets``), so boundary moments see the cluster in one piece."""
-    grain_ids = np.unique(np.asarray(grain_ids, dtype=np.int64))
+    grain_ids = np.unique(np.asarray(grain_ids))
     if grain_ids.size == 0:
         raise InvalidInputError("the cluster has no grains")
-    rows = packing.rows(grain_ids)
-    if not np.array_equal(packing.ids[rows], grain_ids):
-        raise InvalidInputError("some cluster ids are not grain ids of this packing")
+    rows = packing.rows(grain_ids)       # refuses masks, fractional ids and ids not in the packing
+    grain_ids = packing.ids[rows].astype(np.int64)
     index = {int(g): k for k, g in enumerate(grain_ids)}
     pos, rad = packing.positions, packing.radii
     image = _periodic_cell(packing)

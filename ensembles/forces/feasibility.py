@@ -122,5 +122,7 @@ def slice_interior_point(cone: ForceCone, t_max: float | None = None) -> Interio
 
 
 def interior_point(normals, mu: float = 0.0) -> InteriorPoint:
-    """Interior point for unit ``normals`` (z, d) and friction ``mu`` (see module docstring)."""
-    return slice_interior_point(build_cone(np.asarray(normals, dtype=float), mu))
+    """Interior point for ``normals`` (z, d; checked as ``geometry.validate_normals`` does) and
+    friction ``mu`` (see module docstring)."""
+    from .geometry import friction_coefficient, validate_normals
+    return slice_interior_point(build_cone(validate_normals(normals), friction_coefficient(mu)))

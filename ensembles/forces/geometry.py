@@ -25,6 +25,19 @@ class NormalsWarning(UserWarning):
     """Normals were not unit length and have been renormalised."""
 
 
+def friction_coefficient(mu) -> float:
+    """``mu`` as a float, or InvalidInputError unless it is a finite number >= 0 (0: frictionless)."""
+    if isinstance(mu, (bool, np.bool_)):
+        raise InvalidInputError(f"mu must be a number >= 0, got {mu!r}")
+    try:
+        value = float(mu)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"mu must be a number >= 0, got {mu!r}") from None
+    if not np.isfinite(value) or value < 0:
+        raise InvalidInputError(f"mu must be finite and >= 0 (0 = frictionless), got {mu!r}")
+    return value
+
+
 def validate_normals(normals) -> np.ndarray:
     """Return the normals as a float (z, d) array of unit vectors, or raise a typed error.
 
@@ -156,6 +169,7 @@ def random_grain(z: int, d: int = 3, *, steric: bool = True, mu: float = 0.0, rn
     rotated hexagon exists).
     """
     rng = _as_rng(rng)
+    mu = friction_coefficient(mu)
     if d not in (2, 3):
         raise InvalidInputError(f"d must be 2 or 3, got {d}")
     if int(z) != z or z <= d:

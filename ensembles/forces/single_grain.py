@@ -5,13 +5,11 @@ one of the samplers of ``samplers`` (exact, factorised, rounded, plain).
 """
 from __future__ import annotations
 
-import math
 import time
 
-from ..errors import InvalidInputError
 from .cone import build_cone
 from .feasibility import slice_interior_point
-from .geometry import validate_normals
+from .geometry import friction_coefficient, validate_normals
 from .model import ForceModel
 from .samples import ForceSamples
 from .samplers import _positive
@@ -30,13 +28,7 @@ class SingleGrain(ForceModel):
     def __init__(self, normals, mu: float = 0.0, f_max: float | None = None):
         t0 = time.perf_counter()
         self.normals = validate_normals(normals)
-        try:
-            mu = float(mu)
-        except (TypeError, ValueError):
-            raise InvalidInputError(f"mu must be a number >= 0, got {mu!r}") from None
-        if not math.isfinite(mu) or mu < 0:
-            raise InvalidInputError(f"mu must be finite and >= 0 (0 = frictionless), got {mu!r}")
-        self.mu = mu
+        self.mu = mu = friction_coefficient(mu)
         self.f_max = None if f_max is None else _positive("f_max", f_max)
         self.cone = build_cone(self.normals, mu)
         self.interior = slice_interior_point(self.cone)

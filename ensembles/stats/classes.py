@@ -65,6 +65,19 @@ class ClassFits:
         return rows
 
 
+def _integer_labels(c):
+    """The class labels as integers (face or contact counts); anything else is refused, so that
+    labels 4.2 and 4.7 are never merged into class 4."""
+    if c.dtype.kind in "iu":
+        return c.astype(np.int64)
+    whole = (np.isfinite(c) & (c == np.round(c))) if c.dtype.kind == "f" else np.zeros(c.shape, bool)
+    if whole.all():
+        return c.astype(np.int64)
+    bad = c[~whole][0]
+    raise InvalidInputError(f"classes must hold integer labels (face or contact counts); got "
+                            f"{bad} (dtype {c.dtype}): round or bin them first")
+
+
 def fit_by_class(values, classes, *, methods=("moments", "mle", "lsq"), min_count: int = 50,
                  loc=0.0, loc_per_unit_k: float | None = None) -> ClassFits:
     """Fit each class of ``values`` grouped by integer ``classes``.
@@ -80,8 +93,12 @@ def fit_by_class(values, classes, *, methods=("moments", "mle", "lsq"), min_coun
         raise InvalidInputError(f"values and classes must be 1D of one length, got {v.shape}, {c.shape}")
     if not np.all(np.isfinite(v)):
         raise InvalidInputError("values contain NaN or inf; drop those grains first")
-    if int(min_count) < 3:
-        raise InvalidInputError(f"min_count must be >= 3, got {min_count}")
+    c = _integer_labels(c)
+    if isinstance(min_count, bool) or not isinstance(min_count, (int, np.integer)) or min_count < 3:
+        raise InvalidInputError(f"min_count must be an integer >= 3, got {min_count!r}")
+    if isinstance(methods, str):
+        raise InvalidInputError(f"methods must be a sequence of method names, e.g. ({methods!r},), "
+                                f"not the string {methods!r}")
     labels, counts = np.unique(c, return_counts=True)
     out = ClassFits({int(s): int(n) for s, n in zip(labels, counts)}, {m: {} for m in methods},
                     int(min_count), loc_per_unit_k)
