@@ -141,6 +141,17 @@ class GrainTable:
         """Boolean row mask: every ``column=value`` condition holds."""
         keep = np.ones(len(self), bool)
         for name, value in conditions.items():
+            kind = self.KINDS.get(name)
+            if kind is None:
+                raise AnalysisInputError(f"no column {name!r}; columns are {', '.join(self.COLUMNS)}")
+            ok = (isinstance(value, (bool, np.bool_)) if kind == "bool" else
+                  np.ndim(value) == 0 and isinstance(value, (int, float, np.integer, np.floating))
+                  and not isinstance(value, (bool, np.bool_)))
+            if not ok:
+                want = "True or False" if kind == "bool" else "one number"
+                raise AnalysisInputError(f"{name} must be {want} to select on, got {value!r}"
+                                         + (" (for several values combine masks with |)"
+                                            if np.ndim(value) else ""))
             keep &= self[name] == value
         return keep
 
@@ -173,6 +184,10 @@ class GrainTable:
                                      f"{','.join(cls.COLUMNS)})")
         head = rows[0]
         data = rows[1:]
+        short = [i + 2 for i, r in enumerate(data) if len(r) != len(head)]
+        if short:
+            raise AnalysisInputError(f"{path}: line {short[0]} has {len(data[short[0] - 2])} fields, "
+                                     f"the header {len(head)}")
         cols = {}
         for k, name in enumerate(head):
             if name not in cls.KINDS:
@@ -180,6 +195,10 @@ class GrainTable:
             vals = [r[k] for r in data]
             kind = cls.KINDS[name]
             if kind == "bool":
+                bad = sorted(set(vals) - {"True", "False"})
+                if bad:
+                    raise AnalysisInputError(f"{path}: column {name!r} must hold True or False, "
+                                             f"got {bad[0]!r}")
                 cols[name] = np.array([v == "True" for v in vals], bool)
             else:
                 cols[name] = np.array(vals, dtype=_DTYPES[kind]) if vals else np.zeros(0, _DTYPES[kind])

@@ -548,3 +548,27 @@ def test_stress_across_a_periodic_boundary():
     near_lo = np.array([[0.0, 0.1], [0, 4], [0, 4]])
     assert stress(across, region=near_hi)["n_contacts"] == 1
     assert stress(across, region=near_lo)["n_contacts"] == 0
+
+
+def test_select_and_from_csv_refuse_what_they_would_misread(small, tmp_path):
+    """select(rattler='False') matched no row (a string is never equal to a bool), an unknown
+    column was a bare KeyError, a list a broadcasting error; from_csv read 'true' as False and a
+    short row as an IndexError."""
+    table = analyse(small)
+    assert len(table.select(interior=True, rattler=False)) == int((table.interior & ~table.rattler).sum())
+    assert len(table.select(contacts=np.int64(4))) == int((table.contacts == 4).sum())
+    for kw, match in ((dict(rattler="False"), "True or False"), (dict(interior=1), "True or False"),
+                      (dict(intr=True), "no column 'intr'"), (dict(faces=[5, 6]), "one number"),
+                      (dict(contacts=True), "one number")):
+        with pytest.raises(AnalysisInputError, match=match):
+            table.select(**kw)
+    table.to_csv(tmp_path / "t.csv")
+    head, first, *rest = (tmp_path / "t.csv").read_text().splitlines()
+    for name, line in (("lower", first.replace("True", "true").replace("False", "false")),
+                       ("short", ",".join(first.split(",")[:3]))):
+        (tmp_path / f"{name}.csv").write_text("\n".join([head, line, *rest]) + "\n")
+    with pytest.raises(AnalysisInputError, match="must hold True or False"):
+        GrainTable.from_csv(tmp_path / "lower.csv")
+    with pytest.raises(AnalysisInputError, match="line 2 has 3 fields"):
+        GrainTable.from_csv(tmp_path / "short.csv")
+    assert len(GrainTable.from_csv(tmp_path / "t.csv")) == len(table)

@@ -182,3 +182,14 @@ def test_interior_point_and_random_grain_check_their_input():
         with pytest.raises(InvalidInputError, match="mu must be"):
             random_grain(6, mu=mu)
     assert interior_point(g, mu=0.5).t_star > 0
+
+
+def test_seed_is_checked():
+    """A negative, fractional, bool or string seed reached numpy's SeedSequence (a raw
+    ValueError or TypeError); a whole float or numpy integer is the same seed as the int."""
+    grain = SingleGrain(random_grain(6, 3, rng=np.random.default_rng(0)))
+    for seed in (-1, 1.5, "x", True):
+        with pytest.raises(InvalidInputError, match="seed must be None or an integer >= 0"):
+            grain.sample(1.0, 10, seed=seed)
+    same = [grain.sample(1.0, 10, seed=s).pressure for s in (3, 3.0, np.int64(3))]
+    assert np.array_equal(same[0], same[1]) and np.array_equal(same[0], same[2])

@@ -409,3 +409,10 @@ def test_weighted_line_with_a_zero_variance_point_is_a_fit_error():
     with pytest.raises(FitError, match="singular"):
         linear_fit(x, y, np.array([1e-12, 0.1, 0.1, 0.1]))
     assert linear_fit(x, y, np.array([0.1, 0.1, 0.2, 0.1])).slope == pytest.approx(1.0, abs=0.2)
+
+
+def test_chain_diagnostics_refuse_zero_chains():
+    """(0, n) arrays gave an UnboundLocalError (ess) or NaN with warnings (split_rhat)."""
+    for f in (ess, split_rhat, autocorr_time):
+        with pytest.raises(InvalidInputError, match="chains >= 1"):
+            f(np.empty((0, 100)))

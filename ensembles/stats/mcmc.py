@@ -28,8 +28,8 @@ def _as_chains(x):
         raise InvalidInputError(f"x must be an array of numbers ({exc})") from None
     if arr.ndim == 1:
         arr = arr[None, :]
-    if arr.ndim != 2:
-        raise InvalidInputError(f"x must have shape (n,) or (chains, n), got {np.shape(x)}")
+    if arr.ndim != 2 or arr.shape[0] == 0:
+        raise InvalidInputError(f"x must have shape (n,) or (chains >= 1, n), got {np.shape(x)}")
     if not np.isfinite(arr).all():
         raise InvalidInputError("x contains NaN or inf; drop the non-finite draws")
     if arr.shape[1] < 4:

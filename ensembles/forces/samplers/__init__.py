@@ -228,11 +228,13 @@ def sample(model, alpha, n, *, seed=None, chains: int = 1, progress: bool = Fals
     (method 'conditioned'). Same seed, same arguments: bitwise the same samples.
     """
     alpha = _positive("alpha", alpha)
+    if seed is not None and (not _whole(seed) or seed < 0):
+        raise InvalidInputError(f"seed must be None or an integer >= 0, got {seed!r}")
     method = choose(model, method, constraints, n)
     total_pressure = _check(model, method, n, chains, thin, burn, total_pressure, checkpoint,
                             options)
     n, chains = int(n), int(chains)
-    ss = np.random.SeedSequence(seed)
+    ss = np.random.SeedSequence(None if seed is None else int(seed))
     setup_seed, *chain_seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(chains + 1)]
     if method == "conditioned":
         from . import conditioned
