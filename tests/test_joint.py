@@ -102,3 +102,22 @@ def test_bootstrap_is_reproducible_with_a_seed():
 def test_bootstrap_rejects_a_bad_number_of_replicates(bad):
     with pytest.raises(InvalidInputError, match="n_boot must be an int >= 1"):
         bootstrap(np.mean, [np.arange(10.0)], bad)
+
+
+def test_eos_and_entropy_refuse_what_gave_nan_or_inf():
+    """Lambda <= 0 gave NaN or inf, a NaN slope or z NaN, a steep exponent a math OverflowError, an
+    array or None slope a raw ValueError / TypeError."""
+    cases = [(lambda: eos_alpha_inv(0.1, 1.0, 2.0, -1.0, 1.0), "Lambda must be finite and > 0"),
+             (lambda: eos_alpha_inv(0.1, 1.0, 2.0, 0.0, 1.0), "Lambda must be finite and > 0"),
+             (lambda: eos_exponent(1.0, float("nan")), "M_f must be a finite non-zero"),
+             (lambda: eos_exponent(1.0, 0), "M_f must be a finite non-zero"),
+             (lambda: eos_exponent(1.0, np.array([1.0, 2.0])), "M_f must be one finite number"),
+             (lambda: eos_alpha_inv(0.1, 1000.0, 1.0, 1.0, 1.0), "overflows"),
+             (lambda: entropy_per_grain(float("nan"), 0.1, 0.1, 1, 2, 1, 2, 1, 1), "z must be finite"),
+             (lambda: entropy_slope(0.1, 0.1, 1, None, 1, 1), "M_f must be one finite number")]
+    for call, match in cases:
+        with pytest.raises(InvalidInputError, match=match):
+            call()
+    chi = np.array([0.05, 0.1])
+    np.testing.assert_allclose(eos_alpha_inv(chi, 1.0, 2.0, 1.0, 1.0),
+                               [eos_alpha_inv(c, 1.0, 2.0, 1.0, 1.0) for c in chi])
