@@ -16,6 +16,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
+
 from .errors import InvalidInputError
 
 PACKINGS = Path(__file__).parent / "packings"
@@ -64,8 +66,15 @@ def reference(pressure: float, grains: int | None = None, boundary: str = "walls
     of the larger packings instead (``reference(55.5, grains=20000)``; read its README first);
     ``boundary="periodic"`` / ``"periodic_tilt"``: a periodic-box packing of that size (the
     orthorhombic box / the box with its tilts servoed)."""
-    if boundary not in SUFFIX:
+    if not isinstance(boundary, str) or boundary not in SUFFIX:
         raise InvalidInputError(f"boundary must be one of {sorted(SUFFIX)}, got {boundary!r}")
+    if grains is not None and (isinstance(grains, (bool, np.bool_)) or not isinstance(
+            grains, (int, np.integer)) or grains < 1):
+        raise InvalidInputError(f"grains must be None or a whole number of grains >= 1, got {grains!r}")
+    try:
+        pressure = float(pressure)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"pressure must be a wall pressure in Pa, got {pressure!r}") from None
     have = available()
     for p in have:
         if abs(p - float(pressure)) <= 1e-6 * max(1.0, p):

@@ -99,3 +99,16 @@ def test_results_name_the_data_folder_without_machine_paths(tmp_path, monkeypatc
     from dem_reference.reference import REPOSITORY_DATA
     assert data.label(REPOSITORY_DATA / "mechanisms" / "P55.5_N10000_I1.4e-3") == \
         "data/packings/mechanisms/P55.5_N10000_I1.4e-3"
+
+
+def test_reference_refuses_what_it_would_misread():
+    """grains=20000.7 returned the N = 20000 packing, grains=0 looked for N = 10000, a list
+    boundary or a string pressure failed raw."""
+    for args, kw, match in (((55.5,), dict(grains=20000.7), "whole number of grains"),
+                            ((55.5,), dict(grains=0), "whole number of grains"),
+                            ((55.5,), dict(grains=True), "whole number of grains"),
+                            ((55.5,), dict(boundary=["walls"]), "boundary must be one of"),
+                            (("abc",), {}, "wall pressure in Pa"), ((None,), {}, "wall pressure in Pa")):
+        with pytest.raises(InvalidInputError, match=match):
+            dem_reference.reference(*args, **kw)
+    assert dem_reference.reference("55.5") == dem_reference.reference(55.5)
