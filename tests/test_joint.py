@@ -121,3 +121,21 @@ def test_eos_and_entropy_refuse_what_gave_nan_or_inf():
     chi = np.array([0.05, 0.1])
     np.testing.assert_allclose(eos_alpha_inv(chi, 1.0, 2.0, 1.0, 1.0),
                                [eos_alpha_inv(c, 1.0, 2.0, 1.0, 1.0) for c in chi])
+
+
+def test_link_helpers_refuse_bad_input_and_one_member_classes_have_no_error():
+    """A one-member class's standard error was 0 (infinite weight in a line fit): now NaN;
+    mismatched lengths, a NaN value, a tuple for a LineFit and empty bootstrap input failed raw
+    or gave NaN replicates."""
+    keys, means, sem, counts = class_means([1.0, 2.0, 3.0], [4, 4, 5])
+    assert counts.tolist() == [2, 1] and np.isfinite(sem[0]) and np.isnan(sem[1])
+    line = linear_fit([1.0, 2.0, 3.0], [1.0, 2.1, 2.9], [0.1, 0.1, 0.1])
+    for call, match in ((lambda: class_means([1.0, np.nan, 3.0], [1, 1, 2]), "NaN"),
+                        (lambda: class_means([[1.0, 2.0]], [[1, 2]]), "1D of one length"),
+                        (lambda: joint_counts([1, 2, 3], [1, 2]), "1D of one length"),
+                        (lambda: compose_kv_of_z((1, 2), line), "kv_of_s must be a LineFit"),
+                        (lambda: compose_kv_of_z(line, (3, 4)), "s_of_z must be a LineFit"),
+                        (lambda: bootstrap(np.mean, [], 10), "non-empty arrays"),
+                        (lambda: bootstrap(np.mean, [np.array([])], 10), "non-empty arrays")):
+        with pytest.raises(InvalidInputError, match=match):
+            call()

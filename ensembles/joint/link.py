@@ -14,22 +14,29 @@ from ..stats.lines import LineFit, linear_fit  # noqa: F401  (their home is stat
 
 def class_means(values, classes, min_count: int = 1):
     """Per class: (class values, means, standard errors of the mean, counts); classes with fewer
-    than ``min_count`` members are left out (they are reported by ``counts`` of the caller)."""
+    than ``min_count`` members are left out (they are reported by ``counts`` of the caller). A
+    class of one member has no standard error: NaN (not 0, which would weigh it infinitely)."""
     v = np.asarray(values, dtype=float)
     c = np.asarray(classes)
-    if v.shape != c.shape:
-        raise InvalidInputError("values and classes must have one shape")
+    if v.ndim != 1 or v.shape != c.shape:
+        raise InvalidInputError(f"values and classes must be 1D of one length, got {v.shape}, {c.shape}")
+    if not np.all(np.isfinite(v)):
+        raise InvalidInputError("values contain NaN or inf; drop those grains first")
     keys, inv, counts = np.unique(c, return_inverse=True, return_counts=True)
     means = np.bincount(inv, weights=v) / counts
     sq = np.bincount(inv, weights=v ** 2) / counts
     var = np.maximum(sq - means ** 2, 0.0) * counts / np.maximum(counts - 1, 1)
-    sem = np.sqrt(var / counts)
+    sem = np.where(counts > 1, np.sqrt(var / counts), np.nan)
     keep = counts >= min_count
     return keys[keep], means[keep], sem[keep], counts[keep]
 
 
 def compose_kv_of_z(kv_of_s: LineFit, s_of_z: LineFit):
     """(M_v, B, cov) of k_v(z) = -M_v z + B from k_v(s) and s(z) (independent fits)."""
+    for name, line in (("kv_of_s", kv_of_s), ("s_of_z", s_of_z)):
+        if not isinstance(line, LineFit):
+            raise InvalidInputError(f"{name} must be a LineFit (ensembles.stats.linear_fit), got "
+                                    f"{type(line).__name__}")
     av, bv = kv_of_s.slope, kv_of_s.intercept
     a_s, b_s = s_of_z.slope, s_of_z.intercept
     m_v = -av * a_s
@@ -46,6 +53,8 @@ def joint_counts(s, z):
     """Joint distribution table of (s, z): (s values, z values, counts[s, z])."""
     s = np.asarray(s)
     z = np.asarray(z)
+    if s.ndim != 1 or s.shape != z.shape:
+        raise InvalidInputError(f"s and z must be 1D of one length, got {s.shape}, {z.shape}")
     sv, si = np.unique(s, return_inverse=True)
     zv, zi = np.unique(z, return_inverse=True)
     table = np.zeros((len(sv), len(zv)), dtype=np.int64)
@@ -59,6 +68,8 @@ def bootstrap(statistic, arrays, n_boot: int = 1000, seed=None):
     if isinstance(n_boot, bool) or not isinstance(n_boot, (int, np.integer)) or n_boot < 1:
         raise InvalidInputError(f"n_boot must be an int >= 1, got {n_boot!r}")
     arrays = [np.asarray(a) for a in arrays]
+    if not arrays or any(a.ndim == 0 for a in arrays) or len(arrays[0]) == 0:
+        raise InvalidInputError("bootstrap needs a list of one or more non-empty arrays (rows: grains)")
     n = len(arrays[0])
     if any(len(a) != n for a in arrays):
         raise InvalidInputError("bootstrap arrays must have one length")
