@@ -304,13 +304,22 @@ def _as_packing(packing) -> Packing:
     return packing
 
 
-def _check_options(rattler_rule, face_area_cut, interior_diameters):
-    if rattler_rule not in RATTLER_RULES:
+def _non_negative(value) -> bool:
+    """value is one finite real number >= 0 (not a bool, string or array)."""
+    return (isinstance(value, (int, float, np.integer, np.floating))
+            and not isinstance(value, (bool, np.bool_)) and np.isfinite(value) and value >= 0)
+
+
+def _check_options(rattler_rule, face_area_cut, interior_diameters, force_threshold=0.0):
+    """Every option of ``analyse`` before the (seconds-long) tessellation."""
+    if not isinstance(rattler_rule, str) or rattler_rule not in RATTLER_RULES:
         raise AnalysisInputError(f"rattler_rule must be one of {sorted(RATTLER_RULES)}, got {rattler_rule!r}")
-    if not (np.isfinite(face_area_cut) and face_area_cut >= 0):
-        raise AnalysisInputError(f"face_area_cut must be >= 0 (in d^2), got {face_area_cut!r}")
-    if not (np.isfinite(interior_diameters) and interior_diameters >= 0):
-        raise AnalysisInputError(f"interior_diameters must be >= 0, got {interior_diameters!r}")
+    for name, value, unit in (("face_area_cut", face_area_cut, " (in d^2)"),
+                              ("interior_diameters", interior_diameters, ""),
+                              ("force_threshold", force_threshold,
+                               " (a fraction of the mean normal force)")):
+        if not _non_negative(value):
+            raise AnalysisInputError(f"{name} must be a finite number >= 0{unit}, got {value!r}")
 
 
 # --------------------------------------------------------------------------- analyse
@@ -330,7 +339,7 @@ def analyse(packing, *, rattler_rule: str = "load", force_threshold: float = 0.0
     :func:`dem_reference.voronoi.tessellate`).
     """
     packing = _as_packing(packing)
-    _check_options(rattler_rule, face_area_cut, interior_diameters)
+    _check_options(rattler_rule, face_area_cut, interior_diameters, force_threshold)
     n = packing.n_grains
     pos = np.asarray(packing.positions, float)
     rad = np.asarray(packing.radii, float)

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .corrections import project_wall_forces, repair_sliding
-from .errors import DumpFormatError
+from .errors import DumpFormatError, InvalidInputError
 from .packing import Packing
 from .readers import (check_inside, complete_contacts, read_atoms, read_pairs, read_wall_file,
                       read_walls)
@@ -144,8 +144,15 @@ def assemble(path=None, *, frictionless_walls=None, repair=True, atoms=None, pai
              walls=None, deck=None, snapshot=-1, timestep=None, layouts=None,
              margin=0.0) -> Packing:
     """:func:`dem_reference.load` (see its docstring)."""
+    given = margin
+    try:
+        margin = float(margin)
+    except (TypeError, ValueError):
+        margin = float("nan")
+    if not np.isfinite(margin) or margin < 0 or isinstance(given, bool):
+        raise InvalidInputError(f"margin must be a finite number of diameters >= 0, got {given!r}")
     files = find_files(path, atoms, pairs, walls, deck, layouts)
-    files["margin"] = float(margin)
+    files["margin"] = margin
     folder, lay = files["folder"], files["layouts"]
     at = read_atoms(files["atoms"], snapshot=snapshot, timestep=timestep)
     step = at["step"]

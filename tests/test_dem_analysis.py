@@ -572,3 +572,20 @@ def test_select_and_from_csv_refuse_what_they_would_misread(small, tmp_path):
     with pytest.raises(AnalysisInputError, match="line 2 has 3 fields"):
         GrainTable.from_csv(tmp_path / "short.csv")
     assert len(GrainTable.from_csv(tmp_path / "t.csv")) == len(table)
+
+
+def test_analyse_and_load_check_their_options_before_the_work(small):
+    """force_threshold=None, face_area_cut='x' and a list rattler_rule were raw TypeErrors (the
+    threshold only after the tessellation); load(margin=nan) gave NaN walls that failed later."""
+    import dem_reference
+    for kw, match in ((dict(force_threshold=None), "force_threshold"),
+                      (dict(face_area_cut="x"), "face_area_cut"),
+                      (dict(interior_diameters=True), "interior_diameters"),
+                      (dict(rattler_rule=["load"]), "rattler_rule")):
+        with pytest.raises(AnalysisInputError, match=match):
+            analyse(small, **kw)
+    ref = dem_reference.reference(55.5)
+    for margin in (float("nan"), float("inf"), -1.0, "x"):
+        with pytest.raises(InvalidInputError, match="margin must be a finite number"):
+            dem_reference.load(atoms=str(ref / "atoms.dump.gz"), pairs=str(ref / "pairs.dump.gz"),
+                               walls=False, margin=margin)

@@ -60,3 +60,12 @@ def test_class_labels_must_be_integers_never_merged():
     for bad in ("50", 2, 50.5, True):
         with pytest.raises(InvalidInputError, match="min_count"):
             fit_by_class(v, ints, min_count=bad)
+
+
+def test_asking_for_a_method_that_was_not_fitted():
+    rng = np.random.default_rng(1)
+    cf = fit_by_class(rng.gamma(5, 1, 200), np.r_[np.full(100, 4), np.full(100, 5)],
+                      methods=("moments",))
+    for call in (lambda: cf.line("mle"), lambda: cf.weighted_theta("foo")):
+        with pytest.raises(InvalidInputError, match="refit with methods"):
+            call()

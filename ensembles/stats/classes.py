@@ -29,6 +29,9 @@ class ClassFits:
     loc_per_unit_k: float | None = None
 
     def labels(self, method):
+        if method not in self.fits:
+            raise InvalidInputError(f"no {method!r} fits in these ClassFits (fitted: "
+                                    f"{sorted(self.fits)}); refit with methods=(..., {method!r})")
         return sorted(self.fits[method])
 
     def column(self, method, name):
