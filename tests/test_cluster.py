@@ -300,6 +300,16 @@ def test_grain_ids_are_checked_not_coerced():
     assert whole.grain_ids.tolist() == [1, 2, 3, 4]
     with pytest.raises(InvalidInputError, match="not grain ids"):
         pk.rows([0])
+    with pytest.raises(InvalidInputError, match="packing must be a dem_reference Packing"):
+        Cluster.from_packing(None, seed_grain=1)
+
+
+def test_cluster_from_a_run_folder_as_analyse_takes_one():
+    import dem_reference
+    folder = dem_reference.reference(55.5)
+    a = Cluster.from_packing(folder, seed_grain=5000, shells=1)
+    b = Cluster.from_packing(dem_reference.load(folder), seed_grain=5000, shells=1)
+    assert a.grain_ids.tolist() == b.grain_ids.tolist() and a.dof == b.dof
 
 
 def test_frictionless_model_on_a_frictional_packing():

@@ -23,6 +23,7 @@ Canonical weight exp(-alpha sum_i p_i) over the cluster's grains, p_i = sum of n
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 
 import numpy as np
@@ -56,7 +57,8 @@ class Cluster(ForceModel):
     @classmethod
     def from_packing(cls, packing, *, seed_grain=None, shells=1, grains=None, box=None, mu=0.5,
                      boundary="free", drop_unbalanceable=True, basis="auto"):
-        """Cluster of ``grains`` (atom ids), of ``seed_grain`` plus ``shells`` contact shells, or of
+        """Cluster of a ``packing`` (a ``dem_reference.Packing``, or a run folder it loads) of
+        ``grains`` (atom ids), of ``seed_grain`` plus ``shells`` contact shells, or of
         the grains whose centres lie in ``box`` = ((x0, y0, z0), (x1, y1, z1)) (one of the three).
         All interior non-rattler grains: ``grains=analyse(packing).select(interior=True,
         rattler=False).id`` (``dem_reference.analysis``; what ``studies.cluster_fne --interior``
@@ -90,6 +92,12 @@ class Cluster(ForceModel):
         balanced network nearest the DEM's (in the variables; relative distance ``dem_shift``).
         """
         t0 = time.perf_counter()
+        if isinstance(packing, (str, os.PathLike)):      # a run folder, as analyse() takes
+            from dem_reference import load
+            packing = load(packing)
+        if not all(hasattr(packing, k) for k in ("ids", "positions", "pairs")):
+            raise InvalidInputError(f"packing must be a dem_reference Packing or a run folder (str "
+                                    f"or path), got {type(packing).__name__}")
         if boundary not in BOUNDARIES:
             raise InvalidInputError(f"boundary must be one of {BOUNDARIES}, got {boundary!r}")
         if basis not in ("auto", "dense", "sparse"):
