@@ -402,3 +402,15 @@ def test_bad_input_raises_typed_error(call, error, match):
 
 def test_infeasible_is_an_input_error():
     assert issubclass(InfeasibleConstraintsError, InvalidInputError)
+
+
+def test_cells_method_is_bounded_and_auto_draws_the_law_beyond():
+    """'auto' summed k_v elementary cells for any integer k_v: 1e13 of them was a MemoryError."""
+    from ensembles.volumes.voronoi import MAX_CELLS, VoronoiCellModel
+    model = VoronoiCellModel(lambda s: 1e13, 0.1, 1.0)
+    v = model.sample(np.full(3, 5), rng=1)
+    assert np.all(np.isfinite(v)) and np.all(v > 1e13 * 0.1)
+    with pytest.raises(InvalidInputError, match="elementary cells"):
+        model.sample(5, method="cells")
+    small = VoronoiCellModel(lambda s: 3.0, 0.1, 1.0)      # well within MAX_CELLS: cells as before
+    assert 3 * 1000 <= MAX_CELLS and small.sample(5, rng=2, n=1000).shape == (1000,)

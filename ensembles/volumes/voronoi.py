@@ -23,6 +23,11 @@ METHODS = ("auto", "cells", "gamma")
 ENSEMBLES = ("canonical", "microcanonical")
 
 
+#: Most elementary cells method 'cells' draws in one call ('auto' draws the Gamma / Dirichlet law
+#: directly beyond: a k_v of 1e13 asked for 1e13 numbers at once).
+MAX_CELLS = 10_000_000
+
+
 class VoronoiCellModel:
     """Voronoi-cell volumes by face count: ``VoronoiCellModel(k_v_of_s, chi, v_min)``.
 
@@ -107,7 +112,7 @@ class VoronoiCellModel:
         at K chi (K = sum of their k_v), i.e. total volume K (v_min + chi); n configurations.
         ``method``: 'cells' sums k_v elementary cells explicitly (integer k_v only), 'gamma' draws
         the Gamma (canonical) or Dirichlet (microcanonical) law directly; 'auto' uses 'cells' when
-        every k_v is an integer. ``excess=True`` returns V - k_v v_min (exact even when chi << v_min).
+        every k_v is an integer and at most ``MAX_CELLS`` cells are drawn. ``excess=True`` returns V - k_v v_min (exact even when chi << v_min).
         """
         if ensemble not in ENSEMBLES:
             raise InvalidInputError(f"ensemble must be one of {ENSEMBLES}, got {ensemble!r}")
@@ -121,7 +126,11 @@ class VoronoiCellModel:
             bad = uniq[np.flatnonzero(ks != np.round(ks))[0]]
             raise InvalidInputError(f"method='cells' needs integer k_v; k_v({bad}) = {self._k_of(int(bad))}"
                                     " is not: use method='gamma' (or 'auto')")
-        use_cells = method == "cells" or (method == "auto" and integral)
+        cells = float(reps) * float(np.sum(ks[flat]))      # elementary cells 'cells' would draw
+        if method == "cells" and cells > MAX_CELLS:
+            raise InvalidInputError(f"method='cells' would draw {cells:.3g} elementary cells (more than "
+                                    f"{MAX_CELLS:.0e}): use method='gamma' (the same law) or 'auto'")
+        use_cells = method == "cells" or (method == "auto" and integral and cells <= MAX_CELLS)
         gen = ck.make_rng(rng)
         if flat.size == 0:
             out = np.empty((reps, 0))
