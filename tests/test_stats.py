@@ -416,3 +416,11 @@ def test_chain_diagnostics_refuse_zero_chains():
     for f in (ess, split_rhat, autocorr_time):
         with pytest.raises(InvalidInputError, match="chains >= 1"):
             f(np.empty((0, 100)))
+
+
+def test_between_chain_batches_must_be_an_integer():
+    from ensembles.stats.mcmc import mcse_between_chains
+    x = np.random.default_rng(0).standard_normal((2, 100))
+    for batches in ("a", None, float("nan"), 1.5, True, 0):
+        with pytest.raises(InvalidInputError, match="batches must be an integer"):
+            mcse_between_chains(x, batches=batches)

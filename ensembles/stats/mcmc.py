@@ -128,7 +128,8 @@ def mcse_between_chains(x, batches=1):
         raise InvalidInputError(f"x must have shape (chains, n), got {np.shape(x)}")
     if not np.isfinite(arr).all():
         raise InvalidInputError("x contains NaN or inf; drop the non-finite draws")
-    if isinstance(batches, bool) or int(batches) != batches or batches < 1:
+    if isinstance(batches, (bool, np.bool_)) or not isinstance(batches, (int, np.integer)) \
+            or batches < 1:
         raise InvalidInputError(f"batches must be an integer >= 1, got {batches!r}")
     m, n = arr.shape
     batches = int(batches)
