@@ -287,7 +287,7 @@ def test_grain_ids_are_checked_not_coerced():
     pk = fcc_ball()
     cases = [(dict(grains=np.ones(len(pk.ids), bool)), "packing.ids\[mask\]"),
              (dict(grains=np.array([1.0, 2.6])), "must be integers"),
-             (dict(grains=[1, 2, 999]), "not grain ids of this packing: \[999\]"),
+             (dict(grains=[1, 2, 999]), r"not grain ids of this packing: \[999\]"),
              (dict(grains=[]), "grains is empty"),
              (dict(seed_grain=True), "seed_grain must be an integer"),
              (dict(seed_grain=1.5), "seed_grain must be an integer"),

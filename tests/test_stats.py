@@ -373,7 +373,7 @@ def test_thin_by_tau():
 
 @pytest.mark.parametrize("fn", [autocorr_time, ess, mcse, split_rhat, thin_by_tau])
 def test_mcmc_guards(fn):
-    with pytest.raises(InvalidInputError, match=r"shape \(n,\) or \(chains, n\)"):
+    with pytest.raises(InvalidInputError, match=r"shape \(n,\) or \(chains >= 1, n\)"):
         fn(np.zeros((2, 2, 5)))
     with pytest.raises(InvalidInputError, match="NaN or inf"):
         fn([1.0, 2.0, np.nan, 4.0, 5.0])
