@@ -16,12 +16,15 @@ NSIG = 5.0
 def chain_mean_se(values: np.ndarray, chains: int = 1):
     """Mean and its MCSE for per-sample values of a (possibly multi-chain) run: the larger of
     sd / sqrt(ESS) and (chains > 1) the between-chain standard error. A constant series has
-    se 0 (only an exact match passes)."""
+    se 0 (only an exact match passes). A chain constant beside moving ones (an indicator of a
+    tail one chain never entered, or a stuck chain) has no ESS of its own: the ESS is that of
+    the chains run end to end as one series, whose long constant stretch counts as strong
+    correlation (a finite error; an infinite one would pass anything)."""
     v = np.asarray(values, float).reshape(chains, -1)
     if np.ptp(v) == 0:
         return float(v.mean()), 0.0
-    if np.any(np.ptp(v, axis=1) == 0):     # a stuck chain beside moving ones: no ESS estimate
-        se = np.inf
+    if np.any(np.ptp(v, axis=1) == 0):
+        se = float(v.std(ddof=1) / np.sqrt(ess(v.ravel())))
     else:
         se = float(v.std(ddof=1) / np.sqrt(ess(v)))
     if chains > 1:
@@ -42,6 +45,10 @@ def assert_same_law(chain_values, reference, chains=1, levels=(0.1, 0.25, 0.5, 0
     The reference is iid (exact sampler) or another chain (then its MCSE is used too).
     """
     ref = np.asarray(reference, float)
+    runs = np.asarray(chain_values, float).reshape(chains, -1)
+    if np.ptp(ref) > 0:
+        stuck = np.flatnonzero(np.ptp(runs, axis=1) == 0)
+        assert stuck.size == 0, f"{what}: chain {stuck[0]} never moved (value {runs[stuck[0], 0]:.6g})"
 
     def ref_mean_se(v):
         if reference_iid:

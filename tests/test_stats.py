@@ -424,3 +424,19 @@ def test_between_chain_batches_must_be_an_integer():
     for batches in ("a", None, float("nan"), 1.5, True, 0):
         with pytest.raises(InvalidInputError, match="batches must be an integer"):
             mcse_between_chains(x, batches=batches)
+
+
+def test_law_checks_cannot_be_passed_by_a_stuck_chain():
+    """tests/stat_checks gave an infinite error when one chain was constant beside a moving one,
+    so any expected value passed; now a stuck chain of a continuous quantity fails outright and a
+    constant indicator gets a finite error."""
+    from stat_checks import assert_mean, assert_same_law, chain_mean_se
+    rng = np.random.default_rng(0)
+    moving = rng.random(500)
+    with pytest.raises(AssertionError):
+        assert_mean(np.r_[np.zeros(500), moving], 42.0, chains=2)
+    tail = np.r_[np.zeros(500), (rng.random(500) < 0.5).astype(float)]   # one chain never in it
+    assert np.isfinite(chain_mean_se(tail, 2)[1])
+    with pytest.raises(AssertionError, match="chain 0 never moved"):
+        assert_same_law(np.r_[np.full(500, 0.5), moving], rng.random(5000), chains=2)
+    assert_same_law(rng.random(1000), rng.random(5000), chains=2)       # a right sampler passes
