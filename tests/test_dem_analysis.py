@@ -390,12 +390,15 @@ def test_summary_with_fits(medium):
     k = v.mean() ** 2 / v.var(ddof=1)
     assert s["fits"]["volume"]["moments"]["k"] == pytest.approx(k)
     assert s["fits"]["volume"]["moments"]["chi_over_d3"] == pytest.approx(v.var(ddof=1) / v.mean() / d**3)
-    assert "k" in s["fits"]["pressure"]["mle"]
+    from ensembles.stats import fit_mle
+    assert s["fits"]["pressure"]["mle"]["k"] == pytest.approx(fit_mle(good.pressure, 0.0).k)
     none = s["rattler_sensitivity"][0]
-    assert none["rule"] == "none" and "k" in none["pressure"]["moments"]
-    # p = 0 grains are kept under "none": moments fit just below 0, the likelihood refuses
-    if np.any(tab.pressure[tab.interior] <= 0):
-        assert "error" in none["pressure"]["mle"]
+    kept = tab.select(interior=True)
+    assert none["rule"] == "none"
+    p_kept = kept.pressure      # with its p = 0 grains: the moments fit at loc just below 0
+    assert none["pressure"]["moments"]["k"] == pytest.approx(p_kept.mean() ** 2 / p_kept.var(ddof=1))
+    # p = 0 grains are kept under "none" (this packing has them): the likelihood refuses
+    assert np.any(kept.pressure <= 0) and "error" in none["pressure"]["mle"]
     assert fit_packing(medium, tab)["volume"] == s["fits"]["volume"]
 
 

@@ -408,7 +408,15 @@ def test_weighted_line_with_a_zero_variance_point_is_a_fit_error():
     y = np.array([1.0, 2.1, 2.9, 4.2])
     with pytest.raises(FitError, match="singular"):
         linear_fit(x, y, np.array([1e-12, 0.1, 0.1, 0.1]))
-    assert linear_fit(x, y, np.array([0.1, 0.1, 0.2, 0.1])).slope == pytest.approx(1.0, abs=0.2)
+    # unequal errors: the weighted least-squares line by its closed form (weights 1/e^2), which
+    # an unweighted fit (slope 1.04) or weights on the wrong point (0.997, 1.045) would miss
+    e = np.array([0.1, 0.1, 0.2, 0.1])
+    w = 1.0 / e ** 2
+    xm, ym = np.sum(w * x) / w.sum(), np.sum(w * y) / w.sum()
+    slope = np.sum(w * (x - xm) * (y - ym)) / np.sum(w * (x - xm) ** 2)
+    line = linear_fit(x, y, e)
+    assert line.slope == pytest.approx(slope, rel=1e-9)
+    assert line.intercept == pytest.approx(ym - slope * xm, rel=1e-9)
 
 
 def test_chain_diagnostics_refuse_zero_chains():
