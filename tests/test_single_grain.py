@@ -163,11 +163,13 @@ def _capped_moments(normals, alpha, f_max):
 
     a_max = min(f_max / v1[v1 > 0])
     out = []
-    for power in (0, 1, 2):
-        val, _ = integrate.dblquad(lambda b, a: (a + b) ** power * np.exp(-alpha * (a + b)),
+    for weight in (lambda a, b: 1.0, lambda a, b: a + b, lambda a, b: (a + b) ** 2,
+                   lambda a, b: a, lambda a, b: b):
+        val, _ = integrate.dblquad(lambda b, a: weight(a, b) * np.exp(-alpha * (a + b)),
                                    0, a_max, 0, b_max, epsabs=1e-13, epsrel=1e-11)
         out.append(val)
-    return out[1] / out[0], out[2] / out[0]
+    mean_f = (out[3] * v1 + out[4] * v2) / out[0]     # E[f_j] = E[a] v1_j + E[b] v2_j
+    return out[1] / out[0], out[2] / out[0], mean_f
 
 
 @pytest.mark.parametrize("method", ["rounded", "plain"])
@@ -176,13 +178,16 @@ def test_cap_matches_quadrature_and_k_tends_to_dof(method):
     khat = []
     for alpha_fmax in (0.5, 2.0, 8.0, 40.0):
         alpha, f_max = 2.0, alpha_fmax / 2.0
-        m1, m2 = _capped_moments(n, alpha, f_max)
+        m1, m2, mean_f = _capped_moments(n, alpha, f_max)
         s = SingleGrain(n, f_max=f_max).sample(alpha, 40000, seed=int(alpha_fmax), method=method, chains=2)
         assert s.normal.max() <= f_max * (1 + 1e-12)
         assert_mean(s.pressure, m1, chains=2, what=f"E[p] alpha f_max={alpha_fmax}")
         assert_mean(s.pressure ** 2, m2, chains=2, what=f"E[p^2] alpha f_max={alpha_fmax}")
+        for j in range(5):   # the cap couples p and the slice: each contact's mean force too
+            assert_mean(s.normal[:, j], mean_f[j], chains=2, what=f"E[f_{j}] alpha f_max={alpha_fmax}")
         khat.append(m1 ** 2 / (m2 - m1 ** 2))
-    # a cap truncates the upper tail of p: k-hat > dof, falling to dof as alpha f_max grows
+    # (the quadrature itself) a cap truncates the upper tail of p: k-hat > dof, falling to dof
+    # as alpha f_max grows
     assert all(k1 > k2 for k1, k2 in zip(khat, khat[1:])) and abs(khat[-1] - 2) < 1e-6
 
 
@@ -258,16 +263,23 @@ def test_extreme_alpha(alpha):
     g = SingleGrain(grain(6, 3, 71, mu=0.5), mu=0.5)
     s = g.sample(alpha, 20000, seed=5, method="rounded", chains=2)
     check_gamma_moments(s, g.dof)
+    # p's Gamma law follows from the cone alone; the slice at these scales is checked too (an
+    # absolute tolerance on the cones would pin the tangential forces at alpha = 1e6)
+    n4 = grain(4, 3, 72, mu=0.5)
+    s4 = SingleGrain(n4, mu=0.5).sample(alpha, 20000, seed=6, method="rounded", chains=2)
+    check_slice(s4, SliceReference(n4, mu=0.5), what=f"alpha={alpha:g}")
 
 
 @pytest.mark.parametrize("scale", [1e-9, 1e6])
 def test_force_scales_with_cap(scale):
     """Capped cone at f_max = scale, alpha = 1/scale: the same law in units of the cap."""
     n = grain(5, 3, 51)
-    m1, m2 = _capped_moments(n, 2.0, 1.0)
+    m1, m2, mean_f = _capped_moments(n, 2.0, 1.0)
     s = SingleGrain(n, f_max=scale).sample(2.0 / scale, 20000, seed=6, chains=2)
     assert_mean(s.pressure / scale, m1, chains=2)
     assert_mean((s.pressure / scale) ** 2, m2, chains=2)
+    for j in range(5):
+        assert_mean(s.normal[:, j] / scale, mean_f[j], chains=2, what=f"E[f_{j}] / f_max")
 
 
 @pytest.mark.slow
