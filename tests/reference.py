@@ -170,8 +170,10 @@ class ClusterReference(ConeSetReference):
     opposite). Rows: force and (mu > 0) torque balance of every cluster grain about its centre,
     torque arms to the packing's contact points; ``boundary='stress'``: the symmetric part of
     sum over boundary contacts of F (x) x_c equal to the packing's; ``'fixed'``: every boundary
-    contact's f and t equal to the packing's. Density exp(-alpha P), P = sum of the grains'
-    pressures (a contact between two cluster grains counts twice).
+    contact's f and t equal to the packing's; ``'free'``: free boundary contacts, the slice
+    {P = 1} with the uniform law (that of the shares f_c / P, p_i / P of the canonical ensemble).
+    Density exp(-alpha P) otherwise, P = sum of the grains' pressures (a contact between two
+    cluster grains counts twice).
     """
 
     def __init__(self, packing, grains, mu, boundary, alpha):
@@ -238,11 +240,17 @@ class ClusterReference(ConeSetReference):
                         fix.append(e)
                         val.append(t_dem[c, a])
             eq, rhs = np.vstack([eq, fix]), np.concatenate([rhs, val])
+        elif boundary == "free":                # the slice {P = 1}, uniform: the shares' law
+            total = np.zeros((1, m))
+            total[0, :z] = on.sum(axis=1)
+            eq, rhs = np.vstack([eq, total]), np.concatenate([rhs, [1.0]])
         else:
-            raise ValueError(f"boundary must be 'stress' or 'fixed', got {boundary!r}")
+            raise ValueError(f"boundary must be 'stress', 'fixed' or 'free', got {boundary!r}")
         self.weight = on.sum(axis=1).astype(float)      # cluster grains at each contact
-        tilt = np.zeros(m)
-        tilt[:z] = alpha * self.weight
+        tilt = None
+        if boundary != "free":
+            tilt = np.zeros(m)
+            tilt[:z] = alpha * self.weight
         super().__init__(n, mu, eq, rhs, tilt)
         self.incidence = np.zeros((len(grain_rows), z))
         for c, (i, j) in enumerate(pr):

@@ -12,6 +12,7 @@ from ensembles.forces.cluster import DEM_CONE_TOLERANCE
 from ensembles.forces.contact_network import cluster_contacts, dem_cone_excess, moment_rows, select_box
 from ensembles.forces.geometry import tangent_basis
 from stat_checks import assert_same_law
+from reference import ClusterReference
 from test_cluster import R, _with_dem_forces, fcc_ball, make_packing
 from test_cluster_sparse import _centre_grain
 
@@ -213,3 +214,47 @@ def test_frictional_two_grain_cluster_against_rejection():
                         np.linalg.norm(ref[:, c, 1:], axis=1), chains=2, what=f"|t_{c}|/P")
     p1_ref = ref[:, 0, 0] + ref[:, 1, 0] + ref[:, 2, 0]
     assert_same_law(s.grain_pressure[:, 0] / P[:, 0], p1_ref, chains=2, what="p_1/P")
+
+
+def _frictional_triple():
+    """Grains 1, 2, 3 in a row along x (1-2 and 2-3 touching); 1 and 3 each with two outside
+    neighbours roughly opposite their inner contact, 2 with two roughly opposite each other
+    across y: 8 frictional contacts, 24 variables, 18 balance rows, dof 6."""
+    def unit(v):
+        return np.asarray(v, float) / np.linalg.norm(v)
+    c2, c3 = np.array([2 * R, 0, 0]), np.array([4 * R, 0, 0])
+    out1 = [unit([-1, 0.35, 0.2]), unit([-1, -0.35, -0.25])]
+    out2 = [unit([0.1, 1, 0.15]), unit([-0.1, -1, 0.1])]
+    out3 = [unit([1, 0.3, -0.2]), unit([1, -0.3, 0.25])]
+    centres = ([[0, 0, 0], c2, c3] + [2 * R * v for v in out1] + [c3 + 2 * R * v for v in out3]
+               + [c2 + 2 * R * v for v in out2])
+    return make_packing(centres, [(1, 2), (2, 3), (1, 4), (1, 5), (3, 6), (3, 7), (2, 8), (2, 9)])
+
+
+@pytest.mark.parametrize("method", ["billiard", "factorised", "rounded"])
+def test_three_grain_frictional_free_cluster_against_rejection(method):
+    """The smallest free-boundary frictional cluster with a grain inside (grain 2 touches only
+    cluster grains along x): every contact's f_c / P and |t_c| / P and every grain's p_i / P
+    against exact rejection draws on the slice {P = 1} of balance rows written independently
+    of ensembles.forces (tests/reference.ClusterReference), for the billiard (the default),
+    the factorised chain and the rounded chain on the cone."""
+    pk = _frictional_triple()
+    cl = Cluster.from_packing(pk, grains=[1, 2, 3], mu=0.5, basis="dense")
+    ref = ClusterReference(pk, [1, 2, 3], 0.5, "free", 1.0)
+    assert cl.dof - 1 == ref.basis.shape[1] == 5
+    x = ref.sample(20000, np.random.default_rng(1))
+    f_ref, t_ref = ref.split(x)
+    points = np.asarray(pk.contact_point)[ref.pairs]
+    col = [int(np.argmin(np.linalg.norm(points - p, axis=1))) for p in cl.contacts.point]
+    assert sorted(col) == list(range(ref.z))
+    s = cl.sample(1.0, 20000, seed=2, chains=2, method=method)
+    P = s.pressure[:, None]
+    for k, c in enumerate(col):
+        assert_same_law(s.normal[:, k] / P[:, 0], f_ref[:, c], chains=2, what=f"{method} f_{k}/P")
+        assert_same_law(np.linalg.norm(s.tangential[:, k], axis=1) / P[:, 0],
+                        np.linalg.norm(t_ref[:, c], axis=1), chains=2, what=f"{method} |t_{k}|/P")
+    order = [ref.grain_of[r] for r in pk.rows(cl.grain_ids)]
+    shares = ref.grain_pressures(x)[:, order]
+    for g in range(3):
+        assert_same_law(s.grain_pressure[:, g] / P[:, 0], shares[:, g], chains=2,
+                        what=f"{method} p_{g}/P")
