@@ -193,3 +193,13 @@ def test_seed_is_checked():
             grain.sample(1.0, 10, seed=seed)
     same = [grain.sample(1.0, 10, seed=s).pressure for s in (3, 3.0, np.int64(3))]
     assert np.array_equal(same[0], same[1]) and np.array_equal(same[0], same[2])
+
+
+def test_normals_that_are_not_numbers_and_bad_rng():
+    from ensembles.errors import ContactGeometryError
+    for normals in ([["a", "b", "c"]] * 6, [[1, 0, 0], [0, 1]]):
+        with pytest.raises(ContactGeometryError, match="array of numbers"):
+            SingleGrain(normals)
+    for rng in ("x", -1, 1.5):
+        with pytest.raises(InvalidInputError, match="rng must be"):
+            random_grain(6, rng=rng)

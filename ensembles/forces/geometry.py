@@ -45,7 +45,10 @@ def validate_normals(normals) -> np.ndarray:
     contact list gives branch vectors, whose lengths are not 1). Zero, NaN/inf and duplicate
     normals, a wrong shape and z <= d raise :class:`ContactGeometryError`.
     """
-    n = np.asarray(normals, dtype=float)
+    try:
+        n = np.asarray(normals, dtype=float)
+    except (TypeError, ValueError) as exc:      # strings, ragged rows, objects
+        raise ContactGeometryError(f"normals must be a (z, d) array of numbers ({exc})") from None
     if n.ndim != 2 or n.shape[1] not in (2, 3):
         raise ContactGeometryError(
             f"normals must have shape (z, d) with d = 2 or 3, got shape {n.shape}; "
@@ -89,7 +92,8 @@ def tangent_basis(normals: np.ndarray) -> np.ndarray:
 
 
 def _as_rng(rng) -> np.random.Generator:
-    return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    from ..stats.kgamma import make_rng      # None, a seed >= 0 or a Generator; else a typed error
+    return make_rng(rng)
 
 
 def _uniform_directions(rng, size, d):
