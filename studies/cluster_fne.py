@@ -14,7 +14,9 @@ the class, all samples pooled; errors from batch means over the chains) beside t
 as 1/alpha exactly, so the second choice of alpha (sampled mean p of the inner grains = the DEM's)
 only rescales alpha^-1: it is reported from the same samples. With fixed boundary stress the
 scale is set by the boundary, and alpha changes the shape: only the DEM alpha is sampled.
-Also: the correlation, grain by grain, of the DEM pressure with the sampled mean pressure.
+Also: the correlation, grain by grain, of the DEM pressure with the sampled mean pressure, and
+(free boundaries) the sampled k over the DEM's by the inner grains' depth below the cluster's
+boundary (``by_depth``: does the free boundary drive the difference?).
 On clusters of 1000+ grains the samplers that mix are the billiard walk (free boundaries,
 ensembles.forces.samplers.billiard) and Riemannian HMC (ensembles.forces.samplers.rhmc); ``--method auto`` picks
 the billiard with free boundaries at every size, rhmc with fixed stress on large clusters.
@@ -38,7 +40,7 @@ from ensembles.forces import Cluster
 from ensembles.forces.samplers.billiard import BilliardOptions
 from ensembles.forces.contact_network import select_shells
 from ensembles.provenance import provenance, write_json_atomic
-from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat
+from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat, weighted_mean
 
 from . import data, paper, plots
 from .args import at_least, packing_folder
@@ -48,6 +50,9 @@ BATCHES = 10      # per chain, for the error of pooled per-class fits
 MIN_FIT_GRAINS, MIN_PLOT_GRAINS = 3, 5
 #: fewest grains of a class for the DEM's fits: the cluster's inner grains, the whole interior
 DEM_SAME_MIN, DEM_ALL_MIN = 10, 100
+#: depth bins of ``by_depth`` (the last one: this deep or deeper) and the fewest grains of a
+#: class within a bin for its fit
+DEPTH_BINS, DEPTH_MIN_GRAINS = 4, 20
 #: Default samples per cluster: rhmc trajectories or billiard paths (175 grains: 400 rhmc
 #: trajectories gave share ESS 141-286) or local-move sweeps.
 LONG_SAMPLES, LOCAL_SAMPLES = 400, 4000
@@ -104,6 +109,52 @@ def _series_ess(v, chains):
 def _kt(x):
     m, v = x.mean(), x.var(ddof=1)
     return m * m / v, v / m
+
+
+def boundary_depth(cl) -> np.ndarray:
+    """Per cluster grain, its contact steps to the nearest grain with a contact leaving the
+    cluster (0 for those; -1 where none is reachable)."""
+    a, b = cl._ends
+    edge = b >= 0
+    nbr = [[] for _ in range(cl.n_grains)]
+    for i, j in zip(a[edge], b[edge]):
+        nbr[i].append(j)
+        nbr[j].append(i)
+    depth = np.full(cl.n_grains, -1)
+    frontier = np.unique(cl.contacts.a[cl.contacts.boundary])
+    depth[frontier] = 0
+    d = 0
+    while frontier.size:
+        d += 1
+        nxt = np.unique([h for g in frontier for h in nbr[g] if depth[h] < 0]).astype(int)
+        depth[nxt] = d
+        frontier = nxt
+    return depth
+
+
+def by_depth(p_s, z_in, depth_in, chains, dem_all, deepest=DEPTH_BINS):
+    """The free boundary's reach: per depth of the inner grains (1, 2, .., ``deepest``+ contact
+    steps from the nearest boundary grain), the pooled per-class fits of the sampled pressures
+    and their k over the DEM's whole-interior k, class by class and as one inverse-variance mean
+    over the classes (Birge-scaled; chi^2/dof beside it). A free boundary that drives the FNE's
+    excess over the DEM would show it falling with depth."""
+    out = {}
+    for d in range(1, deepest + 1):
+        sel = depth_in >= d if d == deepest else depth_in == d
+        if not sel.any():
+            continue
+        fits = pooled_class_fits(p_s[:, sel], z_in[sel], chains, min_grains=DEPTH_MIN_GRAINS)
+        ratios = {c: (f["k"] / dem_all[c].k, f["k"] / dem_all[c].k * np.hypot(
+                      f["k_err"] / f["k"], dem_all[c].k_err / dem_all[c].k))
+                  for c, f in fits.items() if c in dem_all}
+        row = {"grains": int(sel.sum()), "classes": fits,
+               "k_over_dem": {c: {"ratio": r, "err": e} for c, (r, e) in ratios.items()}}
+        if ratios:
+            wm = weighted_mean([r for r, _ in ratios.values()], [e for _, e in ratios.values()])
+            row["mean_k_over_dem"] = {"value": wm.value, "error": wm.err, "chi2": wm.chi2,
+                                      "dof": wm.dof}
+        out[f"{d}+" if d == deepest else str(d)] = row
+    return out
 
 
 def billiard_options(cl, cache_bytes, chains):
@@ -190,6 +241,8 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     for key, classes in (("k_f_of_z_sampled", drawn), ("k_f_of_z_sampled_dem_classes", same)):
         if len(classes) >= 2:
             res[key] = _line(sampled, classes)
+    if boundary == "free":
+        res["by_depth"] = by_depth(p_s, z_in, boundary_depth(cl)[ok], chains, dem_all.fits["moments"])
     res["_p"], res["_z"], res["_dem_p"] = p_s, z_in, dem_p
     return res
 
@@ -271,6 +324,21 @@ def parser():
     return ap
 
 
+def depth_lines(depths):
+    """Sampled k over the DEM's by depth below the free boundary (``by_depth``), one line per bin."""
+    if not depths:
+        return []
+    out = ["sampled k / DEM k by depth below the free boundary (contact steps; inverse-variance "
+           "mean over the classes, Birge-scaled [chi^2/dof]):"]
+    for d, row in depths.items():
+        m = row.get("mean_k_over_dem")
+        text = (f"{m['value']:.3f}({m['error']:.3f}) [{m['chi2']:.1f}/{m['dof']}]" if m else
+                "no class with enough grains")
+        out.append(f"- depth {d}: {row['grains']} inner grains, classes "
+                   f"{sorted(int(c) for c in row['k_over_dem'])}: {text}")
+    return out
+
+
 def report_lines(everything, failed):
     """The markdown of a run: the per-class table, the clusters not sampled, the mixing, the caption."""
     lines = table_lines(everything)
@@ -291,6 +359,7 @@ def report_lines(everything, failed):
                          f"({s['slope_err']:.2f}) [chi^2/dof {s['chi2']:.0f}/{s['dof']}], DEM "
                          f"{d['slope']:.2f}({d['slope_err']:.2f}) [{d['chi2']:.0f}/{d['dof']}]: "
                          f"{gap:.1f} combined sigma apart (errors Birge-scaled; paper 0.63)")
+        lines += depth_lines(r.get("by_depth"))
     from .cluster_fne_figure import CAPTION
     return lines + plots.caption_lines("fig2_sampler_P*", CAPTION)
 

@@ -38,6 +38,8 @@ def test_cluster_study_writes_table_json_and_figure(tmp_path):
     assert len(same) >= 2 and line["n"] == len(same) and line["slope"] == pytest.approx(ref.slope)
     assert res["k_f_of_z_sampled"]["n"] >= line["n"]
     assert "k_f(z) slope over the DEM's classes" in (tmp_path / "cluster_fne.md").read_text()
+    assert sum(row["grains"] for row in res["by_depth"].values()) == res["inner_grains"]
+    assert "by depth below the free boundary" in (tmp_path / "cluster_fne.md").read_text()
 
 
 def test_cluster_without_interior_or_dof_is_reported_not_sampled(tmp_path):
@@ -84,3 +86,39 @@ def test_empty_cluster_says_why_in_stdout_table_json_and_figure(tmp_path, capsys
     assert why in capsys.readouterr().out
     assert len(said) == 2 and all("fewer than the 5 inner grains a histogram needs" in w for w in said)
     assert (tmp_path / "fig2_sampler_P55.5.png").stat().st_size > 0
+
+
+def test_boundary_depth_is_the_contact_distance_to_the_free_boundary():
+    """Depth 0 exactly for grains with a contact leaving the cluster; every deeper grain has a
+    neighbour one step shallower and none two steps shallower (a breadth-first distance)."""
+    from ensembles.forces import Cluster
+    pk = dem_reference.load(dem_reference.reference(55.5))
+    cl = Cluster.from_packing(pk, seed_grain=cluster_fne.centre_grain(pk, dem_reference.analyse(pk)),
+                              shells=4, mu=0.5)
+    depth = cluster_fne.boundary_depth(cl)
+    on_boundary = np.zeros(cl.n_grains, bool)
+    on_boundary[cl.contacts.a[cl.contacts.boundary]] = True
+    assert np.array_equal(depth == 0, on_boundary) and depth.max() >= 2
+    a, b = cl._ends
+    edge = b >= 0
+    for g in np.flatnonzero(depth > 0):
+        nb = np.r_[b[edge][a[edge] == g], a[edge][b[edge] == g]]
+        assert depth[nb].min() == depth[g] - 1
+
+
+def test_by_depth_recovers_a_law_that_does_not_depend_on_depth():
+    """Gamma pressures with the DEM's k in every class at every depth: k over the DEM's ~1 in
+    every bin within its error; a class whose DEM k is not known is left out of the ratio."""
+    from types import SimpleNamespace
+    rng = np.random.default_rng(3)
+    z = np.repeat([4, 5, 6], 120)
+    depth = np.tile(np.repeat([1, 2, 3, 4, 5], 24), 3)
+    k_true = {4: 3.0, 5: 5.0, 6: 8.0}
+    p = np.column_stack([rng.gamma(k_true[c], 1.0, 4000) for c in z])
+    dem = {c: SimpleNamespace(k=k, k_err=0.01 * k) for c, k in k_true.items() if c != 6}
+    out = cluster_fne.by_depth(p, z, depth, 2, dem, deepest=4)
+    assert list(out) == ["1", "2", "3", "4+"] and out["4+"]["grains"] == 2 * 72
+    for row in out.values():
+        assert sorted(row["k_over_dem"]) == [4, 5] and sorted(row["classes"]) == [4, 5, 6]
+        m = row["mean_k_over_dem"]
+        assert abs(m["value"] - 1.0) < 5 * m["error"] and m["error"] < 0.05
