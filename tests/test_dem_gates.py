@@ -269,9 +269,25 @@ def test_status_computes_gates_of_an_old_record(tmp_path, capsys):
 
 
 def test_shipped_55_5_gates_as_in_the_readme():
+    """The gate's interior stress and q/p against the Love-Weber sum written out here: sigma =
+    -(1/V) sum F_i (x) l_ij over the contacts whose midpoint lies in the interior box (F_i the
+    force on the pair's first grain, l_ij the branch vector to the second), q = sqrt(3/2 s:s);
+    then the README's rounded figures."""
     from dem_reference import load, reference
-    block = gates.evaluate(load(reference(55.5)))
+    pk = load(reference(55.5))
+    block = gates.evaluate(pk)
     m = block["measured"]
+    region = gates.interior_region(pk)
+    r = pk.rows(pk.pairs.ravel()).reshape(-1, 2)
+    branch = pk.positions[r[:, 1]] - pk.positions[r[:, 0]]
+    mid = pk.positions[r[:, 0]] + 0.5 * branch
+    inside = np.all((mid >= region[:, 0]) & (mid <= region[:, 1]), axis=1)
+    sigma = -np.einsum("ca,cb->ab", pk.force[inside], branch[inside]) / np.prod(np.diff(region, axis=1))
+    p = np.trace(sigma) / 3
+    dev = 0.5 * (sigma + sigma.T) - p * np.eye(3)
+    assert m["n_interior_contacts"] == int(inside.sum())
+    assert m["interior_stress_over_target"] == pytest.approx(p / pk.meta["pressure"], rel=1e-12)
+    assert m["q_over_p"] == pytest.approx(np.sqrt(1.5 * np.sum(dev * dev)) / p, rel=1e-12)
     assert m["interior_stress_over_target"] == pytest.approx(0.7173, abs=5e-5)
     assert m["q_over_p"] == pytest.approx(0.0409, abs=5e-5)
     assert [round(v, 2) for v in m["quarters"]["x"]] == [1.04, 0.89, 0.95, 1.13]
