@@ -285,7 +285,7 @@ def test_grain_ids_are_checked_not_coerced():
     truncated, an id beyond the largest an IndexError, seed_grain=True grain 1 and shells=1.9
     one shell: each is refused with what to give instead."""
     pk = fcc_ball()
-    cases = [(dict(grains=np.ones(len(pk.ids), bool)), "packing.ids\[mask\]"),
+    cases = [(dict(grains=np.ones(len(pk.ids), bool)), r"packing.ids\[mask\]"),
              (dict(grains=np.array([1.0, 2.6])), "must be integers"),
              (dict(grains=[1, 2, 999]), r"not grain ids of this packing: \[999\]"),
              (dict(grains=[]), "grains is empty"),
