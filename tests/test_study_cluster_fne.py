@@ -25,7 +25,11 @@ def test_cluster_study_writes_table_json_and_figure(tmp_path):
                              "--boundary", "free"]) == 0
     res = json.load(open(tmp_path / "cluster_fne.json"))["clusters"][0]
     assert res["boundary"] == "free" and res["dof"] > 0 and res["inner_grains"] > 0
-    assert -1 <= res["corr_dem_p_vs_sampled_mean"] <= 1
+    # grain by grain, the DEM's pressure and the sampled mean correlate (0.86-0.95 on these
+    # 37-58 inner grains, 2026-12-24); a grain order mixed up between the two would give r ~ 0
+    # with sd ~ 1/sqrt(40) = 0.16, so 0.5 is ~3 sd above that and far below what is seen
+    clusters = json.load(open(tmp_path / "cluster_fne.json"))["clusters"]
+    assert all(c["corr_dem_p_vs_sampled_mean"] > 0.5 for c in clusters)
     assert all(np.isfinite(v["k"]) and v["k"] > 0 and v["k_ess"] > 1 for v in res["sampled"].values())
     assert (tmp_path / "fig2_sampler_P55.5.png").stat().st_size > 0
     # the like-for-like line: the sampled classes the DEM's line takes, the same weighted fit
