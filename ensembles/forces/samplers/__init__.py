@@ -87,8 +87,8 @@ def _exact_pays(model, n) -> bool:
 
 def _auto(model, n=None) -> str:
     """The rule of 'auto', in order: a free-boundary cluster (dof >= 2, no cap) takes the billiard
-    walk (5.1x the local sampler's worst-grain share ESS/s on 15 grains, 360x on 175); a sparse
-    cluster or one with prescribed boundaries and dof >= RHMC_MIN_DOF takes rhmc; other
+    walk (5.1x the local sampler's worst-grain share ESS/s on 15 grains, 360x on 175), sparse or
+    dense; a prescribed-boundary cluster that is sparse or has dof >= RHMC_MIN_DOF takes rhmc; other
     prescribed-boundary clusters take local where a neighbourhood is a small part of the
     cluster, else rounded; a cap or an affine set takes rounded; a frictionless single grain
     with a slice of dimension <= EXACT_MAX_DIM (<= EXACT_LARGE_DIM for n >=
