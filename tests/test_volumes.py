@@ -414,3 +414,13 @@ def test_cells_method_is_bounded_and_auto_draws_the_law_beyond():
         model.sample(5, method="cells")
     small = VoronoiCellModel(lambda s: 3.0, 0.1, 1.0)      # well within MAX_CELLS: cells as before
     assert 3 * 1000 <= MAX_CELLS and small.sample(5, rng=2, n=1000).shape == (1000,)
+
+
+def test_shapes_that_do_not_broadcast_are_named():
+    """compactivity / entropy of arrays of lengths 3 and 2 raised numpy's broadcast ValueError."""
+    from ensembles.volumes import compactivity, entropy
+    with pytest.raises(InvalidInputError, match=r"V_T \(3,\), C \(2,\)"):
+        compactivity([10.0, 20.0, 30.0], [1.0, 2.0], 0.0)
+    with pytest.raises(InvalidInputError, match="do not broadcast"):
+        entropy([1.0, 2.0], [3.0, 4.0, 5.0], 0.0, 1.0)
+    assert compactivity([10.0, 20.0], 2.0, 1.0).tolist() == [4.0, 9.0]

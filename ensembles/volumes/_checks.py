@@ -93,3 +93,12 @@ def integer_array(x, name):
         bad = arr[arr != np.round(arr)].ravel()[0]
         raise InvalidInputError(f"{name} must hold integers, got {bad!r}")
     return arr.astype(np.int64)
+
+
+def broadcast(**arrays):
+    """The arrays broadcast to one shape, or InvalidInputError naming the shapes that do not fit."""
+    try:
+        return np.broadcast_arrays(*arrays.values())
+    except ValueError:
+        shapes = ", ".join(f"{k} {np.shape(v)}" for k, v in arrays.items())
+        raise InvalidInputError(f"the arrays do not broadcast to one shape: {shapes}") from None

@@ -74,6 +74,7 @@ def compactivity(V_T, C, v_min):
     V_T = ck.finite_array(V_T, "V_T (total volume)")
     C = ck.finite_array(C, "C (number of elementary cells)")
     v_min = ck.finite_array(v_min, "v_min")
+    V_T, C, v_min = ck.broadcast(V_T=V_T, C=C, v_min=v_min)
     if np.any(C <= 0):
         raise InvalidInputError(f"C (number of elementary cells) must be > 0, got {C.min()}")
     if np.any(v_min < 0):
@@ -104,6 +105,8 @@ def entropy(C, mean_volume, v_min, Lambda):
     mean_volume = ck.finite_array(mean_volume, "mean_volume")
     v_min = ck.finite_array(v_min, "v_min")
     Lambda = ck.finite_array(Lambda, "Lambda (reference length)")
+    C, mean_volume, v_min, Lambda = ck.broadcast(C=C, mean_volume=mean_volume, v_min=v_min,
+                                                 Lambda=Lambda)
     if np.any(C <= 0):
         raise InvalidInputError(f"C (number of elementary cells) must be > 0, got {C.min()}")
     if np.any(Lambda <= 0):
