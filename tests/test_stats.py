@@ -448,3 +448,10 @@ def test_law_checks_cannot_be_passed_by_a_stuck_chain():
     with pytest.raises(AssertionError, match="chain 0 never moved"):
         assert_same_law(np.r_[np.full(500, 0.5), moving], rng.random(5000), chains=2)
     assert_same_law(rng.random(1000), rng.random(5000), chains=2)       # a right sampler passes
+
+
+def test_variance_mcse_names_constant_squared_deviations():
+    """A chain of +-1 is not constant, but its squared deviations are: the error said 'chain 0
+    is constant'."""
+    with pytest.raises(InvalidInputError, match="squared deviations from the mean are constant"):
+        mcse(np.tile([1.0, -1.0], 50), "var")

@@ -104,6 +104,11 @@ def mcse(x, stat="mean"):
         return float(chains.std(ddof=1) / math.sqrt(chains.size / _tau(chains)))
     if stat == "var":
         sq = (chains - chains.mean()) ** 2
+        if np.any(np.ptp(sq, axis=1) == 0):
+            raise InvalidInputError("the draws' squared deviations from the mean are constant in "
+                                    f"chain {int(np.flatnonzero(np.ptp(sq, axis=1) == 0)[0])} (e.g. "
+                                    "a chain flipping between two values symmetric about the mean): "
+                                    "the variance's MCSE is undefined")
         return float(math.sqrt(sq.var(ddof=1) / ess(sq)))
     raise InvalidInputError(f"stat must be 'mean' or 'var', got {stat!r}")
 
