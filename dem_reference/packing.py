@@ -64,6 +64,10 @@ class Packing:
             raise InvalidInputError(f"grain ids must be integers (atom ids), got dtype {ids.dtype}"
                                     + (": for a mask use packing.ids[mask]" if ids.dtype == bool else ""))
         order = np.argsort(self.ids)
+        if order.size == 0:
+            if ids.size:
+                raise InvalidInputError("this packing has no grains: no id is a grain id of it")
+            return np.zeros(0, dtype=np.int64)
         pos = np.minimum(np.searchsorted(self.ids, ids, sorter=order), len(order) - 1)
         rows = order[pos]
         absent = self.ids[rows] != ids
