@@ -42,6 +42,7 @@ import os
 
 import numpy as np
 
+from .checks import real
 from .errors import InvalidInputError
 from .packing import Packing
 from .voronoi import tessellate
@@ -305,9 +306,11 @@ def _as_packing(packing) -> Packing:
 
 
 def _non_negative(value) -> bool:
-    """value is one finite real number >= 0 (not a bool, string or array)."""
-    return (isinstance(value, (int, float, np.integer, np.floating))
-            and not isinstance(value, (bool, np.bool_)) and np.isfinite(value) and value >= 0)
+    """value is one finite real number >= 0 (``checks.real``: not a bool, string or array)."""
+    try:
+        return real(value, "") >= 0
+    except InvalidInputError:
+        return False
 
 
 def _check_options(rattler_rule, face_area_cut, interior_diameters, force_threshold=0.0):

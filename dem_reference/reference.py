@@ -16,8 +16,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
-
+from .checks import count
 from .errors import InvalidInputError
 
 PACKINGS = Path(__file__).parent / "packings"
@@ -68,9 +67,8 @@ def reference(pressure: float, grains: int | None = None, boundary: str = "walls
     orthorhombic box / the box with its tilts servoed)."""
     if not isinstance(boundary, str) or boundary not in SUFFIX:
         raise InvalidInputError(f"boundary must be one of {sorted(SUFFIX)}, got {boundary!r}")
-    if grains is not None and (isinstance(grains, (bool, np.bool_)) or not isinstance(
-            grains, (int, np.integer)) or grains < 1):
-        raise InvalidInputError(f"grains must be None or a whole number of grains >= 1, got {grains!r}")
+    if grains is not None:
+        grains = count(grains, "grains (None or a whole number of grains)")
     try:
         pressure = float(pressure)
     except (TypeError, ValueError):

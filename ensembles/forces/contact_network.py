@@ -14,6 +14,7 @@ import numpy as np
 from scipy import sparse
 
 from dem_reference.cell import minimum_image
+from dem_reference.checks import count
 
 from ..errors import InvalidInputError
 
@@ -36,9 +37,7 @@ class ClusterContacts:
 
 def select_shells(packing, seed_grain: int, shells: int) -> np.ndarray:
     """Atom ids of ``seed_grain`` and the grains within ``shells`` contact steps of it."""
-    for name, v, low in (("seed_grain", seed_grain, 0), ("shells", shells, 0)):
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < low:
-            raise InvalidInputError(f"{name} must be an integer >= {low}, got {v!r}")
+    seed_grain, shells = count(seed_grain, "seed_grain", 0), count(shells, "shells", 0)
     ids = set([int(seed_grain)])
     if int(seed_grain) not in set(packing.ids.tolist()):
         raise InvalidInputError(f"seed_grain {seed_grain} is not a grain id of this packing")

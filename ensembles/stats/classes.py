@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dem_reference.checks import count
+
 from ..errors import FitError, InvalidInputError
 from .kgamma import KGammaFit, SmallSampleWarning
 from .kgamma_fit import fit_kgamma
@@ -97,8 +99,7 @@ def fit_by_class(values, classes, *, methods=("moments", "mle", "lsq"), min_coun
     if not np.all(np.isfinite(v)):
         raise InvalidInputError("values contain NaN or inf; drop those grains first")
     c = _integer_labels(c)
-    if isinstance(min_count, bool) or not isinstance(min_count, (int, np.integer)) or min_count < 3:
-        raise InvalidInputError(f"min_count must be an integer >= 3, got {min_count!r}")
+    min_count = count(min_count, "min_count", 3)
     if isinstance(methods, str):
         raise InvalidInputError(f"methods must be a sequence of method names, e.g. ({methods!r},), "
                                 f"not the string {methods!r}")

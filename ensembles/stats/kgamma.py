@@ -9,28 +9,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from numbers import Real
 
 import numpy as np
 from scipy import stats
 
+from dem_reference.checks import real
 from ensembles.errors import InvalidInputError
 
 __all__ = ["KGamma", "KGammaFit", "SmallSampleWarning"]
 
 
+_finite_scalar = real      # a finite real number (dem_reference.checks: one home)
+
+
 class SmallSampleWarning(RuntimeWarning):
     """A fit was made from few values (n < 50): its error bars are unreliable."""
-
-
-def _finite_scalar(value, name):
-    """Return ``value`` as a float, or raise InvalidInputError if it is not a finite real."""
-    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
-        raise InvalidInputError(f"{name} must be a finite real number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise InvalidInputError(f"{name} must be finite, got {value}")
-    return value
 
 
 def _no_nan(x, name):

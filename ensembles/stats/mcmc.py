@@ -15,6 +15,7 @@ import math
 import numpy as np
 import scipy.fft
 
+from dem_reference.checks import count
 from ensembles.errors import InvalidInputError
 
 __all__ = ["autocorr_time", "ess", "mcse", "mcse_between_chains", "split_rhat", "thin_by_tau"]
@@ -133,11 +134,8 @@ def mcse_between_chains(x, batches=1):
         raise InvalidInputError(f"x must have shape (chains, n), got {np.shape(x)}")
     if not np.isfinite(arr).all():
         raise InvalidInputError("x contains NaN or inf; drop the non-finite draws")
-    if isinstance(batches, (bool, np.bool_)) or not isinstance(batches, (int, np.integer)) \
-            or batches < 1:
-        raise InvalidInputError(f"batches must be an integer >= 1, got {batches!r}")
+    batches = count(batches, "batches")
     m, n = arr.shape
-    batches = int(batches)
     if m * batches < 2:
         raise InvalidInputError("the between-chain error needs at least 2 chains (or batches); "
                                 f"got {m} chain(s) and batches={batches}")

@@ -1,10 +1,9 @@
 """Input validation shared by the volume-ensemble modules, and their own typed error and warning."""
 from __future__ import annotations
 
-import math
-from numbers import Integral, Real
-
 import numpy as np
+
+from dem_reference.checks import count, real  # noqa: F401  (one home; used as ck.count, ck.real)
 
 from ..errors import InvalidInputError
 from ..stats.kgamma import make_rng
@@ -20,16 +19,6 @@ class PrecisionWarning(RuntimeWarning):
     """A quantity is computed with a large relative round-off error (e.g. chi << v_min)."""
 
 
-def real(value, name):
-    """``value`` as a finite float, or InvalidInputError."""
-    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
-        raise InvalidInputError(f"{name} must be a finite real number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise InvalidInputError(f"{name} must be finite (not NaN or inf), got {value}")
-    return value
-
-
 def positive(value, name, hint=""):
     value = real(value, name)
     if value <= 0:
@@ -42,21 +31,6 @@ def v_min_ok(value):
     if value < 0:
         raise InvalidInputError(f"v_min (the minimum elementary-cell volume) must be >= 0, got {value}")
     return value
-
-
-def count(value, name, minimum=1):
-    """A positive integer (integral floats such as 3.0 are accepted)."""
-    if isinstance(value, bool):
-        raise InvalidInputError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if isinstance(value, (Integral, np.integer)):
-        out = int(value)
-    elif isinstance(value, (Real, np.floating)) and math.isfinite(value) and float(value).is_integer():
-        out = int(value)
-    else:
-        raise InvalidInputError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if out < minimum:
-        raise InvalidInputError(f"{name} must be an integer >= {minimum}, got {out}")
-    return out
 
 
 def free_volume(C, V_T, v_min):

@@ -112,7 +112,8 @@ class VoronoiCellModel:
         at K chi (K = sum of their k_v), i.e. total volume K (v_min + chi); n configurations.
         ``method``: 'cells' sums k_v elementary cells explicitly (integer k_v only), 'gamma' draws
         the Gamma (canonical) or Dirichlet (microcanonical) law directly; 'auto' uses 'cells' when
-        every k_v is an integer and at most ``MAX_CELLS`` cells are drawn. ``excess=True`` returns V - k_v v_min (exact even when chi << v_min).
+        every k_v is an integer and at most ``MAX_CELLS`` cells are drawn. ``excess=True`` returns
+        V - k_v v_min (exact even when chi << v_min).
         """
         if ensemble not in ENSEMBLES:
             raise InvalidInputError(f"ensemble must be one of {ENSEMBLES}, got {ensemble!r}")
