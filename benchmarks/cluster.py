@@ -93,7 +93,13 @@ def run(packing, target, mu, samples, boundary, method, global_moves=None, burn=
           {"method": method, "burn": burn} if method in ("rhmc", "billiard") else {"method": method})
     if method == "billiard":
         length = None if length_factor is None else length_factor * np.sqrt(cl.dof)
-        kw["options"] = BilliardOptions(**(billiard or {}), length=length)
+        opts = dict(billiard or {})
+        fraction = opts.pop("cache_fraction", None)
+        if fraction is not None:         # the columns of this share of the contacts, per cache
+            width = cl.cone.d if cl.cone.frictional else 1
+            opts["cache_bytes"] = (int(fraction * cl.cone.z) * cl.cone.m * width
+                                   * np.dtype(opts.get("cache_dtype", "float64")).itemsize)
+        kw["options"] = BilliardOptions(**opts, length=length)
     s = cl.sample(1.0 / np.mean(np.abs(f_dem)), samples, seed=1, chains=2, **kw)
     v = cl.mixing_values(s)
     e = np.array([ess(s.per_chain(v[:, i])) for i in range(cl.n_grains)])
@@ -156,6 +162,9 @@ def main(argv=None):
     ap.add_argument("--share-metric", action="store_true",
                     help="billiard: one metric adapted from the pooled chains, one cache, chains "
                          "in threads (BilliardOptions.share_metric)")
+    ap.add_argument("--cache-fraction", type=float, default=None,
+                    help="billiard: a column cache for this share of the contacts (one per chain, "
+                         "or one in all with --share-metric); default: BilliardOptions' cap")
     ap.add_argument("--length-factors", nargs="+", type=float, default=[None],
                     help="billiard: path lengths l = F sqrt(dof) to run side by side (default: the "
                          "sampler's, 5 sqrt(dof)); ESS per reflection is printed per row")
@@ -180,11 +189,11 @@ def main(argv=None):
                        args.billiard_samples if method == "billiard" and args.billiard_samples else
                        args.samples)
             billiard = dict(workers=args.workers, cache_dtype=args.cache_dtype, rounds=args.rounds,
-                            share_metric=args.share_metric)
+                            share_metric=args.share_metric, cache_fraction=args.cache_fraction)
             r = run(packing, target, args.mu, samples, args.boundary, method, args.global_moves,
                     burn_for(args.burn, method), billiard, factor)
             r["length_factor"], r["workers"] = factor, args.workers if method == "billiard" else 1
-            for key in ("cache_dtype", "rounds", "share_metric"):
+            for key in ("cache_dtype", "rounds", "share_metric", "cache_fraction"):
                 r[key] = billiard[key] if method == "billiard" else None
             if r["billiard_chains"]:
                 k = sum(c["reflections_per_step"] * c["trajectories"] for c in r["billiard_chains"])

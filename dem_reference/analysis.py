@@ -1,6 +1,7 @@
 """Analysis of a static packing: per-grain table (Voronoi cells, contacts, pressure, rattlers); the
-descriptive summary (stress tensor, packing fraction, coordination) is in ``analysis_summary``, the
-k-gamma fits of the table in ``ensembles.stats.packing`` (a later stage of the pipeline).
+descriptive summary (packing fraction, coordination) is in ``analysis_summary``, the contact
+stress in ``stress``, the k-gamma fits of the table in ``ensembles.stats.packing`` (a later
+stage of the pipeline).
 
 Definitions (also written into every summary under ``"definitions"``):
 
@@ -48,7 +49,7 @@ from .packing import Packing
 from .voronoi import tessellate
 
 __all__ = ["GrainTable", "analyse", "rattlers", "force_bearing", "AnalysisInputError",
-           "RATTLER_RULES", "FACE_AREA_CUT", "VMIN_OVER_VGRAIN"]   # summary, stress: analysis_summary
+           "RATTLER_RULES", "FACE_AREA_CUT", "VMIN_OVER_VGRAIN"]   # summary: analysis_summary; stress: stress
 
 #: default face-area cut in d^2. Measured on phi = 0.60 packings (shared/notes/voronoi.md): 1.6 %
 #: of the interior faces are below 1e-3 d^2, and mean s drops from 14.41 to 14.18. A face of

@@ -3,14 +3,14 @@
 Six frictionless servo walls see only their own normal stresses: a run can meet the deck's
 criterion (wall pressures within 1% of P, wall q/p < 1e-2) while its interior holds 0.72 P, is
 softer at the centre or is sheared (issue #18). The gates read the Love-Weber contact stress
-(``dem_reference.analysis_summary.stress``, midpoint convention) of the interior:
+(``dem_reference.stress.stress``, midpoint convention) of the interior:
 
 * **interior_stress**: p of the grain-grain contacts whose branch midpoint lies at least
   ``INTERIOR_DIAMETERS`` mean diameters from every wall, over the run's target pressure P_target
   (``packing.meta["pressure"]``, the deck's P = P_wall); passes if within ``STRESS_TOL`` of 1.
 * **quarters**: that interior cut into four equal slabs along each axis; each slab's p over the
   mean of its axis' four; passes if all twelve lie within ``QUARTERS_TOL`` of 1. Beside it,
-  the slabs' chance scatter (``analysis_summary.slab_noise``: a lower bound from cells of
+  the slabs' chance scatter (``dem_reference.stress.slab_noise``: a lower bound from cells of
   >= 4 d) and the largest deviation in its units: on the homogeneous N = 10000 references that
   scatter is ~0.02, so a 5% limit at that size is ~2.5 sd, and a homogeneous packing of 10000
   grains can miss it by chance (at N = 80000 it is ~7 sd).
@@ -30,7 +30,7 @@ import math
 import numpy as np
 
 from .analysis import AnalysisInputError
-from .analysis_summary import slab_noise, stress, stress_profile
+from .stress import slab_noise, stress, stress_profile
 from .errors import InvalidInputError
 
 # ---------------------------------------------------------------------------- targets
@@ -130,7 +130,7 @@ def _gate(value, deviation, limit, why=None) -> dict:
 
 def _noise_ratio(deviation, noise) -> dict:
     """The quarters' largest deviation in units of a slab's chance scatter
-    (``analysis_summary.slab_noise``): context for the verdict, which stays the issue's 5%."""
+    (``dem_reference.stress.slab_noise``): context for the verdict, which stays the issue's 5%."""
     sd = (noise or {}).get("relative_sd")
     if deviation is None or not sd:
         return {}

@@ -121,7 +121,7 @@ def _from_dumps(out: Path, record, block: dict, contact_p: bool) -> dict:
     (``contact_p``: its p too) and the quality gates (dem_reference.gates: stress / P_target,
     quarters along each axis, q/p with shear); an error is recorded, never raised."""
     try:
-        from .analysis_summary import stress
+        from .stress import stress
         from .readers import load
         packing = load(out)
         full = stress(packing)

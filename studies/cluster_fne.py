@@ -30,7 +30,6 @@ Writes cluster_fne.json, cluster_fne.md and fig2_sampler_P*.png/pdf (studies.clu
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 
 import numpy as np
@@ -158,15 +157,14 @@ def by_depth(p_s, z_in, depth_in, chains, dem_all, deepest=DEPTH_BINS):
 
 
 def billiard_options(cl, cache_bytes, chains):
-    """The billiard's settings here: float32 columns; when every contact's columns fit the cache,
-    one metric and one cache shared by the chains, which run in threads
-    (``BilliardOptions.share_metric``; on the whole interior of a 10000-grain packing 361 s of
-    sampling against 472 s with a cache per chain, records/benchmarks/RESULTS.md); else each
-    chain its own cache, filled as its contacts are hit."""
-    opt = BilliardOptions(cache_bytes=cache_bytes, cache_dtype="float32")
-    if opt.cache_slots(cl.cone) == cl.cone.z:
-        return dataclasses.replace(opt, share_metric=True, workers=chains)
-    return opt
+    """The billiard's settings here: float32 columns, one metric and one column cache shared by
+    the chains, which run in threads (``BilliardOptions.share_metric``): on the whole interior
+    of a 10000-grain packing 361 s of sampling against 472 s with a cache per chain; where the
+    cache holds only some contacts it holds those hit most (1184 grains, a cache for half the
+    contacts: 112 s against 318 s with two caches of a quarter each, the same memory and
+    reflections; records/benchmarks/RESULTS.md)."""
+    return BilliardOptions(cache_bytes=cache_bytes, cache_dtype="float32", share_metric=True,
+                           workers=chains)
 
 
 def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto", burn=None,

@@ -322,13 +322,71 @@ def test_shared_metric_same_law_one_fill_per_metric(monkeypatch):
     assert fills["n"] == 1 + billiard.BilliardOptions().rounds
 
 
+def _half_cache(cl, dtype="float64"):
+    """cache_bytes for the columns of half a cluster's contacts."""
+    return np.dtype(dtype).itemsize * cl.cone.m * cl.cone.d * (cl.cone.z // 2)
+
+
+def test_shared_metric_with_a_partial_cache_same_law(monkeypatch):
+    """share_metric with a cache for half the contacts: the hottest are cached, the others
+    reflect by a projection (both happen), and the law tests pass as with every column."""
+    calls = {"admit": 0, "here": 0}
+    admit, here = billiard.BilliardChain.admit_hottest, billiard.BilliardChain._reflect_here
+
+    def counted_admit(self, hits):
+        calls["admit"] += 1
+        return admit(self, hits)
+
+    def counted_here(self, x, u, j):
+        calls["here"] += 1
+        return here(self, x, u, j)
+    monkeypatch.setattr(billiard.BilliardChain, "admit_hottest", counted_admit)
+    monkeypatch.setattr(billiard.BilliardChain, "_reflect_here", counted_here)
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
+    options = billiard.BilliardOptions(share_metric=True, workers=2, cache_bytes=_half_cache(cl))
+    assert 0 < options.cache_slots(cl.cone) < cl.cone.z
+    assert_same_law_as_factorised(0.5, 2000, options)
+    assert calls["admit"] > 0 and calls["here"] > 0
+
+
+def test_admit_hottest_takes_the_most_hit_uncached_contacts():
+    """The free slots go to the uncached contacts of most hits, ties to the lower index, never
+    to a contact not hit; the filled columns are those of a fill one at a time."""
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
+    start = constraint_rows(cl)[3][0]
+    blocks = billiard.dikin_blocks(cl.cone, start)
+    z = cl.cone.z
+    opt = billiard.BilliardOptions(cache_bytes=8 * cl.cone.m * 3 * 3)          # three slots
+    chain = billiard.BilliardChain(cl.cone, start, blocks, 1.0, 0, opt)
+    assert chain._used == 0 and chain._slots == 3
+    hits = np.zeros(z, dtype=np.int64)
+    hits[[4, 7, 9]] = [5, 5, 1]
+    hits[2] = 7
+    assert chain.admit_hottest(hits) == 3
+    assert list(np.flatnonzero(chain._slot_of >= 0)) == [2, 4, 7]
+    assert chain._slot_of[2] == 0 and chain._slot_of[4] == 1 and chain._slot_of[7] == 2
+    assert chain.admit_hottest(hits) == 0                                    # full
+    lazy = billiard.BilliardChain(cl.cone, start, blocks, 1.0, 0, opt)
+    lazy._fill(7, 0)
+    np.testing.assert_allclose(chain._cache[2], lazy._cache[0], atol=1e-13)
+    np.testing.assert_allclose(chain._pjj[2], lazy._pjj[0], atol=1e-13)
+    few = billiard.BilliardChain(cl.cone, start, blocks, 1.0, 0, opt)
+    only = np.zeros(z, dtype=np.int64)
+    only[5] = 1
+    assert few.admit_hottest(only) == 1 and few._used == 1                  # none not hit
+
+
+@pytest.mark.parametrize("partial", [False, True])
 def test_shared_metric_threads_and_checkpoints_give_the_same_samples(tmp_path, monkeypatch,
-                                                                     short_burn):
+                                                                     short_burn, partial):
     """share_metric with 1 or 2 threads: bitwise the same samples; killed during burn-in and
-    again while sampling, a checkpointed run resumes to them; a cache too small for every
-    contact is refused."""
+    again while sampling, a checkpointed run resumes to them; with a cache for every contact
+    and one for half of them (its contacts chosen at points that do not depend on the threads);
+    without prefill it is refused."""
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
     kw = dict(seed=3, chains=2, method="billiard", burn=20)
+    if partial:
+        short_burn = dataclasses.replace(short_burn, cache_bytes=_half_cache(cl))
     one = cl.sample(1.0, 30, options=dataclasses.replace(short_burn, share_metric=True), **kw)
     par = dataclasses.replace(short_burn, share_metric=True, workers=2)
     two = cl.sample(1.0, 30, options=par, **kw)
@@ -354,9 +412,8 @@ def test_shared_metric_threads_and_checkpoints_give_the_same_samples(tmp_path, m
     resumed = cl.sample(1.0, 30, options=par, checkpoint=path, **kw)
     assert np.array_equal(resumed.normal, one.normal)
     assert resumed.ess["billiard_chains"] == one.ess["billiard_chains"]
-    small = dataclasses.replace(par, cache_bytes=8 * cl.cone.m * 3 * 3)
-    with pytest.raises(InvalidInputError, match="share_metric needs"):
-        cl.sample(1.0, 30, options=small, **kw)
+    with pytest.raises(InvalidInputError, match="share_metric needs prefill"):
+        cl.sample(1.0, 30, options=dataclasses.replace(par, prefill=False), **kw)
     with pytest.raises(InvalidInputError, match="share_metric"):
         billiard.BilliardOptions(share_metric=1)
 
@@ -377,15 +434,16 @@ def test_exit_times_at_round_off_cases(width):
     assert out[0] == np.inf and out[1] == pytest.approx(4.0) and out[2] == 0.0 and out[3] == np.inf
 
 
-def test_study_shares_the_metric_only_where_every_column_fits():
-    """studies.cluster_fne's billiard settings: the shared metric where the float32 columns of
-    every contact fit the cache (``BilliardOptions.cache_slots``), a cache per chain otherwise."""
+def test_study_shares_the_metric_with_a_full_or_partial_cache():
+    """studies.cluster_fne's billiard settings: float32 columns, one metric and one cache
+    shared by the chains in threads, also where the cache holds only some contacts."""
     from studies.cluster_fne import billiard_options
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
     roomy = billiard_options(cl, None, 2)
     assert roomy.share_metric and roomy.workers == 2 and roomy.cache_dtype == "float32"
+    assert roomy.cache_slots(cl.cone) == cl.cone.z
     small = billiard_options(cl, 4 * cl.cone.m * 3 * 2, 2)      # two contacts' columns
-    assert not small.share_metric and small.cache_slots(cl.cone) == 2
+    assert small.share_metric and small.workers == 2 and small.cache_slots(cl.cone) == 2
 
 
 def test_hit_and_run_chords_end_where_billiard_rays_leave():

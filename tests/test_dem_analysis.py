@@ -10,7 +10,8 @@ import pytest
 from scipy.spatial import ConvexHull, Voronoi
 
 from dem_reference.analysis import AnalysisInputError, GrainTable, analyse
-from dem_reference.analysis_summary import main_analyse, stress, summary
+from dem_reference.analysis_summary import main_analyse, summary
+from dem_reference.stress import stress
 from dem_reference.packing import Packing
 from dem_reference.synthetic import overlapping_pairs, synthetic_packing
 from dem_reference.voronoi import (CoincidentPointsError, PointsOutsideBoxError, VoronoiInputError,
@@ -524,7 +525,7 @@ def test_summary_carries_the_quality_gates(medium):
 
 def test_stress_profile_of_a_region(medium):
     """stress_profile over a region (the gates' quarters): the slabs' mean is the region's p."""
-    from dem_reference.analysis_summary import stress_profile
+    from dem_reference.stress import stress_profile
     box = np.asarray(medium.box, float)
     region = box + np.array([[3.0, -3.0]] * 3)
     prof = stress_profile(medium, bins=4, region=region)

@@ -85,12 +85,12 @@ def test_graded_stress_fails_quarters(geometry):
 
 
 def test_slab_noise_matches_independent_contact_scatter_and_ignores_a_grade(geometry):
-    """analysis_summary.slab_noise against a case with a known answer: each contact's force
+    """dem_reference.stress.slab_noise against a case with a known answer: each contact's force
     times 1 + eps with eps iid N(0, 1), which adds 1.0 sqrt(sum t^2) / sum t over a slab's
     contacts' trace contributions t to the relative sd in quadrature with the geometry's own
     scatter (slab_noise of the packing without eps); a grade along x must not count as
     scatter."""
-    from dem_reference.analysis_summary import _branches, slab_noise
+    from dem_reference.stress import _branches, slab_noise
     base = with_stress(geometry, np.eye(3) * P0)
     eps = np.random.default_rng(5).normal(0.0, 1.0, len(base.pairs))
     region = gates.interior_region(base)
@@ -128,7 +128,7 @@ def test_slab_noise_matches_independent_contact_scatter_and_ignores_a_grade(geom
                                       ({"min_cell_d": float("nan")}, "min_cell_d")])
 def test_slab_noise_refuses_bad_arguments(geometry, kw, word):
     from dem_reference.analysis import AnalysisInputError
-    from dem_reference.analysis_summary import slab_noise
+    from dem_reference.stress import slab_noise
     with pytest.raises(AnalysisInputError, match=word):
         slab_noise(geometry, gates.interior_region(geometry), **kw)
 

@@ -94,7 +94,7 @@ def test_tilt_deck_runs_keeps_grains_and_tilts(tmp_path):
     # the final state loads as a triclinic periodic packing: the deck's tilt, its grains, and
     # the contact stress of the dumped contacts equal to the deck's own pressure tensor
     import dem_reference
-    from dem_reference.analysis_summary import stress
+    from dem_reference.stress import stress
     pk = dem_reference.load(tmp_path)
     box = dict(line.split(None, 1) for line in (tmp_path / "final" / "box.txt").read_text().splitlines()
                if not line.startswith("#"))

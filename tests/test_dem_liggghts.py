@@ -70,7 +70,7 @@ def test_resumed_run_reaches_static_state(tiny):
     assert fin["q_over_p"] < 1e-2
     # the walls' q/p (normal stresses) is the diagonal part of the contact stress from the dumps;
     # the full q/p (shear included: the servo walls cannot see it) is recorded beside it
-    from dem_reference.analysis_summary import stress
+    from dem_reference.stress import stress
     st = stress(dem_reference.load(out))
     assert abs(st["q_over_p_diagonal"] - fin["q_over_p"]) < 2e-3
     assert fin["q_over_p_full"] == pytest.approx(st["q_over_p"], rel=1e-12)

@@ -83,7 +83,7 @@ def test_periodic_refusals():
 
 # --------------------------------------------------------------------------- a lattice packing
 def test_periodic_lattice_analysis_and_gates():
-    from dem_reference.analysis_summary import stress
+    from dem_reference.stress import stress
     from dem_reference.gates import evaluate, format_gates
     a, f = 1e-2, 2e-3
     packing, _ = cubic_lattice(a=a, f=f)
@@ -197,7 +197,7 @@ def periodic_run(tmp_path_factory):
 
 @needs_liggghts
 def test_periodic_run_compresses_to_the_target(periodic_run):
-    from dem_reference.analysis_summary import stress
+    from dem_reference.stress import stress
     from dem_reference.dumps import read_dump
     from dem_reference.runner import read_box_file
     out, rec, s3 = periodic_run

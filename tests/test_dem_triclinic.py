@@ -58,7 +58,7 @@ def _sheared_lattice(gamma=0.04, a=1e-2, f=2e-3):
 
 
 def test_sheared_lattice_branch_vectors_stress_cells_and_gates():
-    from dem_reference.analysis_summary import stress
+    from dem_reference.stress import stress
     from dem_reference.gates import measure
     pk, a, gamma, f, shear = _sheared_lattice()
     bonds = np.repeat(shear @ (np.eye(3) * a), len(pk.ids), axis=1).T   # rows: bond of each pair

@@ -34,7 +34,7 @@ def test_larger_packing_is_what_its_readme_says():
     """N = 20000 at 55.5 Pa (2 ranks): a real static state (force balance, contacts = overlaps are
     checked as for every run), but shear-locked: the walls' normal stresses are isotropic to
     q/p 6e-3 while the full contact stress, shear included, has q/p 0.22 (packings/README.md)."""
-    from dem_reference.analysis_summary import stress
+    from dem_reference.stress import stress
     folder = dem_reference.reference(55.5, grains=20000)
     rec = json.loads((folder / "run.json").read_text())
     assert rec["grains"] == 20000 and rec["ranks"] == 2 and rec["status"] == "converged"
@@ -45,7 +45,7 @@ def test_larger_packing_is_what_its_readme_says():
 
 
 def test_stress_profile_averages_to_the_contact_pressure_and_shows_the_gradient():
-    from dem_reference.analysis_summary import stress, stress_profile
+    from dem_reference.stress import stress, stress_profile
     pk = dem_reference.load(dem_reference.reference(55.5))
     prof = stress_profile(pk)
     p_contacts = stress(pk, walls=False)["p"]

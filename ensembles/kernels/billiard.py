@@ -153,7 +153,7 @@ def _reflect(x, u, j, cols, pjj, idx, blocks, inverse, mu):
 
 @njit(cache=True, nogil=True)
 def billiard_path(x, u, ell, k, max_k, last, pending, idx, blocks, inverse, z, mu, slot_of,
-                  cache, pjj):
+                  cache, pjj, hits):
     """Advance the path from x with force-space velocity u = S w (both component-major, updated
     in place) for y-space length ``ell``; ``idx`` the contacts' component-major positions.
 
@@ -162,7 +162,8 @@ def billiard_path(x, u, ell, k, max_k, last, pending, idx, blocks, inverse, z, m
     (-1: none). Returns (status, ell left, k, last, contact): DONE (x is the end point), TOO_MANY,
     DEGENERATE (refuse the path), or NEED_COLUMNS: x is on the cone of ``contact``, whose columns
     are not in the cache; the caller reflects there (or fills a slot and calls again with
-    ``pending`` = contact). A path that makes more than ``MAX_STALLED`` reflections in a row
+    ``pending`` = contact); ``hits[j]`` counts the reflections at contact j (columns cached
+    or not: the caller's choice of what to cache). A path that makes more than ``MAX_STALLED`` reflections in a row
     without moving is DEGENERATE too (a property of the path and of its reverse alike). Releases
     the GIL: chains in threads share one cache (``samplers.billiard_group``)."""
     width = idx.shape[1]
@@ -187,6 +188,7 @@ def billiard_path(x, u, ell, k, max_k, last, pending, idx, blocks, inverse, z, m
         flight(x, u, s)
         ell -= s
         k += 1
+        hits[j] += 1
         if slot_of[j] < 0:
             return NEED_COLUMNS, ell, k, last, j
         pending = j

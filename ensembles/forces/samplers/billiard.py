@@ -103,11 +103,13 @@ class BilliardChain:
         self.max_reflections = self.options.max_reflections_burn
         self.shared = False        # True: a group re-rounds the metric (billiard_group), not the chain
         self._lock = contextlib.nullcontext()    # around the projector's solves (threads share it)
-        self._reset_window()       # reflections, paths, sum x_j, sum x_j x_j^T since the last rounding
+        self._reset_window()   # reflections, paths, sum x_j, sum x_j x_j^T, hits per contact since the last rounding
         if blocks is not None:     # None: a metric comes later (restart, adopt_metric)
             self._set_metric(blocks)
 
-    def _set_metric(self, blocks):
+    def _set_metric(self, blocks, hot=None):
+        """Metric blocks (z, w, w), its projector and an empty column cache, prefilled with every
+        contact when all fit, else (``hot``: reflections per contact) with those hit most."""
         if not np.all(np.isfinite(blocks)):
             raise SamplerError("the billiard's metric is not finite; report this cluster")
         self.blocks = np.ascontiguousarray(blocks, dtype=float)
@@ -137,10 +139,12 @@ class BilliardChain:
         self._used = 0
         if opt.prefill and slots == cone.z:
             self._fill_all()
+        elif opt.prefill and hot is not None:
+            self.admit_hottest(hot)
 
     def _reset_window(self):
         z, w = self._idx.shape
-        self._window = [0, 0, np.zeros((z, w)), np.zeros((z, w, w))]
+        self._window = [0, 0, np.zeros((z, w)), np.zeros((z, w, w)), np.zeros(z, dtype=np.int64)]
 
     def _unit_columns(self, j):
         """P E_j, (m, w) in y-space: the projector's columns at contact j's variables."""
@@ -160,23 +164,53 @@ class BilliardChain:
         self.fill_seconds += time.perf_counter() - t
 
     def _fill_all(self):
-        """Every contact's columns into its own slot (slot j for contact j), ``fill_batch``
-        contacts per block solve (``NullProjector.unit_columns``)."""
+        """Every contact's columns into its own slot (slot j for contact j)."""
+        self._fill_contacts(np.arange(self.cone.z))
+
+    def _fill_contacts(self, contacts):
+        """The columns of ``contacts`` (none cached yet) into the next free slots, in that
+        order, ``fill_batch`` contacts per block solve (``NullProjector.unit_columns``)."""
         t = time.perf_counter()
-        z, width = self._idx.shape
+        contacts = np.asarray(contacts, dtype=np.int64)
+        width = self._idx.shape[1]
         batch = self.options.fill_batch
-        for first in range(0, z, batch):
-            js = np.arange(first, min(first + batch, z))
+        slots = self._used + np.arange(len(contacts))
+        for first in range(0, len(contacts), batch):
+            js, sl = contacts[first:first + batch], slots[first:first + batch]
             cols = self.proj.unit_columns(self._idx[js].ravel())          # (m, len(js) w)
             scaled = (self._s @ cols)[self._perm].reshape(self.cone.m, len(js), width)
-            self._cache[js] = scaled.transpose(1, 2, 0)
+            self._cache[sl] = scaled.transpose(1, 2, 0)
             own = cols.reshape(self.cone.m, len(js), width)
-            self._pjj[js] = own[self._idx[js], np.arange(len(js))[:, None], :]
-        self._assigned = np.arange(z, dtype=np.int64)
-        self._slot_of = self._assigned.copy()
-        self._used = z
-        self.fills += z
+            self._pjj[sl] = own[self._idx[js], np.arange(len(js))[:, None], :]
+        self._assigned[contacts] = slots
+        self._slot_of[contacts] = slots
+        self._used += len(contacts)
+        self.fills += len(contacts)
         self.fill_seconds += time.perf_counter() - t
+
+    def admit_hottest(self, hits):
+        """Fill the cache's free slots with the uncached contacts of most ``hits`` (reflections
+        per contact; ties: the lower index; a contact never hit stays out). Returns how many.
+        A group of chains sharing one cache admits this way, at points of the run that do not
+        depend on the threads' timing (``billiard_group``)."""
+        hits = np.asarray(hits)
+        free = self._slots - self._used
+        cand = np.flatnonzero((hits > 0) & (self._assigned < 0))
+        if free <= 0 or not len(cand):
+            return 0
+        chosen = cand[np.lexsort((cand, -hits[cand]))][:free]
+        self._fill_contacts(chosen)
+        return len(chosen)
+
+    def refill(self):
+        """Fill at once the slots of every contact assigned one (a restart's assignment), in
+        the order of their slots."""
+        held = np.flatnonzero(self._assigned >= 0)
+        held = held[np.argsort(self._assigned[held], kind="stable")][:self._slots]
+        self._assigned[:] = -1
+        self._slot_of[:] = -1
+        self._used = 0
+        self._fill_contacts(held)
 
     def _reflect_here(self, x, u, j):
         """Reflect u at contact j when its columns have no room in the cache: n = P E_j h from
@@ -184,7 +218,8 @@ class BilliardChain:
         h = section_normal(x, j, self._kidx, self.blocks, self.cone.mu)
         e = np.zeros(self.cone.m)
         e[self._idx[j]] = h
-        n = self.proj.project(e)
+        with self._lock:
+            n = self.proj.project(e)
         nn = n @ n
         if not nn > 0.0:
             return False
@@ -201,13 +236,14 @@ class BilliardChain:
         while True:
             status, ell, k, last, j = billiard_path(
                 x, u, ell, k, self.max_reflections, last, pending, self._kidx, self.blocks,
-                self._inverse, cone.z, cone.mu, self._slot_of, self._cache, self._pjj)
+                self._inverse, cone.z, cone.mu, self._slot_of, self._cache, self._pjj,
+                self._window[4])
             pending = -1
             if status == DONE:
                 return x[self._unperm], k
             if status != NEED_COLUMNS:
                 return None, k
-            if self._assigned[j] < 0 and self._used < self._slots:
+            if not self.shared and self._assigned[j] < 0 and self._used < self._slots:
                 self._misses[j] += 1
                 if self._misses[j] >= self._admit:
                     self._assigned[j] = self._used
@@ -276,7 +312,8 @@ class BilliardChain:
         cov = sum(w[3] for w in windows) / n - mean[:, :, None] * mean[:, None, :]
         prior = np.einsum("cij,ckj->cik", self.blocks, self.blocks)      # S_prev^2
         m0 = self.options.min_window
-        self._set_metric(_sqrt_blocks((n * cov + m0 * prior) / (n + m0), self.blocks))
+        hot = sum(w[4] for w in windows) if self.shared else None
+        self._set_metric(_sqrt_blocks((n * cov + m0 * prior) / (n + m0), self.blocks), hot)
         self._reset_window()
 
     _METRIC = ("blocks", "proj", "_s", "_inverse", "_cache", "_pjj", "_slots", "_admit", "_misses",
@@ -307,7 +344,7 @@ class BilliardChain:
     def state(self):
         win = self._window
         return {**{k: getattr(self, k) for k in self._COUNTERS}, "blocks": self.blocks.tolist(),
-                "window": [win[0], win[1], win[2].tolist(), win[3].tolist()],
+                "window": [win[0], win[1], win[2].tolist(), win[3].tolist(), win[4].tolist()],
                 "slots": self._assigned.tolist(), "misses": self._misses.tolist()}
 
     def restart(self, x, state, metric=True):
@@ -318,7 +355,8 @@ class BilliardChain:
         if metric:
             self._set_metric(np.array(state["blocks"]))
         win = state["window"]
-        self._window = [win[0], win[1], np.array(win[2]), np.array(win[3])]
+        self._window = [win[0], win[1], np.array(win[2]), np.array(win[3]),
+                        np.array(win[4] if len(win) > 4 else np.zeros(self.cone.z), dtype=np.int64)]
         if metric and "slots" in state and self._used == 0:   # the cache's assignment (filled again as
             # contacts are hit; a prefilled cache has every contact in its own slot already)
             assigned = np.array(state["slots"], dtype=np.int64)

@@ -9,6 +9,14 @@ covariance per contact (with two chains, twice the paths per estimate, and the s
 the chains counts), one metric is set, its columns filled once, and every chain goes on with it.
 After burn-in the metric is frozen and the chains are independent, as before.
 
+A cache too small for every contact (the 20000-grain interior: ~60% of its contacts in 10 GB of
+float32) is shared too, and which contacts it holds never depends on the threads' timing: each
+chain counts its reflections per contact in its window; while the cache has room, the burn-in
+runs in lockstep one path at a time and after each the free slots go to the uncached contacts
+hit most over all chains' windows; a re-rounding fills the new metric's cache with the contacts
+hit most in the pooled window. After burn-in the cached set is fixed; a reflection at another
+contact costs one projection (a sparse solve, under the lock).
+
 The chains run in threads of one process (``workers`` at a time; the path kernel releases the
 GIL; the projector's solves are serialised by a lock), so the cache exists once. The samples are
 bitwise the same for any ``workers``: a chain's arithmetic does not depend on the others' timing.
@@ -38,16 +46,16 @@ def _group(build, chains, states, points):
         chain = build(c, c == 0 and st is None)
         if st is not None:
             chain.restart(points[c], st["chain"], metric=c == 0)
+            if c == 0 and chain._slots < chain.cone.z:
+                chain.refill()              # the checkpoint's cached contacts, filled at once
         if c:
             chain.adopt_metric(group[0])
         chain.shared, chain._lock = True, lock
         group.append(chain)
-    first = group[0]
-    if first._slots < first.cone.z or not first.options.prefill:
-        raise InvalidInputError(
-            f"share_metric needs a prefilled column cache that holds every contact ("
-            f"{first.cone.z * first.cone.m * first._idx.shape[1] * first._cache.itemsize / 1e9:.2f} GB "
-            "here): raise cache_bytes (and keep prefill), or use share_metric=False")
+    if not group[0].options.prefill:
+        raise InvalidInputError("share_metric needs prefill=True: the chains' threads share one "
+                                "column cache, filled only at points of the run that do not "
+                                "depend on their timing")
     return group
 
 
@@ -70,7 +78,7 @@ def run_group(build, m, n, chains, chain_seeds, thin, burn, *, sig, name, progre
     bar = tqdm(total=chains * (burn + per_chain) * thin, disable=not progress, unit="step",
                initial=sum(d[0] + d[1] * thin for d in done),
                desc=f"{name} (burn-in {burn} per chain, one shared metric)")
-    t0 = time.perf_counter()
+    t0 = last_save = time.perf_counter()
     stepped = False
 
     def save(final=False):
@@ -106,20 +114,29 @@ def run_group(build, m, n, chains, chain_seeds, thin, burn, *, sig, name, progre
         if steps_burn == 0 and done[0][0] == 0 and done[0][1] == 0:
             for ch in group:
                 ch.end_adaptation()
+        first = group[0]
         while done[0][0] < steps_burn:          # lockstep: to the next possible re-rounding
             stepped = True
             t = done[0][0]
-            every = max(1, (3 * steps_burn) // (4 * max(group[0].options.rounds, 1)))
+            every = max(1, (3 * steps_burn) // (4 * max(first.options.rounds, 1)))
             until = min(steps_burn, (t // every + 1) * every)
+            if first._used < first._slots:       # a cache with room: admit after every path
+                until = t + 1
             list(pool.map(lambda c: burn_segment(c, until), range(chains)))
-            if group[0].round_due():
+            rounded = first.round_due()
+            if rounded:
                 for ch in group[1:]:
                     ch.drop_metric()
-                group[0].reround([ch._window for ch in group])    # its window starts afresh
-                for ch in group[1:]:
-                    ch.adopt_metric(group[0])
+                first.reround([ch._window for ch in group])    # its window starts afresh
+            elif first._used < first._slots:
+                first.admit_hottest(sum(ch._window[4] for ch in group))
+            for ch in group[1:]:
+                ch.adopt_metric(first)
+                if rounded:
                     ch._reset_window()
-            save()
+            if rounded or time.perf_counter() - last_save >= chains_mod.CHECKPOINT_SECONDS:
+                save()
+                last_save = time.perf_counter()
         every_s = chains_mod.CHECKPOINT_SECONDS if checkpoint is not None else np.inf
         while any(d[1] < per_chain for d in done):
             stepped = True

@@ -47,7 +47,8 @@ class BilliardOptions:
       samples are the same either way.
     - ``share_metric``: the chains adapt one metric from their pooled burn-in windows and share
       its projector and column cache (``billiard_group``): one fill per metric for all chains
-      and one cache in memory. Needs a cache that holds every contact, prefilled. Another
+      and one cache in memory. Needs ``prefill``; a cache too small for every contact holds
+      those hit most in the pooled burn-in windows (``admit_after`` does not apply). Another
       sampler than the default (pooled adaptation): the samples differ from ``False``'s.
     - ``prefill``: when the cache holds every contact, fill all their columns as soon as a
       metric is set, ``fill_batch`` contacts per block solve, instead of one contact at its
