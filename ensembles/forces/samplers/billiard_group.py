@@ -64,65 +64,79 @@ def run_group(build, m, n, chains, chain_seeds, thin, burn, *, sig, name, progre
     """``chains.run_chains`` for chains that share one metric (module docstring). ``build(c,
     with_metric)``: chain c, with the start's metric (chain 0 of a fresh run) or none yet.
     Returns (stored (n, m), seconds, chain summaries)."""
-    per_chain = n // chains
-    stored = np.empty((n, m))
-    states, points, summaries, before = chains_mod.load_checkpoint(checkpoint, sig, stored, chains)
-    group = _group(build, chains, states, points)
-    rngs = [np.random.default_rng(int(s)) for s in chain_seeds[:chains]]
-    done = [[0, 0] for _ in range(chains)]
-    for c, st in enumerate(states):
-        if st is not None:
-            rngs[c].bit_generator.state = st["rng"]
-            done[c] = list(st["done"])
-    steps_burn = burn * thin
-    bar = tqdm(total=chains * (burn + per_chain) * thin, disable=not progress, unit="step",
-               initial=sum(d[0] + d[1] * thin for d in done),
-               desc=f"{name} (burn-in {burn} per chain, one shared metric)")
-    t0 = last_save = time.perf_counter()
-    stepped = False
+    run = _GroupRun(build, m, n, chains, chain_seeds, thin, burn, sig, name, progress,
+                    checkpoint)
+    with ThreadPoolExecutor(max_workers=max(1, min(workers, chains))) as pool:
+        run.burn_in(pool)
+        run.sample(pool)
+    run.bar.close()
+    if not run.summaries or run.stepped:
+        run.summaries = [ch.summary() for ch in run.group]
+    return run.stored, run.seconds(), run.summaries
 
-    def save(final=False):
-        if checkpoint is None:
+
+class _GroupRun:
+    """One run of ``run_group``: the chains, their generators and counts (burn-in steps,
+    points kept), the checkpoint."""
+
+    def __init__(self, build, m, n, chains, chain_seeds, thin, burn, sig, name, progress,
+                 checkpoint):
+        self.per_chain, self.thin, self.steps_burn = n // chains, thin, burn * thin
+        self.sig, self.checkpoint = sig, checkpoint
+        self.stored = np.empty((n, m))
+        states, points, self.summaries, self.before = chains_mod.load_checkpoint(
+            checkpoint, sig, self.stored, chains)
+        self.group = _group(build, chains, states, points)
+        self.rngs = [np.random.default_rng(int(s)) for s in chain_seeds[:chains]]
+        self.done = [[0, 0] for _ in range(chains)]
+        for c, st in enumerate(states):
+            if st is not None:
+                self.rngs[c].bit_generator.state = st["rng"]
+                self.done[c] = list(st["done"])
+        self.bar = tqdm(total=chains * (burn + self.per_chain) * thin, disable=not progress,
+                        unit="step", initial=sum(d[0] + d[1] * thin for d in self.done),
+                        desc=f"{name} (burn-in {burn} per chain, one shared metric)")
+        self.t0 = time.perf_counter()
+        self.stepped = False
+
+    def seconds(self):
+        return self.before + (time.perf_counter() - self.t0 if self.stepped else 0.0)
+
+    def save(self, final=False):
+        if self.checkpoint is None:
             return
+        group = self.group
         st = [{"chain": ch.state(), "rng": r.bit_generator.state, "done": list(d)}
-              for ch, r, d in zip(group, rngs, done)]
-        chains_mod._save(checkpoint, sig, stored, st, [ch.x for ch in group],
-                         [ch.summary() for ch in group] if final else [],
-                         before + (time.perf_counter() - t0 if stepped else 0.0))
+              for ch, r, d in zip(group, self.rngs, self.done)]
+        chains_mod._save(self.checkpoint, self.sig, self.stored, st, [ch.x for ch in group],
+                         [ch.summary() for ch in group] if final else [], self.seconds())
 
-    def burn_segment(c, until):
-        ch, d = group[c], done[c]
+    def _burn_segment(self, c, until):
+        ch, d = self.group[c], self.done[c]
         while d[0] < until:
-            ch.step(rngs[c], adapt=True)
+            ch.step(self.rngs[c], adapt=True)
             d[0] += 1
-            bar.update(1)
-            if d[0] == steps_burn:
+            self.bar.update(1)
+            if d[0] == self.steps_burn:
                 ch.end_adaptation()
 
-    def keep(c, deadline):
-        ch, d = group[c], done[c]
-        while d[1] < per_chain:            # at least one point per call
-            for _ in range(thin):
-                ch.step(rngs[c])
-            stored[c * per_chain + d[1]] = ch.x
-            d[1] += 1
-            bar.update(thin)
-            if time.perf_counter() >= deadline:
-                return
-
-    with ThreadPoolExecutor(max_workers=max(1, min(workers, chains))) as pool:
+    def burn_in(self, pool):
+        """Lockstep to each possible re-rounding (one path at a time while the cache has room),
+        then pool the windows: re-round, or admit the hottest contacts to the free slots."""
+        group, done, steps_burn = self.group, self.done, self.steps_burn
         if steps_burn == 0 and done[0][0] == 0 and done[0][1] == 0:
             for ch in group:
                 ch.end_adaptation()
         first = group[0]
-        while done[0][0] < steps_burn:          # lockstep: to the next possible re-rounding
-            stepped = True
+        last_save = time.perf_counter()
+        while done[0][0] < steps_burn:
+            self.stepped = True
             t = done[0][0]
             every = max(1, (3 * steps_burn) // (4 * max(first.options.rounds, 1)))
             until = min(steps_burn, (t // every + 1) * every)
             if first._used < first._slots:       # a cache with room: admit after every path
                 until = t + 1
-            list(pool.map(lambda c: burn_segment(c, until), range(chains)))
+            list(pool.map(lambda c: self._burn_segment(c, until), range(len(group))))
             rounded = first.round_due()
             if rounded:
                 for ch in group[1:]:
@@ -135,15 +149,26 @@ def run_group(build, m, n, chains, chain_seeds, thin, burn, *, sig, name, progre
                 if rounded:
                     ch._reset_window()
             if rounded or time.perf_counter() - last_save >= chains_mod.CHECKPOINT_SECONDS:
-                save()
+                self.save()
                 last_save = time.perf_counter()
-        every_s = chains_mod.CHECKPOINT_SECONDS if checkpoint is not None else np.inf
-        while any(d[1] < per_chain for d in done):
-            stepped = True
+
+    def _keep(self, c, deadline):
+        ch, d = self.group[c], self.done[c]
+        while d[1] < self.per_chain:            # at least one point per call
+            for _ in range(self.thin):
+                ch.step(self.rngs[c])
+            self.stored[c * self.per_chain + d[1]] = ch.x
+            d[1] += 1
+            self.bar.update(self.thin)
+            if time.perf_counter() >= deadline:
+                return
+
+    def sample(self, pool):
+        """The metric frozen: every chain keeps its points, saved every CHECKPOINT_SECONDS."""
+        every_s = chains_mod.CHECKPOINT_SECONDS if self.checkpoint is not None else np.inf
+        done = self.done
+        while any(d[1] < self.per_chain for d in done):
+            self.stepped = True
             deadline = time.perf_counter() + every_s
-            list(pool.map(lambda c: keep(c, deadline), range(chains)))
-            save(final=all(d[1] == per_chain for d in done))
-    bar.close()
-    if not summaries or stepped:
-        summaries = [ch.summary() for ch in group]
-    return stored, before + (time.perf_counter() - t0 if stepped else 0.0), summaries
+            list(pool.map(lambda c: self._keep(c, deadline), range(len(self.group))))
+            self.save(final=all(d[1] == self.per_chain for d in done))
