@@ -21,10 +21,10 @@ On clusters of 1000+ grains the samplers that mix are the billiard walk (free bo
 ensembles.forces.samplers.billiard) and Riemannian HMC (ensembles.forces.samplers.rhmc); ``--method auto`` picks
 the billiard with free boundaries at every size, rhmc with fixed stress on large clusters.
 Their runs show progress and checkpoint each cluster in --out (checkpoint_P*.npz: rerun the same
-command to resume a killed run). The billiard runs with float32 columns and, where every
-contact's columns fit its cache, one metric and cache shared by the chains (``billiard_options``).
-``--cache-gb``: the billiard's column cache (per chain where it cannot hold every contact: a
-whole interior of 8780 grains needs 17 GB in float32; the default is a quarter of the memory).
+command to resume a killed run). The billiard runs with float32 columns and one metric and
+one column cache shared by the chains (``billiard_options``). ``--cache-gb``: that cache's size
+(default: a quarter of the memory); one too small for every contact holds those hit most (a
+whole interior of 8780 grains needs 17 GB in float32 for all).
 Writes cluster_fne.json, cluster_fne.md and fig2_sampler_P*.png/pdf (studies.cluster_fne_figure).
 """
 from __future__ import annotations
@@ -41,7 +41,7 @@ from ensembles.forces.contact_network import select_shells
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat, weighted_mean
 
-from . import data, paper, plots
+from . import data, paper
 from .args import at_least, packing_folder
 
 BATCHES = 10      # per chain, for the error of pooled per-class fits
@@ -167,15 +167,13 @@ def billiard_options(cl, cache_bytes, chains):
                            workers=chains)
 
 
-def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto", burn=None,
-                checkpoint_dir=None, cache_bytes=None):
-    pk, table = data.analysed(folder)
-    interior = table.select(interior=True, rattler=False)
-    g = fit_moments(interior.pressure, 0.0)
-    alpha = 1.0 / g.theta
-    ids = interior.id if shells is None else select_shells(pk, centre_grain(pk, table), shells)
-    cl = Cluster.from_packing(pk, grains=ids, mu=pk.mu,
-                              boundary=boundary,
+def sample_cluster(pk, ids, boundary, alpha, samples, seed, chains=2, method="auto", burn=None,
+                   checkpoint_dir=None, cache_bytes=None, tag="interior"):
+    """The cluster of grains ``ids`` of packing ``pk`` and its samples at ``alpha``:
+    (cluster, samples, number of samples). Long runs (rhmc, billiard) show progress and
+    checkpoint in ``checkpoint_dir`` (a file named by pressure, boundary, ``tag``, method,
+    samples and seed)."""
+    cl = Cluster.from_packing(pk, grains=ids, mu=pk.mu, boundary=boundary,
                               basis="sparse" if method in ("rhmc", "billiard") else "auto")
     chosen = cl.method_for(method)
     long_run = chosen in ("rhmc", "billiard")
@@ -187,25 +185,43 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
         if chosen == "billiard":
             kw["options"] = billiard_options(cl, cache_bytes, chains)
         if checkpoint_dir is not None:
-            kw["checkpoint"] = os.path.join(checkpoint_dir, f"checkpoint_P{pk.meta.get('pressure')}_"
-                                            f"{boundary}_{'interior' if shells is None else shells}_{chosen}"
-                                            f"_n{samples}_seed{seed}.npz")
+            kw["checkpoint"] = os.path.join(
+                checkpoint_dir, f"checkpoint_P{pk.meta.get('pressure')}_{boundary}_{tag}_"
+                f"{chosen}_n{samples}_seed{seed}.npz")
     s = cl.sample(alpha, samples, seed=seed, chains=chains, method=method, burn=burn, **kw)
-    seconds = s.seconds       # a resumed run's include those of the runs before (checkpoint)
+    return cl, s, samples
+
+
+def _class_fits(fits):
+    return {int(c): {"grains": int(fits.counts[c]), "k": f.k, "k_err": f.k_err,
+                     "alpha_inv": f.theta, "alpha_inv_err": f.theta_err}
+            for c, f in fits.fits["moments"].items()}
+
+
+def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto", burn=None,
+                checkpoint_dir=None, cache_bytes=None):
+    """One cluster of a packing (``shells`` around the centre grain, or None: the whole
+    interior) sampled with ``boundary`` at the DEM's alpha, compared class by class with the
+    DEM (module docstring). Returns the result dict (arrays under keys starting with _)."""
+    pk, table = data.analysed(folder)
+    interior = table.select(interior=True, rattler=False)
+    alpha = 1.0 / fit_moments(interior.pressure, 0.0).theta
+    ids = interior.id if shells is None else select_shells(pk, centre_grain(pk, table), shells)
+    cl, s, samples = sample_cluster(pk, ids, boundary, alpha, samples, seed, chains, method, burn,
+                                    checkpoint_dir, cache_bytes,
+                                    tag="interior" if shells is None else shells)
     cc = cl.contacts
     inner = np.ones(cl.n_grains, bool)
     inner[cc.a[cc.boundary]] = False
     rows = {int(i): k for k, i in enumerate(table.id)}
     trow = np.array([rows[int(i)] for i in cl.grain_ids])
-    z = table.contacts[trow]
     ok = inner & ~table.rattler[trow]
-    p_s = s.grain_pressure[:, ok]
-    z_in = z[ok]
+    p_s, z_in, dem_p = s.grain_pressure[:, ok], table.contacts[trow][ok], table.pressure[trow][ok]
     sampled = pooled_class_fits(p_s, z_in, chains)
-    dem_p = table.pressure[trow][ok]
     dem_same = fit_by_class(dem_p, z_in, methods=("moments",), min_count=DEM_SAME_MIN)
-    dem_all = fit_by_class(interior.pressure, interior.contacts, methods=("moments",), min_count=DEM_ALL_MIN)
-    mean_sampled = s.grain_pressure[:, ok].mean(axis=0)
+    dem_all = fit_by_class(interior.pressure, interior.contacts, methods=("moments",),
+                           min_count=DEM_ALL_MIN)
+    mean_sampled = p_s.mean(axis=0)
     scale = float(dem_p.mean() / mean_sampled.mean())      # free: alpha_mean = alpha / scale
     mix = cl.mixing_values(s)      # shares p_i / P with free boundaries (see its docstring)
     ess = [_ess(s.per_chain(mix[:, j])) for j in np.flatnonzero(ok)]
@@ -214,19 +230,13 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
            "shells": shells, "grains": cl.n_grains, "inner_grains": int(ok.sum()),
            "contacts": cl.cone.z, "dof": cl.dof, "dropped": len(cl.dropped),
            "dem_residual": cl.dem_residual, "alpha": alpha, "samples": samples, "chains": chains,
-           "seed": seed, "setup_s": cl.setup_seconds, "sample_s": seconds,
+           "seed": seed, "setup_s": cl.setup_seconds, "sample_s": s.seconds,  # resumed: all runs'
            "ess_worst": float(min(ess)), "ess_median": float(np.median(ess)),
            "ess_of": "p_i/P" if boundary == "free" else "p_i",
            "rhat_median": float(np.median(rhat)), "rhat_max": float(np.max(rhat)),
            "method": s.method, "chains_info": s.ess.get(f"{s.method}_chains"),
-           "sampled": sampled,
-           "dem_same_grains": {int(c): {"grains": int(dem_same.counts[c]), "k": f.k, "k_err": f.k_err,
-                                        "alpha_inv": f.theta, "alpha_inv_err": f.theta_err}
-                               for c, f in dem_same.fits["moments"].items()},
-           "dem_interior": {int(c): {"grains": int(dem_all.counts[c]), "k": f.k, "k_err": f.k_err,
-                                     "alpha_inv": f.theta, "alpha_inv_err": f.theta_err}
-                            for c, f in dem_all.fits["moments"].items()},
-           "mean_p_ratio_dem_over_sampled": scale,
+           "sampled": sampled, "dem_same_grains": _class_fits(dem_same),
+           "dem_interior": _class_fits(dem_all), "mean_p_ratio_dem_over_sampled": scale,
            "corr_dem_p_vs_sampled_mean": _corr(dem_p, mean_sampled),
            "inner_grains_per_z": {int(c): int(n) for c, n in zip(*np.unique(z_in, return_counts=True))}}
     if boundary == "free":
@@ -252,51 +262,6 @@ def _line(sampled, classes):
                       np.array([sampled[c]["k_err"] for c in classes])).as_dict()
 
 
-def too_few(res, minimum=MIN_FIT_GRAINS, need="a fit"):
-    """Why contact classes of a cluster result have no fit (or no histogram, ``need``): None when
-    every class has at least ``minimum`` inner grains, else a sentence naming the classes, their
-    counts and the minimum."""
-    per_z = res["inner_grains_per_z"]
-    if not per_z:
-        return ("no inner grain (every grain of the cluster has a contact leaving it): "
-                "nothing to fit; take more --shells")
-    few = {c: n for c, n in sorted(per_z.items()) if n < minimum}
-    if not few:
-        return None
-    which = ("every contact class has" if len(few) == len(per_z)
-             else f"{len(few)} of {len(per_z)} contact classes have")
-    counts = ", ".join(f"z = {c}: {n}" for c, n in few.items())
-    return (f"{which} fewer than the {minimum} inner grains {need} needs (inner grains: {counts}); "
-            "take more --shells")
-
-
-def table_lines(results):
-    lines = ["| P_wall | boundary | grains (inner) | dof | z | grains in class | k sampled | k DEM (same grains) | "
-             "k DEM (interior) | alpha^-1 sampled (N) | alpha^-1 DEM (interior) (N) | ESS of k |",
-             "|" + "---|" * 12]
-    for r in results:
-        head = f"| {r['P_wall']} | {r['boundary']} | {r['grains']} ({r['inner_grains']}) | {r['dof']} | "
-        for c in sorted(r["sampled"]):
-            s = r["sampled"][c]
-            d1, d2 = r["dem_same_grains"].get(c), r["dem_interior"].get(c)
-            f1 = f"{d1['k']:.2f}({d1['k_err']:.2f})" if d1 else "-"
-            f2 = f"{d2['k']:.2f}({d2['k_err']:.2f})" if d2 else "-"
-            a2 = f"{d2['alpha_inv']:.2e}({d2['alpha_inv_err']:.0e})" if d2 else "-"
-            lines.append(head + f"{c} | {s['grains']} | {s['k']:.2f}({s['k_err']:.2f}) | {f1} | "
-                         f"{f2} | {s['alpha_inv']:.2e}({s['alpha_inv_err']:.0e}) | {a2} | "
-                         f"{s.get('k_ess', float('nan')):.0f} |")
-        for c, n in sorted(r["inner_grains_per_z"].items()):
-            if c not in r["sampled"]:
-                lines.append(head + f"{c} | {n} | not fitted (< {MIN_FIT_GRAINS} inner grains) |" + " - |" * 5)
-        if not r["inner_grains_per_z"]:
-            lines.append(head + "- | 0 | not fitted (no inner grain) |" + " - |" * 5)
-    for r in results:
-        why = too_few(r)
-        if why:
-            lines.append(f"\nP_wall {r['P_wall']}, {r['boundary']} boundary: not fitted: {why}.")
-    return lines
-
-
 def parser():
     ap = argparse.ArgumentParser(prog="granular-ensembles cluster", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -318,48 +283,9 @@ def parser():
                          "(default: %(default)s)")
     ap.add_argument("--burn", type=int, default=None, help="burn-in per chain (default: the sampler's)")
     ap.add_argument("--cache-gb", type=float, default=None,
-                    help="the billiard's column cache per chain (default: a quarter of the memory)")
+                    help="the billiard's column cache, shared by the chains (default: a quarter of "
+                         "the memory)")
     return ap
-
-
-def depth_lines(depths):
-    """Sampled k over the DEM's by depth below the free boundary (``by_depth``), one line per bin."""
-    if not depths:
-        return []
-    out = ["sampled k / DEM k by depth below the free boundary (contact steps; inverse-variance "
-           "mean over the classes, Birge-scaled [chi^2/dof]):"]
-    for d, row in depths.items():
-        m = row.get("mean_k_over_dem")
-        text = (f"{m['value']:.3f}({m['error']:.3f}) [{m['chi2']:.1f}/{m['dof']}]" if m else
-                "no class with enough grains")
-        out.append(f"- depth {d}: {row['grains']} inner grains, classes "
-                   f"{sorted(int(c) for c in row['k_over_dem'])}: {text}")
-    return out
-
-
-def report_lines(everything, failed):
-    """The markdown of a run: the per-class table, the clusters not sampled, the mixing, the caption."""
-    lines = table_lines(everything)
-    for f in failed:
-        lines.append(f"\n{f['folder']}, {f['boundary']} boundary: not sampled: {f['error']}")
-    for r in everything:
-        lines.append(f"\nP_wall {r['P_wall']}, {r['boundary']}: corr(DEM p_i, sampled <p_i>) = "
-                     f"{r['corr_dem_p_vs_sampled_mean']:.3f}; <p> DEM / sampled = "
-                     f"{r['mean_p_ratio_dem_over_sampled']:.3f}; ESS of {r['ess_of']} worst "
-                     f"{r['ess_worst']:.0f}, median "
-                     f"{r['ess_median']:.0f}, split R-hat median / max {r['rhat_median']:.3f} / "
-                     f"{r['rhat_max']:.3f} ({r['method']}); set-up {r['setup_s']:.1f} s, sampling "
-                     f"{r['sample_s']:.1f} s")
-        s, d = r.get("k_f_of_z_sampled_dem_classes"), r.get("k_f_of_z_dem")
-        if s and d:
-            gap = abs(s["slope"] - d["slope"]) / np.hypot(s["slope_err"], d["slope_err"])
-            lines.append(f"k_f(z) slope over the DEM's classes: sampled {s['slope']:.2f}"
-                         f"({s['slope_err']:.2f}) [chi^2/dof {s['chi2']:.0f}/{s['dof']}], DEM "
-                         f"{d['slope']:.2f}({d['slope_err']:.2f}) [{d['chi2']:.0f}/{d['dof']}]: "
-                         f"{gap:.1f} combined sigma apart (errors Birge-scaled; paper 0.63)")
-        lines += depth_lines(r.get("by_depth"))
-    from .cluster_fne_figure import CAPTION
-    return lines + plots.caption_lines("fig2_sampler_P*", CAPTION)
 
 
 def main(argv=None) -> int:
@@ -387,6 +313,7 @@ def main(argv=None) -> int:
             from .cluster_fne_figure import figure
             figure(results, os.path.join(args.out, f"fig2_sampler_P{results[0]['P_wall']}"))
         everything.extend(results)
+    from .cluster_fne_report import report_lines, too_few
     lines = report_lines(everything, failed)
     with open(os.path.join(args.out, "cluster_fne.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")

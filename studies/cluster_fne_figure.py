@@ -6,7 +6,8 @@ import numpy as np
 from ensembles.stats import KGamma
 
 from . import paper, plots
-from .cluster_fne import DEM_ALL_MIN, DEM_SAME_MIN, MIN_FIT_GRAINS, MIN_PLOT_GRAINS, paper_record, too_few
+from .cluster_fne import DEM_ALL_MIN, DEM_SAME_MIN, MIN_FIT_GRAINS, MIN_PLOT_GRAINS, paper_record
+from .cluster_fne_report import too_few
 
 
 def _histograms(ax, p, z, classes, fits, what, why):

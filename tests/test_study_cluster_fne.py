@@ -6,7 +6,7 @@ import pytest
 
 import dem_reference
 
-from studies import cluster_fne
+from studies import cluster_fne, cluster_fne_report
 
 
 def test_pooled_class_fits_recover_gamma_shape():
@@ -66,12 +66,12 @@ def test_cache_size_must_be_positive(tmp_path, capsys):
 
 
 def test_too_few_names_the_classes_their_counts_and_the_minimum():
-    assert cluster_fne.too_few({"inner_grains_per_z": {3: 4, 4: 7}}) is None
-    why = cluster_fne.too_few({"inner_grains_per_z": {3: 1, 4: 7}})
+    assert cluster_fne_report.too_few({"inner_grains_per_z": {3: 4, 4: 7}}) is None
+    why = cluster_fne_report.too_few({"inner_grains_per_z": {3: 1, 4: 7}})
     assert why.startswith("1 of 2 contact classes have fewer than the 3 inner grains a fit needs")
     assert "z = 3: 1" in why and "z = 4" not in why
-    assert "every contact class" in cluster_fne.too_few({"inner_grains_per_z": {4: 1}})
-    assert "no inner grain" in cluster_fne.too_few({"inner_grains_per_z": {}})
+    assert "every contact class" in cluster_fne_report.too_few({"inner_grains_per_z": {4: 1}})
+    assert "no inner grain" in cluster_fne_report.too_few({"inner_grains_per_z": {}})
 
 
 def test_empty_cluster_says_why_in_stdout_table_json_and_figure(tmp_path, capsys, monkeypatch):
