@@ -103,20 +103,7 @@ class Cluster(ForceModel):
         if basis not in ("auto", "dense", "sparse"):
             raise InvalidInputError(f"basis must be 'auto', 'dense' or 'sparse', got {basis!r}")
         mu = friction_coefficient(mu)
-        given = [name for name, v in (("grains", grains), ("seed_grain", seed_grain), ("box", box))
-                 if v is not None]
-        if len(given) != 1:
-            raise InvalidInputError(f"give one of grains=ids, seed_grain=id (with shells) or "
-                                    f"box=(lo, hi); got {given or 'none'}")
-        if box is not None:
-            grains = select_box(packing, box)
-        elif grains is None:
-            grains = select_shells(packing, seed_grain, shells)
-        else:    # masks, fractional ids and ids not in the packing are refused here
-            grains = np.unique(np.asarray(grains))
-            if grains.size == 0:
-                raise InvalidInputError("grains is empty: give the atom ids of the cluster's grains")
-            grains = packing.ids[packing.rows(grains)]
+        grains = _cluster_grains(packing, grains, seed_grain, shells, box)
         pinned_out = np.zeros(0, dtype=np.int64)
         for _ in range(_PINNED_ROUNDS):
             try:
@@ -145,24 +132,11 @@ class Cluster(ForceModel):
         tang = tangent_basis(cc.normal)
         a_full = balance_matrix(cc, len(rows), self.mu, tang)
         x_dem = dem_variables(cc, tang, self.mu)
-        excess = dem_cone_excess(cc, self.mu)
-        self.dem_cone_excess = float(excess.max())
-        self.dem_outside = int(np.count_nonzero(excess > DEM_CONE_TOLERANCE))
-        self.dem_residual = float(np.linalg.norm(a_full @ x_dem) /
-                                  max(np.linalg.norm(np.abs(a_full) @ np.abs(x_dem)), 1e-300))
-        self.dem_shift = 0.0
-        if boundary == "fixed":
-            # the boundary forces take their values from the balanced network nearest the DEM's
-            # (which balances only to dem_residual), so every grain of every sample is balanced
-            # exactly, not to the DEM's residual
-            x_bal = NullProjector(a_full, np.ones(a_full.shape[1])).restore(x_dem.copy())
-            self.dem_shift = float(np.linalg.norm(x_bal - x_dem) / max(np.linalg.norm(x_dem), 1e-300))
-            x_dem = x_bal
+        x_dem = self._check_dem(cc, a_full, x_dem)
         M = len(cc.a)
         keep_c = ~cc.boundary if boundary == "fixed" else np.ones(M, bool)
         var_keep = np.concatenate([keep_c] + ([np.repeat(keep_c, 2)] if self.mu > 0 else []))
         a = a_full[:, var_keep]
-        anchor = None
         self.fixed_values = None
         if boundary == "fixed":
             rhs = -(a_full[:, ~var_keep] @ x_dem[~var_keep])
@@ -196,22 +170,45 @@ class Cluster(ForceModel):
                                drop_pinned)
             self.setup_seconds = time.perf_counter() - t0
             return self
-        dense = a.toarray()
+        self._build_dense(a.toarray(), c, tang[keep_c], cc.normal[keep_c], rhs, x_var_dem, t_max,
+                          drop_pinned)
+        self.setup_seconds = time.perf_counter() - t0
+        return self
+
+    def _check_dem(self, cc, a_full, x_dem):
+        """The DEM forces' cone excess and balance residual (``from_packing``); returns the
+        DEM's variables, with a fixed boundary those of the balanced network nearest them."""
+        excess = dem_cone_excess(cc, self.mu)
+        self.dem_cone_excess = float(excess.max())
+        self.dem_outside = int(np.count_nonzero(excess > DEM_CONE_TOLERANCE))
+        self.dem_residual = float(np.linalg.norm(a_full @ x_dem) /
+                                  max(np.linalg.norm(np.abs(a_full) @ np.abs(x_dem)), 1e-300))
+        self.dem_shift = 0.0
+        if self.boundary == "fixed":
+            # the boundary forces take their values from the balanced network nearest the DEM's
+            # (which balances only to dem_residual), so every grain of every sample is balanced
+            # exactly, not to the DEM's residual
+            x_bal = NullProjector(a_full, np.ones(a_full.shape[1])).restore(x_dem.copy())
+            self.dem_shift = float(np.linalg.norm(x_bal - x_dem) / max(np.linalg.norm(x_dem), 1e-300))
+            x_dem = x_bal
+        return x_dem
+
+    def _build_dense(self, dense, c, tang, normal, rhs, x_var_dem, t_max, drop_pinned):
+        """The cone on a dense orthonormal null-space basis of the rows ``dense``."""
         null = null_space(dense, rcond=1e-10)
-        if boundary != "free":
+        anchor = None
+        if self.boundary != "free":
             # a point of the affine set (its right-hand side is consistent): the nearest to the DEM's
             anchor = x_var_dem - null @ (null.T @ x_var_dem)
             anchor = anchor + np.linalg.lstsq(dense, rhs - dense @ anchor, rcond=None)[0]
             anchor -= null @ (null.T @ anchor)
-            slice_null = np.zeros((a.shape[1], 0))
+            slice_null = np.zeros((dense.shape[1], 0))
         else:
             slice_null = null_space(np.vstack([dense, c]), rcond=1e-10)
         self._check_dof(null.shape[1])
-        self.cone = ForceCone(cc.normal[keep_c], self.mu, tang[keep_c], dense, c, null, slice_null,
-                              anchor=anchor, single=False)
+        self.cone = ForceCone(normal, self.mu, tang, dense, c, null, slice_null, anchor=anchor,
+                              single=False)
         self.interior = self._interior(t_max, drop_pinned)
-        self.setup_seconds = time.perf_counter() - t0
-        return self
 
     def _check_dof(self, dof):
         if dof == 0:
@@ -351,3 +348,21 @@ def _drop_unbalanceable(packing, grains, mu):
     if grains.size == 0:
         raise InfeasibleContactsError("no grain of the cluster can be held by its contacts", t_star=0.0)
     return grains, np.array(sorted(dropped), dtype=np.int64)
+
+
+def _cluster_grains(packing, grains, seed_grain, shells, box):
+    """The atom ids of a cluster given by exactly one of ``grains``, ``seed_grain`` (with
+    ``shells``) or ``box`` (``Cluster.from_packing``)."""
+    given = [name for name, v in (("grains", grains), ("seed_grain", seed_grain), ("box", box))
+             if v is not None]
+    if len(given) != 1:
+        raise InvalidInputError(f"give one of grains=ids, seed_grain=id (with shells) or "
+                                f"box=(lo, hi); got {given or 'none'}")
+    if box is not None:
+        return select_box(packing, box)
+    if grains is None:
+        return select_shells(packing, seed_grain, shells)
+    grains = np.unique(np.asarray(grains))    # masks, fractional ids and ids not in the packing:
+    if grains.size == 0:                      # refused here
+        raise InvalidInputError("grains is empty: give the atom ids of the cluster's grains")
+    return packing.ids[packing.rows(grains)]
