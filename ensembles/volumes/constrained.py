@@ -60,7 +60,7 @@ class ConstrainedSimplex:
         self.C = C = ck.count(C, "C (number of elementary cells)")
         self.V_T = ck.real(V_T, "V_T (total volume)")
         self.v_min = ck.v_min_ok(v_min)
-        self.E = E = ck.free_volume(C, self.V_T, self.v_min)
+        self.E = ck.free_volume(C, self.V_T, self.v_min)
         self._class_blocks(classes, class_volumes)
         self.u = self._bounds(v_max)
         self.A, self.b = self._equalities(A_eq, b_eq)
@@ -302,14 +302,29 @@ class ConstrainedSimplex:
         if self._geometry is None:
             self._geometry = self._build()
         g = self._geometry
-        q = g["dim"]
         per_chain = n // chains
-        thin = max(q, 1) if thin is None else ck.count(thin, "thin")
+        thin = max(g["dim"], 1) if thin is None else ck.count(thin, "thin")
         burn = max(50, per_chain // 10) if burn is None else ck.count(burn, "burn", minimum=0)
-        coordinate = direction == "coordinate"
+        t0 = time.perf_counter()
+        out, steps, stuck = self._hit_and_run(n, chains, thin, burn, moves,
+                                              direction == "coordinate", seed)
+        if not np.all(np.isfinite(out)):
+            raise SamplerError("hit-and-run produced non-finite volumes; report the constraint set")
+        excess = out[:, :self.C] * g["T"]
+        np.maximum(excess, 0.0, out=excess)            # round-off at a face: never below v_min
+        samples = CellSamples(excess, self.v_min, f"hit-and-run/{moves}", chains, thin, steps,
+                              time.perf_counter() - t0, seed)
+        samples.ess = summarise_ess(samples)
+        samples.ess["stuck_fraction"] = stuck / max(steps, 1)
+        return samples
+
+    def _hit_and_run(self, n, chains, thin, burn, moves, coordinate, seed):
+        """``chains`` chains of n / chains samples from distinct pilot points: (samples (n, m)
+        in the kernel's variables, steps, stuck steps)."""
+        g = self._geometry
+        q, per_chain = g["dim"], n // chains
         ss = np.random.SeedSequence(seed)
         setup_seed, *chain_seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(chains + 1)]
-        t0 = time.perf_counter()
         out = np.empty((n, g["m"]))
         steps = stuck = 0
         if q == 0:                                     # a single point: every cell fixed
@@ -336,15 +351,7 @@ class ConstrainedSimplex:
                 out[c * per_chain:(c + 1) * per_chain] = block
                 stuck += s
             steps += (burn + per_chain) * thin * chains
-        if not np.all(np.isfinite(out)):
-            raise SamplerError("hit-and-run produced non-finite volumes; report the constraint set")
-        excess = out[:, :self.C] * g["T"]
-        np.maximum(excess, 0.0, out=excess)            # round-off at a face: never below v_min
-        samples = CellSamples(excess, self.v_min, f"hit-and-run/{moves}", chains, thin, steps,
-                              time.perf_counter() - t0, seed)
-        samples.ess = summarise_ess(samples)
-        samples.ess["stuck_fraction"] = stuck / max(steps, 1)
-        return samples
+        return out, steps, stuck
 
     def _sample_exact(self, n, seed):
         t0 = time.perf_counter()
