@@ -13,7 +13,6 @@ import numpy as np
 
 import dem_reference
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from scipy import sparse
 from scipy.sparse.linalg import splu
 from ensembles.forces import Cluster
 from benchmarks.cluster import grains_near

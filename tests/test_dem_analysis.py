@@ -159,6 +159,7 @@ def test_numba_fallback_to_pyvoro2(small, monkeypatch):
     for i in range(small.n_grains):
         (na, aa), (nb, ab) = c.faces_of(i), ref.faces_of(i)
         assert np.array_equal(np.sort(na), np.sort(nb))
+        np.testing.assert_allclose(np.sort(aa), np.sort(ab), rtol=1e-9, atol=1e-15)
 
 
 def test_cubic_lattice_cells():

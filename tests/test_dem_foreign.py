@@ -4,7 +4,6 @@ Reading tests edit files written from a synthetic packing (no binary needed); th
 ``liggghts`` / ``lammps`` make a tiny real run of a deck unlike decks/compress.in and load it.
 """
 import dataclasses
-import json
 import shutil
 import subprocess
 
