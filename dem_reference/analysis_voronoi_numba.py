@@ -70,10 +70,83 @@ def _new_point(a, b, s, V, nv, ka, kb, kidx, nk):
 
 
 @njit(cache=True)
+def _chain_cut_edges(ce_a, ce_b, nce, nvt, nxt, code, fs2, fl2, fn2, fv2, nf2, pos2):
+    """Chain the cut edges (entry -> exit) into the new face(s), labelled ``code``: (nf2,
+    pos2, ok); not ok when a chain does not close or a buffer overflows."""
+    for v in range(nvt):
+        nxt[v] = -1
+    for e in range(nce):
+        a = ce_a[e]
+        if nxt[a] != -1:
+            return nf2, pos2, False
+        nxt[a] = ce_b[e]
+    used = 0
+    for e in range(nce):
+        a0 = ce_a[e]
+        if nxt[a0] < 0:
+            continue  # already consumed by an earlier cycle
+        if nf2 >= MAXF:
+            return nf2, pos2, False
+        start = pos2
+        a = a0
+        while True:
+            b = nxt[a]
+            if b < 0 or pos2 >= MAXFV:
+                return nf2, pos2, False
+            fv2[pos2] = a
+            pos2 += 1
+            nxt[a] = -2
+            used += 1
+            a = b
+            if a == a0:
+                break
+            if nxt[a] == -2:
+                return nf2, pos2, False
+        if pos2 - start >= 3:
+            fs2[nf2] = start
+            fl2[nf2] = pos2 - start
+            fn2[nf2] = code
+            nf2 += 1
+        else:
+            pos2 = start
+    return nf2, pos2, used == nce
+
+
+@njit(cache=True)
+def _compact(V, nv_in, nvt, cls, remap, nf2, fs2, fl2, fn2, fv2, fs, fl, fn, fv):
+    """Drop the out vertices and copy the new faces back, renumbered: (nv, nf, status)."""
+    m = 0
+    for v in range(nvt):
+        if v < nv_in and cls[v] == 1:
+            remap[v] = -1
+        else:
+            remap[v] = m
+            if m != v:
+                V[m, 0] = V[v, 0]
+                V[m, 1] = V[v, 1]
+                V[m, 2] = V[v, 2]
+            m += 1
+    p = 0
+    for f in range(nf2):
+        fs[f] = p
+        fl[f] = fl2[f]
+        fn[f] = fn2[f]
+        for t in range(fl2[f]):
+            r = remap[fv2[fs2[f] + t]]
+            if r < 0:
+                return m, f, -1
+            fv[p] = r
+            p += 1
+    return m, nf2, 1
+
+
+@njit(cache=True)
 def _cut(px, py, pz, code, V, nv_in, fs, fl, fn, fv, nf_in, W):
     """Cut the cell by the bisector with the neighbour at p (relative). Returns (nv, nf, status).
 
     status: 0 unchanged, 1 cut, -1 failure (chain not closed / buffer overflow).
+    The per-face loop stays here: as kernels of their own (inlined or not) the classification
+    and the face clipping made the tessellation of a 10000-grain packing 5-40% slower.
     """
     (s, cls, fs2, fl2, fn2, fv2, ka, kb, kidx, ce_a, ce_b, emit, remap, nxt, nv, nk) = W
     half = 0.5 * (px * px + py * py + pz * pz)
@@ -163,72 +236,11 @@ def _cut(px, py, pz, code, V, nv_in, fs, fl, fn, fv, nf_in, W):
             fv2[pos2 + t] = emit[t]
         pos2 += ne
         nf2 += 1
-    # chain the cut edges (entry -> exit) into the new face(s)
-    nvt = nv[0]
-    for v in range(nvt):
-        nxt[v] = -1
-    for e in range(nce):
-        a = ce_a[e]
-        if nxt[a] != -1:
-            return nvt, nf2, -1
-        nxt[a] = ce_b[e]
-    used = 0
-    for e in range(nce):
-        a0 = ce_a[e]
-        if nxt[a0] < 0:
-            continue  # already consumed by an earlier cycle
-        if nf2 >= MAXF:
-            return nvt, nf2, -1
-        start = pos2
-        a = a0
-        while True:
-            b = nxt[a]
-            if b < 0:
-                return nvt, nf2, -1
-            if pos2 >= MAXFV:
-                return nvt, nf2, -1
-            fv2[pos2] = a
-            pos2 += 1
-            nxt[a] = -2
-            used += 1
-            a = b
-            if a == a0:
-                break
-            if nxt[a] == -2:
-                return nvt, nf2, -1
-        if pos2 - start >= 3:
-            fs2[nf2] = start
-            fl2[nf2] = pos2 - start
-            fn2[nf2] = code
-            nf2 += 1
-        else:
-            pos2 = start
-    if used != nce:
-        return nvt, nf2, -1
-    # compact vertices: drop the out ones
-    m = 0
-    for v in range(nvt):
-        if v < nv_in and cls[v] == 1:
-            remap[v] = -1
-        else:
-            remap[v] = m
-            if m != v:
-                V[m, 0] = V[v, 0]
-                V[m, 1] = V[v, 1]
-                V[m, 2] = V[v, 2]
-            m += 1
-    p = 0
-    for f in range(nf2):
-        fs[f] = p
-        fl[f] = fl2[f]
-        fn[f] = fn2[f]
-        for t in range(fl2[f]):
-            r = remap[fv2[fs2[f] + t]]
-            if r < 0:
-                return m, f, -1
-            fv[p] = r
-            p += 1
-    return m, nf2, 1
+    nf2, pos2, ok = _chain_cut_edges(ce_a, ce_b, nce, nv[0], nxt, code, fs2, fl2, fn2, fv2,
+                                     nf2, pos2)
+    if not ok:
+        return nv[0], nf2, -1
+    return _compact(V, nv_in, nv[0], cls, remap, nf2, fs2, fl2, fn2, fv2, fs, fl, fn, fv)
 
 
 @njit(cache=True)
@@ -285,6 +297,57 @@ def _volume_area(V, nf, fs, fl, fv, out_nb, out_area, fn, base):
     return vol / 6.0
 
 
+@njit(cache=True, inline="always")
+def _farthest2(V, nv):
+    """Squared distance of the cell's farthest vertex from its centre."""
+    r2max = 0.0
+    for v in range(nv):
+        q = V[v, 0] ** 2 + V[v, 1] ** 2 + V[v, 2] ** 2
+        if q > r2max:
+            r2max = q
+    return r2max
+
+
+@njit(cache=True, inline="always")
+def _shell_candidates(x, i, site, bk, head, order, nbk, s_first, s_last, d2_max, cand, cd2):
+    """The points of the blocks at Chebyshev distance s_first..s_last from point i's block bk
+    that lie closer than sqrt(d2_max), sorted by distance into cand / cd2; returns their number."""
+    m = 0
+    for dx in range(-s_last, s_last + 1):
+        kx = bk[0] + dx
+        if kx < 0 or kx >= nbk[0]:
+            continue
+        for dy in range(-s_last, s_last + 1):
+            ky = bk[1] + dy
+            if ky < 0 or ky >= nbk[1]:
+                continue
+            for dz in range(-s_last, s_last + 1):
+                kz = bk[2] + dz
+                if kz < 0 or kz >= nbk[2]:
+                    continue
+                if max(abs(dx), max(abs(dy), abs(dz))) < s_first:
+                    continue
+                b = (kx * nbk[1] + ky) * nbk[2] + kz
+                for t in range(head[b], head[b + 1]):
+                    j = order[t]
+                    if j == i:
+                        continue
+                    px = x[j, 0] - site[0]
+                    py = x[j, 1] - site[1]
+                    pz = x[j, 2] - site[2]
+                    d2 = px * px + py * py + pz * pz
+                    if d2 < d2_max:
+                        q = m                  # insertion into the sorted batch
+                        while q > 0 and cd2[q - 1] > d2:
+                            cd2[q] = cd2[q - 1]
+                            cand[q] = cand[q - 1]
+                            q -= 1
+                        cd2[q] = d2
+                        cand[q] = j
+                        m += 1
+    return m
+
+
 @njit(cache=True)
 def _cells(x, ext, nbk, r_begin, pos, out_vol, out_nf, out_nb, out_area, status):
     """Cells of all points x (sorted by block for locality), from row r_begin on.
@@ -318,13 +381,8 @@ def _cells(x, ext, nbk, r_begin, pos, out_vol, out_nf, out_nb, out_area, status)
         for c in range(3):
             site[c] = x[i, c]
         nv, nf = _init_box(site, ext, V, fs, fl, fn, fv)
-        r2max = 0.0
-        for v in range(nv):
-            q = V[v, 0] ** 2 + V[v, 1] ** 2 + V[v, 2] ** 2
-            if q > r2max:
-                r2max = q
+        r2max = _farthest2(V, nv)
         st = 0
-        bx, by, bz = bijk[i, 0], bijk[i, 1], bijk[i, 2]
         shell = 0
         while st == 0:
             if shell == 0:
@@ -334,41 +392,8 @@ def _cells(x, ext, nbk, r_begin, pos, out_vol, out_nf, out_nb, out_area, status)
                 lb = (shell - 1) * hmin  # no point of this shell is closer than lb
                 if shell > smax or lb * lb >= 4.0 * r2max:
                     break
-            m = 0
-            for dx in range(-s_last, s_last + 1):
-                kx = bx + dx
-                if kx < 0 or kx >= nbk[0]:
-                    continue
-                for dy in range(-s_last, s_last + 1):
-                    ky = by + dy
-                    if ky < 0 or ky >= nbk[1]:
-                        continue
-                    for dz in range(-s_last, s_last + 1):
-                        kz = bz + dz
-                        if kz < 0 or kz >= nbk[2]:
-                            continue
-                        cheb = max(abs(dx), max(abs(dy), abs(dz)))
-                        if cheb < s_first:
-                            continue
-                        b = (kx * nbk[1] + ky) * nbk[2] + kz
-                        for t in range(head[b], head[b + 1]):
-                            j = order[t]
-                            if j == i:
-                                continue
-                            px = x[j, 0] - site[0]
-                            py = x[j, 1] - site[1]
-                            pz = x[j, 2] - site[2]
-                            d2 = px * px + py * py + pz * pz
-                            if d2 < 4.0 * r2max:
-                                # insertion into the sorted batch
-                                q = m
-                                while q > 0 and cd2[q - 1] > d2:
-                                    cd2[q] = cd2[q - 1]
-                                    cand[q] = cand[q - 1]
-                                    q -= 1
-                                cd2[q] = d2
-                                cand[q] = j
-                                m += 1
+            m = _shell_candidates(x, i, site, bijk[i], head, order, nbk, s_first, s_last,
+                                  4.0 * r2max, cand, cd2)
             for t in range(m):
                 if cd2[t] >= 4.0 * r2max:
                     break
@@ -379,11 +404,7 @@ def _cells(x, ext, nbk, r_begin, pos, out_vol, out_nf, out_nb, out_area, status)
                     st = -1
                     break
                 if ok == 1:
-                    r2max = 0.0
-                    for v in range(nv):
-                        q2 = V[v, 0] ** 2 + V[v, 1] ** 2 + V[v, 2] ** 2
-                        if q2 > r2max:
-                            r2max = q2
+                    r2max = _farthest2(V, nv)
             shell = 2 if shell == 0 else shell + 1
         status[i] = st
         if st != 0:
