@@ -214,6 +214,45 @@ def _balance(n, pairs, normal, f0, wall_grain, wall_axis, wall_sign, g0):
     return f, g
 
 
+def _contact_radius(x, r, z_mean):
+    """The radius at which the z_mean n / 2 closest pairs of centres x touch: half the distance
+    between the m-th and the (m+1)-th pair distances."""
+    n = len(x)
+    m = int(round(z_mean * n / 2))
+    cand = cKDTree(x).query_pairs(2.2 * r, output_type="ndarray")
+    dist = np.linalg.norm(x[cand[:, 1]] - x[cand[:, 0]], axis=1)
+    if len(cand) <= m:
+        raise InvalidInputError(f"z_mean={z_mean} asks for {m} contacts but only {len(cand)} pairs "
+                                "are within 2.2 r: lower z_mean or raise phi")
+    part = np.argpartition(dist, m)
+    d_m, d_next = np.sort(dist[part[:m]])[-1], dist[part[m]]
+    return 0.25 * (d_m + d_next)
+
+
+def _wall_contacts(x, lo, hi, rc):
+    """Grains whose centre lies closer to a wall than rc: (grain, wall index 2 axis + is_hi,
+    axis, sign of the wall's push along it, overlap), sorted by grain and wall."""
+    gap = np.concatenate([x - lo, hi - x], axis=1)  # columns xlo ylo zlo xhi yhi zhi
+    wg, wc = np.nonzero(gap < rc)
+    axis = wc % 3
+    is_hi = wc >= 3
+    wall_index = 2 * axis + is_hi
+    sign = np.where(is_hi, -1, 1)
+    wdelta = rc - gap[wg, wc]
+    o = np.lexsort((wall_index, wg))
+    return wg[o], wall_index[o], axis[o], sign[o], wdelta[o]
+
+
+def _imbalance(n, pairs, f_on_i, fn_scalar, wg, wall_force):
+    """The largest net force on a grain over the mean contact force (None without forces)."""
+    net = np.zeros((n, 3))
+    for a in range(3):
+        net[:, a] = (np.bincount(pairs[:, 0], f_on_i[:, a], n) - np.bincount(pairs[:, 1], f_on_i[:, a], n)
+                     + np.bincount(wg, wall_force[:, a], n))
+    mean_f = np.abs(fn_scalar).mean() if len(fn_scalar) else 0.0
+    return float(np.linalg.norm(net, axis=1).max() / mean_f) if mean_f > 0 else None
+
+
 def synthetic_packing(n: int = 2000, phi: float = 0.58, *, radius: float = 0.5, z_mean: float = 4.5,
                       forces: str = "balanced", force_scale: float = 1.0, seed=0,
                       grow_sweeps: int = 80, relax_sweeps: int | None = None,
@@ -246,16 +285,7 @@ def synthetic_packing(n: int = 2000, phi: float = 0.58, *, radius: float = 0.5, 
     x, sweeps, worst = _relax(x, r, lo, hi, r0, grow_sweeps, relax_sweeps, overlap_tol)
     x = x[rng.permutation(n)]  # ids in random spatial order, like a LIGGGHTS dump sorted by id
 
-    # contacts: the z_mean n / 2 closest pairs; contact radius = half the largest contact distance
-    m = int(round(z_mean * n / 2))
-    cand = cKDTree(x).query_pairs(2.2 * r, output_type="ndarray")
-    dist = np.linalg.norm(x[cand[:, 1]] - x[cand[:, 0]], axis=1)
-    if len(cand) <= m:
-        raise InvalidInputError(f"z_mean={z_mean} asks for {m} contacts but only {len(cand)} pairs "
-                                "are within 2.2 r: lower z_mean or raise phi")
-    part = np.argpartition(dist, m)
-    d_m, d_next = np.sort(dist[part[:m]])[-1], dist[part[m]]
-    rc = 0.25 * (d_m + d_next)  # between the m-th and (m+1)-th pair distances
+    rc = _contact_radius(x, r, z_mean)
     radii = np.full(n, rc)
     pairs = overlapping_pairs(x, radii)
     bvec = x[pairs[:, 1]] - x[pairs[:, 0]]
@@ -263,16 +293,7 @@ def synthetic_packing(n: int = 2000, phi: float = 0.58, *, radius: float = 0.5, 
     nrm = bvec / blen[:, None]  # from grain i to grain j
     delta = 2 * rc - blen
 
-    # wall contacts: centre closer to a wall than the radius
-    gap = np.concatenate([x - lo, hi - x], axis=1)  # columns xlo ylo zlo xhi yhi zhi
-    wg, wc = np.nonzero(gap < rc)
-    axis = wc % 3
-    is_hi = wc >= 3
-    wall_index = 2 * axis + is_hi
-    sign = np.where(is_hi, -1, 1)  # direction of the wall's push on the grain along the axis
-    wdelta = rc - gap[wg, wc]
-    o = np.lexsort((wall_index, wg))
-    wg, wall_index, axis, sign, wdelta = wg[o], wall_index[o], axis[o], sign[o], wdelta[o]
+    wg, wall_index, axis, sign, wdelta = _wall_contacts(x, lo, hi, rc)
 
     fn0 = np.maximum(delta, 0.0) ** 1.5
     gw0 = np.maximum(wdelta, 0.0) ** 1.5
@@ -291,13 +312,8 @@ def synthetic_packing(n: int = 2000, phi: float = 0.58, *, radius: float = 0.5, 
     wall_force[np.arange(len(wg)), axis] = sign * gw
     fn_scalar = -np.einsum("ij,ij->i", f_on_i, nrm)  # > 0 compressive
     force_normal = -fn_scalar[:, None] * nrm
-    net = np.zeros((n, 3))
-    for a in range(3):
-        net[:, a] = (np.bincount(pairs[:, 0], f_on_i[:, a], n) - np.bincount(pairs[:, 1], f_on_i[:, a], n)
-                     + np.bincount(wg, wall_force[:, a], n))
-    mean_f = np.abs(fn_scalar).mean() if len(fn_scalar) else 0.0
-    if forces != "zero" and mean_f > 0:
-        imbalance = float(np.linalg.norm(net, axis=1).max() / mean_f)
+    if forces != "zero":
+        imbalance = _imbalance(n, pairs, f_on_i, fn_scalar, wg, wall_force)
     ids = np.arange(1, n + 1)
     contact_point = x[pairs[:, 0]] + (rc - 0.5 * delta)[:, None] * nrm
     meta = {"source": "dem_reference.synthetic.synthetic_packing",
