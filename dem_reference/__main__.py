@@ -47,6 +47,16 @@ def main(argv=None) -> int:
     if argv and argv[0] == "analyse":
         from .analysis_summary import main_analyse
         return main_analyse(argv[1:])
+    ap = _parser()
+    args = ap.parse_args(argv)
+    if args.command == "status":
+        return _status(args.dir)
+    if args.sequential and not args.source:
+        ap.error("--sequential needs --from")
+    return _run(args)
+
+
+def _parser():
     ap = argparse.ArgumentParser(prog="python -m dem_reference", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -77,37 +87,43 @@ def main(argv=None) -> int:
                    help="tqdm bar, a text line per minute (for log files), or nothing")
     s = sub.add_parser("status", help="print the state of a run directory")
     s.add_argument("dir")
-    args = ap.parse_args(argv)
+    return ap
 
-    if args.command == "status":
-        from pathlib import Path
-        from .runner import checkpoints
-        from .progress import STAGES, LogFollower
-        rec = json.loads((Path(args.dir) / "run.json").read_text())
-        ck = checkpoints(Path(args.dir))
-        now = {}
-        if rec.get("invocations"):
-            # (logs are recorded relative to the run directory; older records hold absolute paths)
-            follow = LogFollower(Path(args.dir) / rec["invocations"][-1]["log"],
-                                 rec["parameters"], enabled=False)
-            follow.update()
-            now = dict(follow.last_check, stage=STAGES.get(follow.state.get("stage")),
-                       particle_steps_per_s=follow.summary()["particle_steps_per_s"])
-        gates, origin = _gates_of(Path(args.dir), rec)
-        print(json.dumps({"status": rec.get("status"), "deck_status": rec.get("deck_status"),
-                          "boundary": rec.get("boundary") or "walls",
-                          "pressure": rec.get("pressure"),
-                          "grains": rec.get("grains"), "latest": now, "final": rec.get("final"),
-                          "insertion": rec.get("insertion"),
-                          "relaxed_state": rec.get("relaxed_state"),
-                          "newest_checkpoint_step": ck[-1][0] if ck else None,
-                          "timings": rec.get("timings")}, indent=1))
-        print(_format(gates, origin))
-        return 0
 
+def _status(folder):
+    """``status DIR``: the run's record, where its log stands, its newest checkpoint, its gates."""
+    from pathlib import Path
+    from .runner import checkpoints
+    from .progress import STAGES, LogFollower
+    folder = Path(folder)
+    rec = json.loads((folder / "run.json").read_text())
+    ck = checkpoints(folder)
+    now = {}
+    if rec.get("invocations"):
+        # (logs are recorded relative to the run directory; older records hold absolute paths)
+        follow = LogFollower(folder / rec["invocations"][-1]["log"], rec["parameters"],
+                             enabled=False)
+        follow.update()
+        now = dict(follow.last_check, stage=STAGES.get(follow.state.get("stage")),
+                   particle_steps_per_s=follow.summary()["particle_steps_per_s"])
+    gates, origin = _gates_of(folder, rec)
+    print(json.dumps({"status": rec.get("status"), "deck_status": rec.get("deck_status"),
+                      "boundary": rec.get("boundary") or "walls",
+                      "pressure": rec.get("pressure"),
+                      "grains": rec.get("grains"), "latest": now, "final": rec.get("final"),
+                      "insertion": rec.get("insertion"),
+                      "relaxed_state": rec.get("relaxed_state"),
+                      "newest_checkpoint_step": ck[-1][0] if ck else None,
+                      "timings": rec.get("timings")}, indent=1))
+    print(_format(gates, origin))
+    return 0
+
+
+def _run(args):
+    """``run``: run or resume a compression; exit status 0 converged, stopped or at the deck's
+    time limit, 1 otherwise (a gate, the insertion check), 2 a missing binary, a failed
+    LIGGGHTS run or a bad value, 130 interrupted."""
     from .runner import run
-    if args.sequential and not args.source:
-        ap.error("--sequential needs --from")
     try:
         rec = run(args.grains, args.pressure, args.out, ranks=args.ranks, seed=args.seed,
                   overrides=dict(args.set), source=args.source, sequential=args.sequential,
