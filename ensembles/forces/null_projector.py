@@ -109,7 +109,18 @@ class NullProjector:
         # singular, and the kept row with the smallest pivot is taken as dependent, up to
         # MAX_DEMOTED times. Accepted only when the projection satisfies every row.
         at_position = np.argsort(lu.perm_r)
-        keep = pivots >= DEPENDENT_PIVOT
+        keep = self._factor_independent(pivots >= DEPENDENT_PIVOT, pivots, at_position)
+        self.rank = int(keep.sum())
+        self.independent = np.sort(np.flatnonzero(self._rows)[at_position[keep]])
+        self._v = None
+        if slice_row is not None:
+            v = self._project(smat.T @ np.asarray(slice_row, dtype=float), refine=True)
+            self._v = v / np.linalg.norm(v)
+
+    def _factor_independent(self, keep, pivots, at_position):
+        """Factor the normal matrix of the rows ``keep`` (factorisation order); while the factor
+        is singular or the projection misses a row left out, take the kept row with the smallest
+        pivot as dependent too (up to MAX_DEMOTED times). Returns the final ``keep``."""
         g = np.random.default_rng(0).standard_normal(self.m)    # the rows left out must follow
         for _ in range(MAX_DEMOTED + 1):
             self._ind = np.sort(at_position[keep])    # rows of a
@@ -127,12 +138,7 @@ class NullProjector:
             raise SamplerError("the balance rows left out as dependent are not (projection residual "
                                f"{residual:.1e}, or a singular factor, after {MAX_DEMOTED} rows "
                                "taken as dependent); report this cluster")
-        self.rank = int(keep.sum())
-        self.independent = np.sort(np.flatnonzero(self._rows)[at_position[keep]])
-        self._v = None
-        if slice_row is not None:
-            v = self._project(smat.T @ np.asarray(slice_row, dtype=float), refine=True)
-            self._v = v / np.linalg.norm(v)
+        return keep
 
     @property
     def dim(self) -> int:
