@@ -376,6 +376,36 @@ def test_admit_hottest_takes_the_most_hit_uncached_contacts():
     assert few.admit_hottest(only) == 1 and few._used == 1                  # none not hit
 
 
+def test_refill_repeats_the_admissions_bitwise():
+    """A restart's refill solves the columns in the same groups as the run did (a block
+    solve's last bits depend on how many columns it holds): cache and P_jj bitwise equal
+    after two admissions; a fresh chain restarted from the state refills them the same."""
+    cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
+    start = constraint_rows(cl)[3][0]
+    blocks = billiard.dikin_blocks(cl.cone, start)
+    z = cl.cone.z
+    opt = billiard.BilliardOptions(cache_bytes=_half_cache(cl) * 2 - 8 * cl.cone.m * 3)
+    chain = billiard.BilliardChain(cl.cone, start, blocks, 1.0, 0, opt)
+    assert 3 < chain._slots < z
+    first, second = np.zeros(z, dtype=np.int64), np.zeros(z, dtype=np.int64)
+    first[:3] = 1
+    second[3:] = np.arange(z - 3) + 1
+    assert chain.admit_hottest(first) == 3
+    assert chain.admit_hottest(second) == chain._slots - 3
+    assert chain._groups == [3, chain._slots - 3]
+    cache, pjj = chain._cache[:chain._slots].copy(), chain._pjj[:chain._slots].copy()
+    state = chain.state()
+    chain.refill()
+    assert np.array_equal(chain._cache[:chain._slots], cache)
+    assert np.array_equal(chain._pjj[:chain._slots], pjj)
+    again = billiard.BilliardChain(cl.cone, start, None, 1.0, 0, opt)
+    again.restart(start, state)
+    again.refill()
+    assert np.array_equal(again._assigned, chain._assigned)
+    assert np.array_equal(again._cache[:chain._slots], cache)
+    assert np.array_equal(again._pjj[:chain._slots], pjj)
+
+
 @pytest.mark.parametrize("partial", [False, True])
 def test_shared_metric_threads_and_checkpoints_give_the_same_samples(tmp_path, monkeypatch,
                                                                      short_burn, partial):

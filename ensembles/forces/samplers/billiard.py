@@ -137,6 +137,7 @@ class BilliardChain:
         self._assigned = np.full(cone.z, -1, dtype=np.int64)     # slot of each contact, or -1
         self._slot_of = np.full(cone.z, -1, dtype=np.int64)      # filled slot, or -1 (the kernel's)
         self._used = 0
+        self._groups = []      # contacts per _fill_contacts call, in slot order (refill replays them)
         if opt.prefill and slots == cone.z:
             self._fill_all()
         elif opt.prefill and hot is not None:
@@ -185,6 +186,8 @@ class BilliardChain:
         self._assigned[contacts] = slots
         self._slot_of[contacts] = slots
         self._used += len(contacts)
+        if len(contacts):
+            self._groups.append(int(len(contacts)))
         self.fills += len(contacts)
         self.fill_seconds += time.perf_counter() - t
 
@@ -204,13 +207,20 @@ class BilliardChain:
 
     def refill(self):
         """Fill at once the slots of every contact assigned one (a restart's assignment), in
-        the order of their slots."""
+        the order of their slots, admission by admission as the run filled them: a block
+        solve's last bits depend on how many columns it solves together, so the columns are
+        those of the run that was saved."""
         held = np.flatnonzero(self._assigned >= 0)
         held = held[np.argsort(self._assigned[held], kind="stable")][:self._slots]
+        groups = self._groups if sum(self._groups) == len(held) else [len(held)]
         self._assigned[:] = -1
         self._slot_of[:] = -1
         self._used = 0
-        self._fill_contacts(held)
+        self._groups = []
+        first = 0
+        for size in groups:
+            self._fill_contacts(held[first:first + size])
+            first += size
 
     def _reflect_here(self, x, u, j):
         """Reflect u at contact j when its columns have no room in the cache: n = P E_j h from
@@ -317,7 +327,7 @@ class BilliardChain:
         self._reset_window()
 
     _METRIC = ("blocks", "proj", "_s", "_inverse", "_cache", "_pjj", "_slots", "_admit", "_misses",
-               "_assigned", "_slot_of", "_used")
+               "_assigned", "_slot_of", "_used", "_groups")
 
     def drop_metric(self):
         """Let go of the metric's projector and cache (a group's chains, before the first sets
@@ -345,7 +355,8 @@ class BilliardChain:
         win = self._window
         return {**{k: getattr(self, k) for k in self._COUNTERS}, "blocks": self.blocks.tolist(),
                 "window": [win[0], win[1], win[2].tolist(), win[3].tolist(), win[4].tolist()],
-                "slots": self._assigned.tolist(), "misses": self._misses.tolist()}
+                "slots": self._assigned.tolist(), "misses": self._misses.tolist(),
+                "fill_groups": list(self._groups)}
 
     def restart(self, x, state, metric=True):
         """Counters, window, metric (unless ``metric`` is False: a group's chains share the
@@ -363,6 +374,7 @@ class BilliardChain:
             assigned[assigned >= self._slots] = -1          # a machine with a smaller cache
             self._assigned = assigned
             self._used = int(assigned.max() + 1)
+            self._groups = [int(g) for g in state.get("fill_groups", [])]
         if metric and "misses" in state:
             self._misses = np.array(state["misses"], dtype=np.int64)
         self.x = np.asarray(x, dtype=float).copy()

@@ -21,7 +21,8 @@ The chains run in threads of one process (``workers`` at a time; the path kernel
 GIL; the projector's solves are serialised by a lock), so the cache exists once. The samples are
 bitwise the same for any ``workers``: a chain's arithmetic does not depend on the others' timing.
 Checkpoints are ``chains.run_chains``' files, written at each re-rounding and every
-``CHECKPOINT_SECONDS`` of sampling; a resumed run ends with the samples of an uninterrupted one.
+``CHECKPOINT_SECONDS`` of burn-in or sampling; a resumed run ends with the samples of an
+uninterrupted one (its cache refilled admission by admission, ``BilliardChain.refill``).
 """
 from __future__ import annotations
 
