@@ -64,6 +64,10 @@ def test_rvs_rng_forms():
     assert np.shape(d.rvs((2, 3))) == (2, 3)
     with pytest.raises(InvalidInputError, match="rng must be"):
         d.rvs(3, rng="seed")
+    assert np.shape(d.rvs([2, 3])) == (2, 3) and d.rvs(0).size == 0 and np.ndim(d.rvs()) == 0
+    for bad in (-1, 2.5, (2, -1), True, "3"):
+        with pytest.raises(InvalidInputError, match="size must be None, an int >= 0"):
+            d.rvs(bad, rng=1)
 
 
 def test_repr():
@@ -455,3 +459,22 @@ def test_variance_mcse_names_constant_squared_deviations():
     is constant'."""
     with pytest.raises(InvalidInputError, match="squared deviations from the mean are constant"):
         mcse(np.tile([1.0, -1.0], 50), "var")
+
+
+@pytest.mark.parametrize("fit, rel", [(fit_moments, 1e-9), (fit_mle, 1e-9), (fit_lsq, 1e-6)])
+def test_fits_are_scale_equivariant_and_refuse_unrepresentable_scales(fit, rel):
+    """k is the same and theta, its error, scale with the data from 1e-120 to 1e120 (the
+    moments fit's errors used x^4 and overflowed from ~1e77); beyond 1e140 a typed refusal.
+    Least squares stops at curve_fit's tolerance (1e-8 on the step), and its histogram's edges
+    move by round-off with the scale, so it agrees to 1e-6 (1.5e-9 seen on k)."""
+    x = np.random.default_rng(5).gamma(2.0, 1.0, 400)
+    ref = fit(x, 0.0)
+    for c in (1e-120, 1e120):
+        got = fit(x * c, 0.0)
+        assert got.k == pytest.approx(ref.k, rel=rel)
+        assert got.theta / c == pytest.approx(ref.theta, rel=rel)
+        assert got.theta_err / c == pytest.approx(ref.theta_err, rel=rel)
+        assert got.k_err == pytest.approx(ref.k_err, rel=rel)
+    for c in (1e-300, 1e200):
+        with pytest.raises(InvalidInputError, match="magnitude"):
+            fit(x * c, 0.0)

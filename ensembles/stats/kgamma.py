@@ -77,8 +77,9 @@ class KGamma:
         return _out(self._frozen.ppf(q))
 
     def rvs(self, size=None, rng=None):
-        """Random variates; ``rng`` is None, an int seed or a numpy Generator."""
-        return self._frozen.rvs(size=size, random_state=make_rng(rng))
+        """Random variates: one (``size`` None) or an array of shape ``size`` (an int >= 0 or a
+        tuple of them); ``rng`` is None, an int seed or a numpy Generator."""
+        return self._frozen.rvs(size=_shape(size), random_state=make_rng(rng))
 
     @property
     def mean(self):
@@ -91,6 +92,16 @@ class KGamma:
     @property
     def std(self):
         return math.sqrt(self.var)
+
+
+def _shape(size):
+    """``size`` checked: None, an int >= 0 or a tuple of them."""
+    dims = (size,) if size is None or not isinstance(size, (tuple, list)) else tuple(size)
+    ok = size is None or all(isinstance(d, (int, np.integer)) and not isinstance(d, bool) and d >= 0
+                             for d in dims)
+    if not ok:
+        raise InvalidInputError(f"size must be None, an int >= 0 or a tuple of them, got {size!r}")
+    return size if size is None or not isinstance(size, list) else tuple(size)
 
 
 def make_rng(rng):

@@ -18,6 +18,8 @@ from .kgamma import KGammaFit, SmallSampleWarning, _finite_scalar, make_rng
 __all__ = ["fit_moments", "fit_mle", "fit_lsq", "fit_kgamma"]
 
 _ERRORS = ("asymptotic", "bootstrap")
+#: the range of max |x| the fits accept (the covariance of theta ~ x^2 stays representable)
+MAGNITUDE = (1e-140, 1e140)
 
 
 # --------------------------------------------------------------------------- checks
@@ -35,6 +37,13 @@ def _check_sample(x, loc, *, free_loc_ok=True):
         raise FitError(f"a k-gamma fit needs at least 3 values, got {x.size}; collect more data")
     if np.ptp(x) == 0:
         raise FitError("all values are equal (zero variance): k and theta are undefined")
+    top = np.abs(x).max()
+    if not MAGNITUDE[0] < top < MAGNITUDE[1]:
+        raise InvalidInputError(f"x's magnitude (max |x| = {top:.1e}) lies outside "
+                                f"({MAGNITUDE[0]:.0e}, {MAGNITUDE[1]:.0e}), where the fits' "
+                                "covariances (x^2) and moments (x^4) cannot be represented; fit "
+                                "x / c for a c of the data's order and multiply theta, loc and "
+                                "their errors by c")
     if loc is None:
         if not free_loc_ok:
             raise InvalidInputError("this fit needs a known loc; use fit_mle(x, loc=None) to fit loc")
@@ -174,12 +183,16 @@ def fit_moments(x, loc=0.0, *, errors="asymptotic", n_boot=1000, rng=None):
     if errors == "bootstrap":
         boot = _bootstrap(y, _stack(_moments), n_boot, rng)
         return _result((k, theta), np.cov(boot.T), "moments", errors, n, loc=loc, boot=boot)
-    m, v = y.mean(), y.var(ddof=1)
-    d = y - m
+    scale = y.mean()           # the delta method in units of the mean: no overflow of mu4
+    u = y / scale
+    m, v = u.mean(), u.var(ddof=1)
+    d = u - m
     mu2, mu3, mu4 = (d**2).mean(), (d**3).mean(), (d**4).mean()
     sigma = np.array([[mu2, mu3], [mu3, mu4 - mu2**2]]) / n
     jac = np.array([[2 * m / v, -(m**2) / v**2], [-v / m**2, 1 / m]])
-    return _result((k, theta), jac @ sigma @ jac.T, "moments", errors, n, loc=loc)
+    units = np.array([1.0, scale])
+    return _result((k, theta), jac @ sigma @ jac.T * np.outer(units, units), "moments", errors,
+                   n, loc=loc)
 
 
 # --------------------------------------------------------------------------- maximum likelihood
