@@ -56,7 +56,7 @@ def run(cone, start, blocks, length, paths, cache_bytes, seed=5, budget=np.inf):
         points.append(chain.x.copy())
         times.append(time.perf_counter() - t_path)
         print(f"  path {p + 1}: {time.perf_counter() - t_path:.1f} s, {chain.reflections - k_path} "
-              f"reflections, {direct[0] - before} direct, {chain._used} contacts cached", flush=True)
+              f"reflections, {direct[0] - before} direct, {chain.cache.used} contacts cached", flush=True)
         if time.perf_counter() - t0 > budget:
             break
     seconds = time.perf_counter() - t0
@@ -65,7 +65,7 @@ def run(cone, start, blocks, length, paths, cache_bytes, seed=5, budget=np.inf):
         print(f"  {np.count_nonzero(per_contact)} of {cone.z} contacts reflected directly; the most "
               "hit " + ", ".join(f"{f:.0%}: {top[int(f * cone.z) - 1]:.2f}"
                                   for f in (0.1, 0.18, 0.3, 0.41, 0.6)) + " of those reflections")
-    return seconds, chain.reflections, chain.rejected, chain._used, np.array(points), direct[0], times
+    return seconds, chain.reflections, chain.rejected, chain.cache.used, np.array(points), direct[0], times
 
 
 def main(argv=None):

@@ -58,7 +58,7 @@ def main(argv=None):
                                         options=variant(k)) for k in args.kernels}
     fills = {k: [0.0] for k in args.kernels}
     for k, chain in chains.items():
-        chain._fill = timed(chain._fill, fills[k])
+        chain.cache.fill = timed(chain.cache.fill, fills[k])
     print(f"{cl.n_grains} grains, {cone.z} contacts, m = {cone.m}, dof = {cl.dof}", flush=True)
     rng = np.random.default_rng(5)
     ref = args.kernels[0]
@@ -68,7 +68,7 @@ def main(argv=None):
             rng.bit_generator.state = copy.deepcopy(state)
             chain.x = chains[ref].x.copy()
             chain.step(rng)
-    print(f"warm: {chains[ref]._used} of {cone.z} contacts cached", flush=True)
+    print(f"warm: {chains[ref].cache.used} of {cone.z} contacts cached", flush=True)
     seconds = {k: 0.0 for k in args.kernels}
     for spent in fills.values():
         spent[0] = 0.0

@@ -61,9 +61,9 @@ def main(argv=None):
     chain = billiard.BilliardChain(cone, start, blocks, length, burn=0)
     width = chain._idx.shape[1]
     print(f"{cl.n_grains} grains, {cone.z} contacts, m = {cone.m}, dof = {cl.dof}; set-up {setup:.0f} s; "
-          f"all columns {8 * cone.m * width * cone.z / 1e9:.2f} GB, {chain._slots} slots", flush=True)
+          f"all columns {8 * cone.m * width * cone.z / 1e9:.2f} GB, {chain.cache.slots} slots", flush=True)
     fill = [0, 0.0]
-    unit = chain._unit_columns
+    unit = chain.cache.unit_columns
 
     def timed_unit(j):
         t = time.perf_counter()
@@ -71,7 +71,7 @@ def main(argv=None):
         fill[0] += 1
         fill[1] += time.perf_counter() - t
         return out
-    chain._unit_columns = timed_unit
+    chain.cache.unit_columns = timed_unit
     rng = np.random.default_rng(5)
     rows = {}
     for phase, n in (("warm", args.warm), ("timed", args.paths)):
@@ -88,7 +88,7 @@ def main(argv=None):
         rows[phase] = {"paths": n, "seconds": sec, "reflections": k, "reflections_per_path": k / n,
                        "fills": fill[0], "fill_s": fill[1], "us_per_fill": 1e6 * fill[1] / max(fill[0], 1),
                        "us_per_reflection_excl_fills": 1e6 * (sec - fill[1] - direction) / max(k, 1),
-                       "direction_s_per_path": direction / n, "cached_contacts": chain._used}
+                       "direction_s_per_path": direction / n, "cached_contacts": chain.cache.used}
         print(phase, {a: round(b, 4) if isinstance(b, float) else b for a, b in rows[phase].items()},
               flush=True)
     # kernel parts on the chain's own state (a point inside, a direction from the sampler)
@@ -98,22 +98,22 @@ def main(argv=None):
     width, out = chain._kidx.shape[1], np.empty(cone.z)
     s, j = first_exit(x, u, cone.z, width, cone.mu, -1, out)
     flight(x, u, s)
-    cached = np.flatnonzero(chain._slot_of >= 0)
-    jj = int(j) if chain._slot_of[j] >= 0 else int(cached[0])
-    sl = chain._slot_of[jj]
+    cached = np.flatnonzero(chain.cache.slot_of >= 0)
+    jj = int(j) if chain.cache.slot_of[j] >= 0 else int(cached[0])
+    sl = chain.cache.slot_of[jj]
     uu = u.copy()
     parts = {
         "first_hit_us": 1e6 * best_of(lambda: first_exit(x, u, cone.z, width, cone.mu, jj, out)),
-        "reflect_us": 1e6 * best_of(lambda: _reflect(x, uu, jj, chain._cache[sl], chain._pjj[sl],
+        "reflect_us": 1e6 * best_of(lambda: _reflect(x, uu, jj, chain.cache.columns[sl], chain.cache.pjj[sl],
                                                     chain._kidx, chain.blocks, chain._inverse, cone.mu)),
         "flight_us": 1e6 * best_of(lambda: flight(uu, u, 0.0)),
         "projection_us": 1e6 * best_of(lambda: chain.proj.project(rng.standard_normal(cone.m)), 3, 5),
     }
     # reflections move from contact to contact: the reflection's column is read from memory
-    order = rng.integers(0, chain._used, 200)
-    _read(chain._cache, order[:2])
+    order = rng.integers(0, chain.cache.used, 200)
+    _read(chain.cache.columns, order[:2])
     t = time.perf_counter()
-    _read(chain._cache, order)
+    _read(chain.cache.columns, order)
     read = (time.perf_counter() - t) / len(order)
     col_bytes = 8 * cone.m * width
     parts.update({"column_read_us": 1e6 * read, "column_bytes": col_bytes,
@@ -121,7 +121,7 @@ def main(argv=None):
                   "reflect_random_column_us": 0.0})
     t = time.perf_counter()
     for k in order[:50]:
-        _reflect(x, uu, jj, chain._cache[k], chain._pjj[k], chain._kidx, chain.blocks,
+        _reflect(x, uu, jj, chain.cache.columns[k], chain.cache.pjj[k], chain._kidx, chain.blocks,
                  chain._inverse, cone.mu)
     parts["reflect_random_column_us"] = 1e6 * (time.perf_counter() - t) / 50
     kern = parts["first_hit_us"] + parts["reflect_random_column_us"] + 2 * parts["flight_us"]

@@ -9,7 +9,7 @@ import pytest
 
 from ensembles.errors import InvalidInputError
 from ensembles.forces import Cluster, SingleGrain, random_grain
-from ensembles.forces.samplers import billiard, chains
+from ensembles.forces.samplers import billiard, billiard_cache, chains
 from ensembles.forces.samplers.hit_and_run import HitAndRunOptions
 from ensembles.forces.barrier_metric import constraint_rows
 from ensembles.kernels.billiard import component_major, first_exit
@@ -229,29 +229,29 @@ def test_partial_cache_gives_slots_to_contacts_hit_twice(monkeypatch):
         rng = np.random.default_rng(2)
         for _ in range(6):
             chain.step(rng)
-        assigned = chain._assigned >= 0
+        assigned = chain.cache.assigned >= 0
         assert 0 < assigned.sum() <= slots
-        assert np.all(chain._misses[assigned] >= admit)
+        assert np.all(chain.cache.misses[assigned] >= admit)
         if admit > 1:     # contacts reflected once, no slot
-            assert np.any((chain._misses == 1) & ~assigned)
+            assert np.any((chain.cache.misses == 1) & ~assigned)
 
 
 
 def test_cache_in_huge_pages_gives_the_same_samples():
     """The column cache in memory advised for huge pages (as large caches get it) is an ordinary
     writable array, and the samples are bitwise those with np.empty's memory."""
-    a = billiard.huge_empty((3, 5, 2), min_bytes=0)
+    a = billiard_cache.huge_empty((3, 5, 2), min_bytes=0)
     a[:] = 1.5
     assert a.shape == (3, 5, 2) and a.flags.writeable and a.flags.c_contiguous and a.sum() == 45
     cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 14)), mu=0.5, basis="sparse")
-    huge = billiard.huge_empty
+    huge = billiard_cache.huge_empty
     runs = []
     for small in (False, True):
-        billiard.huge_empty = (lambda shape, min_bytes=0, **kw: huge(shape, 0, **kw)) if small else huge
+        billiard_cache.huge_empty = (lambda shape, min_bytes=0, **kw: huge(shape, 0, **kw)) if small else huge
         try:
             runs.append(cl.sample(1.0, 20, seed=7, chains=2, method="billiard", burn=10))
         finally:
-            billiard.huge_empty = huge
+            billiard_cache.huge_empty = huge
     assert np.array_equal(runs[0].normal, runs[1].normal)
 
 
@@ -289,14 +289,14 @@ def test_unit_columns_are_the_projections_of_unit_vectors(mu):
     e = np.zeros((cl.cone.m, len(rows)))
     e[rows, np.arange(len(rows))] = 1.0
     np.testing.assert_allclose(chain.proj.unit_columns(rows), chain.proj.project(e), atol=1e-13)
-    assert chain.fills == cl.cone.z and np.all(chain._slot_of == np.arange(cl.cone.z))
+    assert chain.cache.fills == cl.cone.z and np.all(chain.cache.slot_of == np.arange(cl.cone.z))
     lazy = billiard.BilliardChain(cl.cone, start, blocks, 1.0, 0,
                                   billiard.BilliardOptions(prefill=False))
-    assert lazy.fills == 0 and np.all(lazy._slot_of < 0)
+    assert lazy.cache.fills == 0 and np.all(lazy.cache.slot_of < 0)
     for j in (0, cl.cone.z - 1):
-        lazy._fill(j, j)
-        np.testing.assert_allclose(chain._cache[j], lazy._cache[j], atol=1e-13)
-        np.testing.assert_allclose(chain._pjj[j], lazy._pjj[j], atol=1e-13)
+        lazy.cache.fill(j, j)
+        np.testing.assert_allclose(chain.cache.columns[j], lazy.cache.columns[j], atol=1e-13)
+        np.testing.assert_allclose(chain.cache.pjj[j], lazy.cache.pjj[j], atol=1e-13)
 
 
 def test_cache_dtype_is_checked():
@@ -311,12 +311,12 @@ def test_shared_metric_same_law_one_fill_per_metric(monkeypatch):
     projector and cache (threads). The same law tests; 3 metrics (start + 2 re-roundings) cost 3
     fills of every column for the 2 chains, not 6."""
     fills = {"n": 0}
-    fill_all = billiard.BilliardChain._fill_all
+    fill_all = billiard_cache.ColumnCache.fill_all
 
     def counted(self):
         fills["n"] += 1
         return fill_all(self)
-    monkeypatch.setattr(billiard.BilliardChain, "_fill_all", counted)
+    monkeypatch.setattr(billiard_cache.ColumnCache, "fill_all", counted)
     assert_same_law_as_factorised(0.5, 2000, billiard.BilliardOptions(share_metric=True,
                                                                       workers=2))
     assert fills["n"] == 1 + billiard.BilliardOptions().rounds
@@ -331,7 +331,7 @@ def test_shared_metric_with_a_partial_cache_same_law(monkeypatch):
     """share_metric with a cache for half the contacts: the hottest are cached, the others
     reflect by a projection (both happen), and the law tests pass as with every column."""
     calls = {"admit": 0, "here": 0}
-    admit, here = billiard.BilliardChain.admit_hottest, billiard.BilliardChain._reflect_here
+    admit, here = billiard_cache.ColumnCache.admit_hottest, billiard.BilliardChain._reflect_here
 
     def counted_admit(self, hits):
         calls["admit"] += 1
@@ -340,7 +340,7 @@ def test_shared_metric_with_a_partial_cache_same_law(monkeypatch):
     def counted_here(self, x, u, j):
         calls["here"] += 1
         return here(self, x, u, j)
-    monkeypatch.setattr(billiard.BilliardChain, "admit_hottest", counted_admit)
+    monkeypatch.setattr(billiard_cache.ColumnCache, "admit_hottest", counted_admit)
     monkeypatch.setattr(billiard.BilliardChain, "_reflect_here", counted_here)
     cl = Cluster.from_packing(fcc_ball(), grains=[1, 2, 3, 4], mu=0.5, basis="sparse")
     options = billiard.BilliardOptions(share_metric=True, workers=2, cache_bytes=_half_cache(cl))
@@ -358,22 +358,22 @@ def test_admit_hottest_takes_the_most_hit_uncached_contacts():
     z = cl.cone.z
     opt = billiard.BilliardOptions(cache_bytes=8 * cl.cone.m * 3 * 3)          # three slots
     chain = billiard.BilliardChain(cl.cone, start, blocks, 1.0, 0, opt)
-    assert chain._used == 0 and chain._slots == 3
+    assert chain.cache.used == 0 and chain.cache.slots == 3
     hits = np.zeros(z, dtype=np.int64)
     hits[[4, 7, 9]] = [5, 5, 1]
     hits[2] = 7
-    assert chain.admit_hottest(hits) == 3
-    assert list(np.flatnonzero(chain._slot_of >= 0)) == [2, 4, 7]
-    assert chain._slot_of[2] == 0 and chain._slot_of[4] == 1 and chain._slot_of[7] == 2
-    assert chain.admit_hottest(hits) == 0                                    # full
+    assert chain.cache.admit_hottest(hits) == 3
+    assert list(np.flatnonzero(chain.cache.slot_of >= 0)) == [2, 4, 7]
+    assert chain.cache.slot_of[2] == 0 and chain.cache.slot_of[4] == 1 and chain.cache.slot_of[7] == 2
+    assert chain.cache.admit_hottest(hits) == 0                                    # full
     lazy = billiard.BilliardChain(cl.cone, start, blocks, 1.0, 0, opt)
-    lazy._fill(7, 0)
-    np.testing.assert_allclose(chain._cache[2], lazy._cache[0], atol=1e-13)
-    np.testing.assert_allclose(chain._pjj[2], lazy._pjj[0], atol=1e-13)
+    lazy.cache.fill(7, 0)
+    np.testing.assert_allclose(chain.cache.columns[2], lazy.cache.columns[0], atol=1e-13)
+    np.testing.assert_allclose(chain.cache.pjj[2], lazy.cache.pjj[0], atol=1e-13)
     few = billiard.BilliardChain(cl.cone, start, blocks, 1.0, 0, opt)
     only = np.zeros(z, dtype=np.int64)
     only[5] = 1
-    assert few.admit_hottest(only) == 1 and few._used == 1                  # none not hit
+    assert few.cache.admit_hottest(only) == 1 and few.cache.used == 1                  # none not hit
 
 
 def test_refill_repeats_the_admissions_bitwise():
@@ -386,24 +386,24 @@ def test_refill_repeats_the_admissions_bitwise():
     z = cl.cone.z
     opt = billiard.BilliardOptions(cache_bytes=_half_cache(cl) * 2 - 8 * cl.cone.m * 3)
     chain = billiard.BilliardChain(cl.cone, start, blocks, 1.0, 0, opt)
-    assert 3 < chain._slots < z
+    assert 3 < chain.cache.slots < z
     first, second = np.zeros(z, dtype=np.int64), np.zeros(z, dtype=np.int64)
     first[:3] = 1
     second[3:] = np.arange(z - 3) + 1
-    assert chain.admit_hottest(first) == 3
-    assert chain.admit_hottest(second) == chain._slots - 3
-    assert chain._groups == [3, chain._slots - 3]
-    cache, pjj = chain._cache[:chain._slots].copy(), chain._pjj[:chain._slots].copy()
+    assert chain.cache.admit_hottest(first) == 3
+    assert chain.cache.admit_hottest(second) == chain.cache.slots - 3
+    assert chain.cache.groups == [3, chain.cache.slots - 3]
+    cache, pjj = chain.cache.columns[:chain.cache.slots].copy(), chain.cache.pjj[:chain.cache.slots].copy()
     state = chain.state()
-    chain.refill()
-    assert np.array_equal(chain._cache[:chain._slots], cache)
-    assert np.array_equal(chain._pjj[:chain._slots], pjj)
+    chain.cache.refill()
+    assert np.array_equal(chain.cache.columns[:chain.cache.slots], cache)
+    assert np.array_equal(chain.cache.pjj[:chain.cache.slots], pjj)
     again = billiard.BilliardChain(cl.cone, start, None, 1.0, 0, opt)
     again.restart(start, state)
-    again.refill()
-    assert np.array_equal(again._assigned, chain._assigned)
-    assert np.array_equal(again._cache[:chain._slots], cache)
-    assert np.array_equal(again._pjj[:chain._slots], pjj)
+    again.cache.refill()
+    assert np.array_equal(again.cache.assigned, chain.cache.assigned)
+    assert np.array_equal(again.cache.columns[:chain.cache.slots], cache)
+    assert np.array_equal(again.cache.pjj[:chain.cache.slots], pjj)
 
 
 @pytest.mark.parametrize("partial", [False, True])

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import mmap
 import time
 
 import numpy as np
@@ -47,30 +46,12 @@ from ..barrier import barrier, block_indices, block_matrix
 from ..barrier_metric import constraint_rows
 from ..cone import to_force_units
 from ..null_projector import NullProjector
+from .billiard_cache import ColumnCache
 from .billiard_group import run_group
 from .billiard_options import BilliardOptions
 from .chains import run_chains, signature
 
-__all__ = ["BilliardOptions", "BilliardChain", "sample_billiard", "dikin_blocks", "huge_empty"]
-
-
-def huge_empty(shape, min_bytes=64 << 20, dtype=np.float64):
-    """np.empty(shape) in memory the kernel may back with 2 MB pages (transparent huge pages,
-    madvise): a reflection reads one contact's columns, m x w doubles somewhere in gigabytes of
-    cache, and with 4 kB pages each of its ~150 pages costs a page walk (whole interior, a
-    virtual machine: 2.6 GB/s; benchmarks/cluster_profile.py). Committed on first touch, as
-    np.empty's is; plain np.empty where madvise is unavailable or below ``min_bytes``."""
-    dtype = np.dtype(dtype)
-    nbytes = dtype.itemsize * int(np.prod(shape))
-    advice = getattr(mmap, "MADV_HUGEPAGE", None)
-    if advice is None or nbytes < min_bytes or nbytes == 0:
-        return np.empty(shape, dtype=dtype)
-    buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
-    try:
-        buf.madvise(advice)
-    except OSError:
-        pass
-    return np.frombuffer(buf, dtype=dtype).reshape(shape)
+__all__ = ["BilliardOptions", "BilliardChain", "sample_billiard", "dikin_blocks"]
 
 
 def _sqrt_blocks(cov, previous):
@@ -99,7 +80,6 @@ class BilliardChain:
         self.length = float(length)
         self.burn = int(burn)
         self.trajectories = self.accepted = self.rejected = self.reflections = 0
-        self.fills, self.fill_seconds = 0, 0.0     # column fills (not part of the state)
         self.max_reflections = self.options.max_reflections_burn
         self.shared = False        # True: a group re-rounds the metric (billiard_group), not the chain
         self._lock = contextlib.nullcontext()    # around the projector's solves (threads share it)
@@ -108,119 +88,26 @@ class BilliardChain:
             self._set_metric(blocks)
 
     def _set_metric(self, blocks, hot=None):
-        """Metric blocks (z, w, w), its projector and an empty column cache, prefilled with every
-        contact when all fit, else (``hot``: reflections per contact) with those hit most."""
+        """Metric blocks (z, w, w), its projector and an empty column cache
+        (``billiard_cache.ColumnCache``), prefilled with every contact when all fit, else
+        (``hot``: reflections per contact) with those hit most."""
         if not np.all(np.isfinite(blocks)):
             raise SamplerError("the billiard's metric is not finite; report this cluster")
         self.blocks = np.ascontiguousarray(blocks, dtype=float)
-        cone = self.cone
+        cone, opt = self.cone, self.options
         self.proj = NullProjector(cone.A, block_matrix(cone, self.blocks), slice_row=cone.c)
         self._s = self.proj.metric
         self._inverse = np.linalg.inv(self.blocks)
-        # projector columns per contact (ensembles.kernels.billiard): a slot per contact while the cache has
-        # room, assigned at the contact's first reflection under this metric (its ADMIT_AFTER-th
-        # when the cache cannot hold every contact); the assignment and the counts are part of
-        # the chain's state, so a resumed chain caches the same contacts and repeats the same
-        # arithmetic; the OS commits a slot's memory when it is filled
-        opt = self.options
-        m, width = cone.m, self._idx.shape[1]
-        dtype = np.dtype(opt.cache_dtype)
-        slots = opt.cache_slots(cone)
-        self._cache = None                                   # the previous metric's memory back
-        shape = (max(slots, 1), width, m)
-        self._cache = (huge_empty(shape, dtype=dtype) if opt.huge_pages
-                       else np.empty(shape, dtype=dtype))
-        self._pjj = np.empty((max(slots, 1), width, width))
-        self._slots = slots
-        self._admit = 1 if slots == cone.z else opt.admit_after
-        self._misses = np.zeros(cone.z, dtype=np.int64)          # reflections without columns
-        self._assigned = np.full(cone.z, -1, dtype=np.int64)     # slot of each contact, or -1
-        self._slot_of = np.full(cone.z, -1, dtype=np.int64)      # filled slot, or -1 (the kernel's)
-        self._used = 0
-        self._groups = []      # contacts per _fill_contacts call, in slot order (refill replays them)
-        if opt.prefill and slots == cone.z:
-            self._fill_all()
+        self.cache = None                                   # the previous metric's memory back
+        self.cache = ColumnCache(self.proj, self._idx, self._perm, opt.cache_slots(cone), opt)
+        if opt.prefill and self.cache.slots == cone.z:
+            self.cache.fill_all()
         elif opt.prefill and hot is not None:
-            self.admit_hottest(hot)
+            self.cache.admit_hottest(hot)
 
     def _reset_window(self):
         z, w = self._idx.shape
         self._window = [0, 0, np.zeros((z, w)), np.zeros((z, w, w)), np.zeros(z, dtype=np.int64)]
-
-    def _unit_columns(self, j):
-        """P E_j, (m, w) in y-space: the projector's columns at contact j's variables."""
-        idx = self._idx[j]
-        e = np.zeros((self.cone.m, len(idx)))
-        e[idx, np.arange(len(idx))] = 1.0
-        return self.proj.project(e)
-
-    def _fill(self, j, slot):
-        """Contact j's columns S P E_j and block P_jj into cache slot ``slot``."""
-        t = time.perf_counter()
-        cols = self._unit_columns(j)
-        self._pjj[slot] = cols[self._idx[j]]
-        self._cache[slot] = (self._s @ cols)[self._perm].T
-        self._slot_of[j] = slot
-        self.fills += 1
-        self.fill_seconds += time.perf_counter() - t
-
-    def _fill_all(self):
-        """Every contact's columns into its own slot (slot j for contact j)."""
-        self._fill_contacts(np.arange(self.cone.z))
-
-    def _fill_contacts(self, contacts):
-        """The columns of ``contacts`` (none cached yet) into the next free slots, in that
-        order, ``fill_batch`` contacts per block solve (``NullProjector.unit_columns``)."""
-        t = time.perf_counter()
-        contacts = np.asarray(contacts, dtype=np.int64)
-        width = self._idx.shape[1]
-        batch = self.options.fill_batch
-        slots = self._used + np.arange(len(contacts))
-        for first in range(0, len(contacts), batch):
-            js, sl = contacts[first:first + batch], slots[first:first + batch]
-            cols = self.proj.unit_columns(self._idx[js].ravel())          # (m, len(js) w)
-            scaled = (self._s @ cols)[self._perm].reshape(self.cone.m, len(js), width)
-            self._cache[sl] = scaled.transpose(1, 2, 0)
-            own = cols.reshape(self.cone.m, len(js), width)
-            self._pjj[sl] = own[self._idx[js], np.arange(len(js))[:, None], :]
-        self._assigned[contacts] = slots
-        self._slot_of[contacts] = slots
-        self._used += len(contacts)
-        if len(contacts):
-            self._groups.append(int(len(contacts)))
-        self.fills += len(contacts)
-        self.fill_seconds += time.perf_counter() - t
-
-    def admit_hottest(self, hits):
-        """Fill the cache's free slots with the uncached contacts of most ``hits`` (reflections
-        per contact; ties: the lower index; a contact never hit stays out). Returns how many.
-        A group of chains sharing one cache admits this way, at points of the run that do not
-        depend on the threads' timing (``billiard_group``)."""
-        hits = np.asarray(hits)
-        free = self._slots - self._used
-        cand = np.flatnonzero((hits > 0) & (self._assigned < 0))
-        if free <= 0 or not len(cand):
-            return 0
-        chosen = cand[np.lexsort((cand, -hits[cand]))][:free]
-        self._fill_contacts(chosen)
-        return len(chosen)
-
-    def refill(self):
-        """Fill at once the slots of every contact assigned one (a restart's assignment), in
-        the order of their slots, admission by admission as the run filled them: a block
-        solve's last bits depend on how many columns it solves together, so the columns are
-        those of the run that was saved."""
-        held = np.flatnonzero(self._assigned >= 0)
-        held = held[np.argsort(self._assigned[held], kind="stable")][:self._slots]
-        groups = self._groups if sum(self._groups) == len(held) else [len(held)]
-        self._assigned[:] = -1
-        self._slot_of[:] = -1
-        self._used = 0
-        self._groups = []
-        first = 0
-        for size in groups:
-            self._fill_contacts(held[first:first + size])
-            first += size
 
     def _reflect_here(self, x, u, j):
         """Reflect u at contact j when its columns have no room in the cache: n = P E_j h from
@@ -239,28 +126,23 @@ class BilliardChain:
     def _path(self, w, ell):
         """Follow the billiard from self.x along y-direction w for length ell
         (``ensembles.kernels.billiard.billiard_path``). Returns (end point or None if refused, reflections)."""
-        cone = self.cone
+        cone, cache = self.cone, self.cache
         x = self.x[self._perm]                  # component-major in the kernel
         u = (self._s @ w)[self._perm]
         k, last, pending = 0, -1, -1
         while True:
             status, ell, k, last, j = billiard_path(
                 x, u, ell, k, self.max_reflections, last, pending, self._kidx, self.blocks,
-                self._inverse, cone.z, cone.mu, self._slot_of, self._cache, self._pjj,
+                self._inverse, cone.z, cone.mu, cache.slot_of, cache.columns, cache.pjj,
                 self._window[4])
             pending = -1
             if status == DONE:
                 return x[self._unperm], k
             if status != NEED_COLUMNS:
                 return None, k
-            if not self.shared and self._assigned[j] < 0 and self._used < self._slots:
-                self._misses[j] += 1
-                if self._misses[j] >= self._admit:
-                    self._assigned[j] = self._used
-                    self._used += 1
-            slot = self._assigned[j]
+            slot = cache.slot_for(j, may_admit=not self.shared)
             if slot >= 0:           # fill the slot, then the kernel reflects
-                self._fill(j, slot)
+                cache.fill(j, slot)
                 pending = j
             elif self._reflect_here(x, u, j):
                 last = j
@@ -326,13 +208,12 @@ class BilliardChain:
         self._set_metric(_sqrt_blocks((n * cov + m0 * prior) / (n + m0), self.blocks), hot)
         self._reset_window()
 
-    _METRIC = ("blocks", "proj", "_s", "_inverse", "_cache", "_pjj", "_slots", "_admit", "_misses",
-               "_assigned", "_slot_of", "_used", "_groups")
+    _METRIC = ("blocks", "proj", "_s", "_inverse", "cache")
 
     def drop_metric(self):
         """Let go of the metric's projector and cache (a group's chains, before the first sets
         the next metric: otherwise two caches would be held at once)."""
-        self.proj = self._cache = self._pjj = None
+        self.proj = self.cache = None
 
     def adopt_metric(self, other):
         """Use ``other``'s metric, projector and column cache (the same objects: one cache for
@@ -355,8 +236,7 @@ class BilliardChain:
         win = self._window
         return {**{k: getattr(self, k) for k in self._COUNTERS}, "blocks": self.blocks.tolist(),
                 "window": [win[0], win[1], win[2].tolist(), win[3].tolist(), win[4].tolist()],
-                "slots": self._assigned.tolist(), "misses": self._misses.tolist(),
-                "fill_groups": list(self._groups)}
+                **self.cache.state()}
 
     def restart(self, x, state, metric=True):
         """Counters, window, metric (unless ``metric`` is False: a group's chains share the
@@ -368,15 +248,8 @@ class BilliardChain:
         win = state["window"]
         self._window = [win[0], win[1], np.array(win[2]), np.array(win[3]),
                         np.array(win[4] if len(win) > 4 else np.zeros(self.cone.z), dtype=np.int64)]
-        if metric and "slots" in state and self._used == 0:   # the cache's assignment (filled again as
-            # contacts are hit; a prefilled cache has every contact in its own slot already)
-            assigned = np.array(state["slots"], dtype=np.int64)
-            assigned[assigned >= self._slots] = -1          # a machine with a smaller cache
-            self._assigned = assigned
-            self._used = int(assigned.max() + 1)
-            self._groups = [int(g) for g in state.get("fill_groups", [])]
-        if metric and "misses" in state:
-            self._misses = np.array(state["misses"], dtype=np.int64)
+        if metric:
+            self.cache.restore(state)
         self.x = np.asarray(x, dtype=float).copy()
 
     def summary(self):

@@ -22,7 +22,7 @@ GIL; the projector's solves are serialised by a lock), so the cache exists once.
 bitwise the same for any ``workers``: a chain's arithmetic does not depend on the others' timing.
 Checkpoints are ``chains.run_chains``' files, written at each re-rounding and every
 ``CHECKPOINT_SECONDS`` of burn-in or sampling; a resumed run ends with the samples of an
-uninterrupted one (its cache refilled admission by admission, ``BilliardChain.refill``).
+uninterrupted one (its cache refilled admission by admission, ``ColumnCache.refill``).
 """
 from __future__ import annotations
 
@@ -47,8 +47,8 @@ def _group(build, chains, states, points):
         chain = build(c, c == 0 and st is None)
         if st is not None:
             chain.restart(points[c], st["chain"], metric=c == 0)
-            if c == 0 and chain._slots < chain.cone.z:
-                chain.refill()              # the checkpoint's cached contacts, filled at once
+            if c == 0 and chain.cache.slots < chain.cone.z:
+                chain.cache.refill()              # the checkpoint's cached contacts, filled at once
         if c:
             chain.adopt_metric(group[0])
         chain.shared, chain._lock = True, lock
@@ -135,7 +135,7 @@ class _GroupRun:
             t = done[0][0]
             every = max(1, (3 * steps_burn) // (4 * max(first.options.rounds, 1)))
             until = min(steps_burn, (t // every + 1) * every)
-            if first._used < first._slots:       # a cache with room: admit after every path
+            if first.cache.room:       # a cache with room: admit after every path
                 until = t + 1
             list(pool.map(lambda c: self._burn_segment(c, until), range(len(group))))
             rounded = first.round_due()
@@ -143,8 +143,8 @@ class _GroupRun:
                 for ch in group[1:]:
                     ch.drop_metric()
                 first.reround([ch._window for ch in group])    # its window starts afresh
-            elif first._used < first._slots:
-                first.admit_hottest(sum(ch._window[4] for ch in group))
+            elif first.cache.room:
+                first.cache.admit_hottest(sum(ch._window[4] for ch in group))
             for ch in group[1:]:
                 ch.adopt_metric(first)
                 if rounded:

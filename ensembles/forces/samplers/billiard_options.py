@@ -40,7 +40,7 @@ class BilliardOptions:
       slots served only 39%.
     - ``restore_above``: a kept point whose residual |A x| / (|A| |x|) exceeds this is projected
       back onto the slice.
-    - ``huge_pages``: the cache in memory advised for transparent huge pages (``huge_empty``).
+    - ``huge_pages``: the cache in memory advised for transparent huge pages (``billiard_cache.huge_empty``).
     - ``workers``: chains run at a time, each in its own process (``chains.run_chains``; each
       keeps its own cache, so the memory is ``workers`` times one chain's), or with
       ``share_metric`` in threads of this process; 1: one after the other in this process. The
