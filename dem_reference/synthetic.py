@@ -253,6 +253,29 @@ def _imbalance(n, pairs, f_on_i, fn_scalar, wg, wall_force):
     return float(np.linalg.norm(net, axis=1).max() / mean_f) if mean_f > 0 else None
 
 
+def _check_arguments(n, phi, forces, z_mean):
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+        raise InvalidInputError(f"n must be an int >= 2, got {n!r}")
+    if not 0.3 < phi <= 0.62:
+        raise InvalidInputError(f"phi must lie in (0.3, 0.62] (dense but below random close "
+                                f"packing for this cheap algorithm), got {phi!r}")
+    if forces not in ("balanced", "hertz", "zero"):
+        raise InvalidInputError(f"forces must be 'balanced', 'hertz' or 'zero', got {forces!r}")
+    if not 0 < z_mean < 12:
+        raise InvalidInputError(f"z_mean must lie in (0, 12), got {z_mean!r}")
+
+
+def _contact_forces(forces, n, pairs, nrm, fn0, wg, axis, sign, gw0):
+    """(force on grain i of each pair, wall force magnitudes): zero, the Hertz-like overlap
+    forces, or those balanced by least squares (``_balance``)."""
+    f_on_i = -fn0[:, None] * nrm  # repulsive: grain i pushed away from j
+    if forces == "zero":
+        return np.zeros_like(f_on_i), np.zeros_like(gw0)
+    if forces == "hertz":
+        return f_on_i, gw0
+    return _balance(n, pairs, nrm, f_on_i, wg, axis, sign, gw0)
+
+
 def synthetic_packing(n: int = 2000, phi: float = 0.58, *, radius: float = 0.5, z_mean: float = 4.5,
                       forces: str = "balanced", force_scale: float = 1.0, seed=0,
                       grow_sweeps: int = 80, relax_sweeps: int | None = None,
@@ -265,15 +288,7 @@ def synthetic_packing(n: int = 2000, phi: float = 0.58, *, radius: float = 0.5, 
     parameters, sweeps done, deepest overlap before contacts were set, force imbalance and the
     tensile fraction.
     """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
-        raise InvalidInputError(f"n must be an int >= 2, got {n!r}")
-    if not 0.3 < phi <= 0.62:
-        raise InvalidInputError(f"phi must lie in (0.3, 0.62] (dense but below random close "
-                                f"packing for this cheap algorithm), got {phi!r}")
-    if forces not in ("balanced", "hertz", "zero"):
-        raise InvalidInputError(f"forces must be 'balanced', 'hertz' or 'zero', got {forces!r}")
-    if not 0 < z_mean < 12:
-        raise InvalidInputError(f"z_mean must lie in (0, 12), got {z_mean!r}")
+    _check_arguments(n, phi, forces, z_mean)
     if relax_sweeps is None:  # cheap for small n, where convergence is slower
         relax_sweeps = int(max(120, min(1000, 2e7 // n)))
     rng = np.random.default_rng(seed)
@@ -299,15 +314,8 @@ def synthetic_packing(n: int = 2000, phi: float = 0.58, *, radius: float = 0.5, 
     gw0 = np.maximum(wdelta, 0.0) ** 1.5
     scale = force_scale / fn0.mean() if fn0.size and fn0.mean() > 0 else force_scale
     fn0, gw0 = fn0 * scale, gw0 * scale
-    f_on_i = -fn0[:, None] * nrm  # repulsive: grain i pushed away from j
+    f_on_i, gw = _contact_forces(forces, n, pairs, nrm, fn0, wg, axis, sign, gw0)
     imbalance = None
-    if forces == "zero":
-        f_on_i = np.zeros_like(f_on_i)
-        gw = np.zeros_like(gw0)
-    elif forces == "hertz":
-        gw = gw0
-    else:
-        f_on_i, gw = _balance(n, pairs, nrm, f_on_i, wg, axis, sign, gw0)
     wall_force = np.zeros((len(wg), 3))
     wall_force[np.arange(len(wg)), axis] = sign * gw
     fn_scalar = -np.einsum("ij,ij->i", f_on_i, nrm)  # > 0 compressive
