@@ -52,7 +52,7 @@ def graph_regions(a, b, n_grains, size, rng):
 
 def block_freedom(cl, labels):
     """(contacts in blocks, pinned ones, failed blocks, sum of the blocks' slice dof)."""
-    cone, (a, b) = cl.cone, cl._ends
+    cone, (a, b) = cl.cone, cl.contact_ends
     k = cone.d - 1
     A = cone.A.tocsr()
     inside = pinned = failed = dof = 0
@@ -86,7 +86,7 @@ def main(argv=None):
     print(cl)
     rows = []
     for size in args.blocks:
-        lab = graph_regions(*cl._ends, cl.n_grains, size, np.random.default_rng(args.seed))
+        lab = graph_regions(*cl.contact_ends, cl.n_grains, size, np.random.default_rng(args.seed))
         inside, pinned, failed, dof = block_freedom(cl, lab)
         rows.append({"block_grains": size, "blocks": int(lab.max() + 1), "failed": failed,
                      "contacts_in_blocks": inside, "pinned": pinned, "block_dof": dof})

@@ -113,7 +113,7 @@ def _kt(x):
 def boundary_depth(cl) -> np.ndarray:
     """Per cluster grain, its contact steps to the nearest grain with a contact leaving the
     cluster (0 for those; -1 where none is reachable)."""
-    a, b = cl._ends
+    a, b = cl.contact_ends
     edge = b >= 0
     nbr = [[] for _ in range(cl.n_grains)]
     for i, j in zip(a[edge], b[edge]):

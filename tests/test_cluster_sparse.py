@@ -189,7 +189,7 @@ def test_pinned_contacts_pick_the_weaker_end():
     """A contact pinned at zero force in every balanced network (margin ~1e-17 at the interior
     point optimum, against >= 1e-6 elsewhere) drops its end grain with fewer contacts."""
     cl = Cluster.from_packing(fcc_ball(), grains=list(range(1, 20)), mu=0.5)   # 6 outer grains
-    a, b = cl._ends
+    a, b = cl.contact_ends
     count = np.bincount(np.concatenate([a, b[b >= 0]]))
     inner = np.flatnonzero((b >= 0) & (count[a] != count[np.maximum(b, 0)]))
     for k, expect in ((inner[0], min((a[inner[0]], b[inner[0]]), key=lambda g: count[g])),

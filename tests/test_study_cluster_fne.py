@@ -103,7 +103,7 @@ def test_boundary_depth_is_the_contact_distance_to_the_free_boundary():
     on_boundary = np.zeros(cl.n_grains, bool)
     on_boundary[cl.contacts.a[cl.contacts.boundary]] = True
     assert np.array_equal(depth == 0, on_boundary) and depth.max() >= 2
-    a, b = cl._ends
+    a, b = cl.contact_ends
     edge = b >= 0
     for g in np.flatnonzero(depth > 0):
         nb = np.r_[b[edge][a[edge] == g], a[edge][b[edge] == g]]

@@ -273,6 +273,12 @@ class Cluster(ForceModel):
     def n_grains(self) -> int:
         return len(self.grain_ids)
 
+    @property
+    def contact_ends(self) -> tuple[np.ndarray, np.ndarray]:
+        """(a, b): the cluster-grain index at each end of each sampled contact, in the cone's
+        contact order; b = -1 where the contact leaves the cluster (a wall or an outside grain)."""
+        return self._ends
+
     def __repr__(self):
         return (f"Cluster(grains={self.n_grains}, contacts={self.cone.z}, mu={self.mu:g}, "
                 f"boundary={self.boundary}, dof={self.dof})")
