@@ -142,22 +142,7 @@ def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None
     (fractional times the side lengths: off by at most the tilt strain, harmless for a check of
     coincident points)."""
     periodic = check_periodic(periodic)
-    try:
-        pts = np.asarray(points, dtype=float)
-        box = np.asarray(box, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise VoronoiInputError(f"points and box must be numeric arrays ({exc})") from None
-    if box.shape != (3, 2) or not np.isfinite(box).all() or np.any(box[:, 1] <= box[:, 0]):
-        raise VoronoiInputError(f"box must be a finite (3, 2) array of (lo, hi) with lo < hi on each "
-                                f"axis, got {box.tolist() if box.size <= 12 else box.shape}")
-    if pts.ndim != 2 or pts.shape[1] != 3:
-        raise VoronoiInputError(f"points must have shape (n, 3), got {pts.shape}")
-    if pts.shape[0] == 0:
-        raise VoronoiInputError("no points: a Voronoi tessellation needs at least one grain")
-    if not np.isfinite(pts).all():
-        bad = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
-        raise VoronoiInputError(f"point row {bad} is not finite ({pts[bad].tolist()}); "
-                                "drop or fix NaN/inf positions")
+    pts, box = _check_arrays(points, box)
     lo, hi = box[:, 0], box[:, 1]
     tilted = tilt is not None and bool(np.any(np.asarray(tilt, float) != 0))
     if tilted:
@@ -179,23 +164,51 @@ def check_points(points, box, *, min_separation=MIN_SEPARATION, length_unit=None
     if not (np.isfinite(length_unit) and length_unit > 0):
         raise VoronoiInputError(f"length_unit must be a positive number, got {length_unit!r}")
     if pts.shape[0] > 1:
-        if periodic.any():  # minimum image along the periodic axes (boxsize 0: not periodic)
-            size = np.where(periodic, hi - lo, 0.0)
-            shifted = (cell.fractional(pts, box, tilt) * (hi - lo) if tilted
-                       else pts - np.where(periodic, lo, 0.0))
-            shifted[:, periodic] = np.minimum(shifted[:, periodic], np.nextafter(size[periodic], 0))
-            tree = cKDTree(shifted, boxsize=size)
-        else:
-            tree = cKDTree(pts)
-        close = tree.query_pairs(min_separation * length_unit, output_type="ndarray")
-        if close.size:
-            i, j = (int(v) for v in close[0])
-            raise CoincidentPointsError(
-                f"{len(close)} pair(s) of points closer than {min_separation:g} x {length_unit:.4g} "
-                f"(the length unit), e.g. rows {i} and {j} at {pts[i].tolist()} and "
-                f"{pts[j].tolist()}: their cells are undefined. Remove duplicated grains (a dump "
-                "holding the same atom twice?) before the tessellation.")
+        _check_separation(pts, box, periodic, tilt if tilted else None, min_separation, length_unit)
     return pts, box, length_unit
+
+
+def _check_arrays(points, box):
+    """(points, box) as float arrays of shapes (n, 3) and (3, 2), finite, lo < hi, n >= 1."""
+    try:
+        pts = np.asarray(points, dtype=float)
+        box = np.asarray(box, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise VoronoiInputError(f"points and box must be numeric arrays ({exc})") from None
+    if box.shape != (3, 2) or not np.isfinite(box).all() or np.any(box[:, 1] <= box[:, 0]):
+        raise VoronoiInputError(f"box must be a finite (3, 2) array of (lo, hi) with lo < hi on each "
+                                f"axis, got {box.tolist() if box.size <= 12 else box.shape}")
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise VoronoiInputError(f"points must have shape (n, 3), got {pts.shape}")
+    if pts.shape[0] == 0:
+        raise VoronoiInputError("no points: a Voronoi tessellation needs at least one grain")
+    if not np.isfinite(pts).all():
+        bad = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
+        raise VoronoiInputError(f"point row {bad} is not finite ({pts[bad].tolist()}); "
+                                "drop or fix NaN/inf positions")
+    return pts, box
+
+
+def _check_separation(pts, box, periodic, tilt, min_separation, length_unit):
+    """Refuse two points closer than min_separation x length_unit (minimum image along the
+    periodic axes; a tilted cell in its unsheared coordinates)."""
+    lo, hi = box[:, 0], box[:, 1]
+    if periodic.any():  # minimum image along the periodic axes (boxsize 0: not periodic)
+        size = np.where(periodic, hi - lo, 0.0)
+        shifted = (cell.fractional(pts, box, tilt) * (hi - lo) if tilt is not None
+                   else pts - np.where(periodic, lo, 0.0))
+        shifted[:, periodic] = np.minimum(shifted[:, periodic], np.nextafter(size[periodic], 0))
+        tree = cKDTree(shifted, boxsize=size)
+    else:
+        tree = cKDTree(pts)
+    close = tree.query_pairs(min_separation * length_unit, output_type="ndarray")
+    if close.size:
+        i, j = (int(v) for v in close[0])
+        raise CoincidentPointsError(
+            f"{len(close)} pair(s) of points closer than {min_separation:g} x {length_unit:.4g} "
+            f"(the length unit), e.g. rows {i} and {j} at {pts[i].tolist()} and "
+            f"{pts[j].tolist()}: their cells are undefined. Remove duplicated grains (a dump "
+            "holding the same atom twice?) before the tessellation.")
 
 
 def _wrap(pts, box, periodic):
