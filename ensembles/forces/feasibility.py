@@ -55,16 +55,10 @@ def _empty(nv):
     return _EMPTY[nv]
 
 
-def slice_interior_point(cone: ForceCone, t_max: float | None = None) -> InteriorPoint:
-    """Solve the interior-point problem for ``cone``; raise InfeasibleContactsError without interior.
-
-    For a cone the normalisation is p = c . x = 1; for an affine set (prescribed forces,
-    ``cone.anchor``) it is A x = A anchor, and ``t_max`` bounds the margin (the set may be
-    unbounded).
-    """
-    global _SETTINGS
-    if _SETTINGS is None:
-        _SETTINGS = _settings()
+def _margin_problem(cone, t_max):
+    """Clarabel's (A, b, cones) of max t over (x, t): the balance rows A x = 0 (or = A anchor),
+    the slice p = 1 (not for an affine set), (f_j - t, tau_j / mu) in each second-order cone
+    (f_j - t >= 0 frictionless) and t <= t_max when given."""
     z, d, m = cone.z, cone.d, cone.m
     it = m                          # variables: x, then t
     a = sparse.coo_matrix(cone.A)
@@ -102,6 +96,23 @@ def slice_interior_point(cone: ForceCone, t_max: float | None = None) -> Interio
         b[-1] = t_max
         cones.append(clarabel.NonnegativeConeT(1))
     a_mat = _csc(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), (n_rows, nv))
+    return a_mat, b, cones
+
+
+def slice_interior_point(cone: ForceCone, t_max: float | None = None) -> InteriorPoint:
+    """Solve the interior-point problem for ``cone``; raise InfeasibleContactsError without interior.
+
+    For a cone the normalisation is p = c . x = 1; for an affine set (prescribed forces,
+    ``cone.anchor``) it is A x = A anchor, and ``t_max`` bounds the margin (the set may be
+    unbounded).
+    """
+    global _SETTINGS
+    if _SETTINGS is None:
+        _SETTINGS = _settings()
+    z, m = cone.z, cone.m
+    it = m                          # variables: x, then t
+    a_mat, b, cones = _margin_problem(cone, t_max)
+    nv = m + 1
     p_mat = _empty(nv)
     q = np.zeros(nv)
     q[it] = -1.0
