@@ -70,6 +70,12 @@ def test_rvs_rng_forms():
             d.rvs(bad, rng=1)
 
 
+@pytest.mark.parametrize("method", ["pdf", "logpdf", "cdf", "sf", "ppf"])
+def test_non_numeric_input_is_refused(method):
+    with pytest.raises(InvalidInputError, match="must be a number or an array of numbers"):
+        getattr(KGamma(2.0, 1.0), method)("a")
+
+
 def test_repr():
     assert repr(KGamma(2, 0.5, 1)) == "KGamma(k=2.0, theta=0.5, loc=1.0)"
 

@@ -27,8 +27,12 @@ class SmallSampleWarning(RuntimeWarning):
 
 
 def _no_nan(x, name):
-    """Return ``x`` as a float array; NaN raises InvalidInputError (no silent NaN output)."""
-    arr = np.asarray(x, dtype=float)
+    """Return ``x`` as a float array; NaN or a value that is not a number raises
+    InvalidInputError (no silent NaN output)."""
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be a number or an array of numbers ({exc})") from None
     if np.isnan(arr).any():
         raise InvalidInputError(f"{name} contains NaN; remove or replace the NaN values")
     return arr

@@ -50,7 +50,7 @@ def _check_sample(x, loc, *, free_loc_ok=True):
     else:
         loc = _finite_scalar(loc, "loc")
         if loc >= x.min():
-            raise FitError(f"loc={loc!r} must be below min(x)={x.min()!r}; lower loc or fit it (loc=None)")
+            raise FitError(f"loc={loc!r} must be below min(x)={float(x.min())!r}; lower loc or fit it (loc=None)")
     if x.size < 50:
         warnings.warn(f"only {x.size} values (< 50): k-gamma error bars unreliable",
                       SmallSampleWarning, stacklevel=3)
