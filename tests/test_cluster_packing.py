@@ -133,6 +133,9 @@ def test_box_selection():
     assert set(wide.grain_ids) | set(wide.dropped) == set(pk.ids[inside])
     with pytest.raises(InvalidInputError, match="x0 < x1"):
         Cluster.from_packing(pk, box=(hi, lo))
+    for ragged in (((0, 0, 0), (1, 1)), ("a", "b"), [lo]):
+        with pytest.raises(InvalidInputError, match="box must be"):
+            Cluster.from_packing(pk, box=ragged)
     with pytest.raises(InvalidInputError, match="no grain centre lies in the box"):
         Cluster.from_packing(pk, box=(lo + 5, hi + 5))
     with pytest.raises(InvalidInputError, match="give one of"):

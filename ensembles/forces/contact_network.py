@@ -56,10 +56,14 @@ def select_box(packing, box) -> np.ndarray:
 
     The packing's interior (centres at least 3 mean diameters from every wall, as in
     ``dem_reference.analysis``) is ``packing.box.T + [[3 d], [-3 d]]`` with d = 2 mean(radii)."""
-    box = np.asarray(box, float)
+    try:
+        box = np.asarray(box, float)
+    except (TypeError, ValueError):
+        box = np.full(0, np.nan)           # ragged or not numbers: refused below
     if box.shape != (2, 3) or not np.all(np.isfinite(box)) or np.any(box[1] <= box[0]):
+        shown = box.tolist() if box.size else "not two rows of three numbers"
         raise InvalidInputError(f"box must be ((x0, y0, z0), (x1, y1, z1)) with x0 < x1, y0 < y1, "
-                                f"z0 < z1, got {box.tolist()}")
+                                f"z0 < z1, got {shown}")
     pos = np.asarray(packing.positions, float)
     inside = np.all((pos >= box[0]) & (pos <= box[1]), axis=1)
     if not inside.any():
