@@ -8,6 +8,7 @@ are one space).
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -15,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
 _BLOCK = re.compile(r"```python\n(.*?)```\n(.*?)(?=```|\n## |\Z)", re.S)
 
 _RUNNER = r"""
@@ -63,7 +65,9 @@ def test_the_readme_has_snippets_with_outputs():
 def test_readme_snippets_print_what_the_readme_says(tmp_path):
     found = snippets(README.read_text())
     proc = subprocess.run([sys.executable, "-c", _RUNNER], input=json.dumps([c for c, _ in found]),
-                          capture_output=True, text=True, cwd=tmp_path, timeout=900)
+                          capture_output=True, text=True, cwd=tmp_path, timeout=900,
+                          env={**os.environ, "PYTHONPATH": os.pathsep.join(   # this checkout's code
+                              [str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p])})
     assert proc.returncode == 0, proc.stderr[-3000:]
     outputs = json.loads(proc.stdout.strip().splitlines()[-1])
     for (code, expected), got in zip(found, outputs):

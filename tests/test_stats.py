@@ -65,8 +65,8 @@ def test_rvs_rng_forms():
     with pytest.raises(InvalidInputError, match="rng must be"):
         d.rvs(3, rng="seed")
     assert np.shape(d.rvs([2, 3])) == (2, 3) and d.rvs(0).size == 0 and np.ndim(d.rvs()) == 0
-    for bad in (-1, 2.5, (2, -1), True, "3"):
-        with pytest.raises(InvalidInputError, match="size must be None, an int >= 0"):
+    for bad in (-1, 2.5, (2, -1), True, "3", [2, None]):
+        with pytest.raises(InvalidInputError, match="size must be an integer >= 0"):
             d.rvs(bad, rng=1)
 
 
@@ -484,3 +484,5 @@ def test_fits_are_scale_equivariant_and_refuse_unrepresentable_scales(fit, rel):
     for c in (1e-300, 1e200):
         with pytest.raises(InvalidInputError, match="magnitude"):
             fit(x * c, 0.0)
+    with pytest.raises(InvalidInputError, match="magnitude"):      # x fine, x - loc too large
+        fit(x * 1e130, -1e160)

@@ -276,8 +276,12 @@ class Cluster(ForceModel):
     @property
     def contact_ends(self) -> tuple[np.ndarray, np.ndarray]:
         """(a, b): the cluster-grain index at each end of each sampled contact, in the cone's
-        contact order; b = -1 where the contact leaves the cluster (a wall or an outside grain)."""
-        return self._ends
+        contact order; b = -1 where the contact leaves the cluster (a wall or an outside grain).
+        Read-only views."""
+        views = tuple(e.view() for e in self._ends)
+        for v in views:
+            v.flags.writeable = False
+        return views
 
     def __repr__(self):
         return (f"Cluster(grains={self.n_grains}, contacts={self.cone.z}, mu={self.mu:g}, "

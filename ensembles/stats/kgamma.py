@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-from dem_reference.checks import real
+from dem_reference.checks import count, real
 from ensembles.errors import InvalidInputError
 
 __all__ = ["KGamma", "KGammaFit", "SmallSampleWarning"]
@@ -99,13 +99,12 @@ class KGamma:
 
 
 def _shape(size):
-    """``size`` checked: None, an int >= 0 or a tuple of them."""
-    dims = (size,) if size is None or not isinstance(size, (tuple, list)) else tuple(size)
-    ok = size is None or all(isinstance(d, (int, np.integer)) and not isinstance(d, bool) and d >= 0
-                             for d in dims)
-    if not ok:
-        raise InvalidInputError(f"size must be None, an int >= 0 or a tuple of them, got {size!r}")
-    return size if size is None or not isinstance(size, list) else tuple(size)
+    """``size`` checked: None, an int >= 0 or a tuple of them (``dem_reference.checks.count``)."""
+    if size is None:
+        return None
+    if isinstance(size, (tuple, list)):
+        return tuple(count(d, "size", minimum=0) for d in size)
+    return count(size, "size", minimum=0)
 
 
 def make_rng(rng):

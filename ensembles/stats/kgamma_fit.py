@@ -18,7 +18,7 @@ from .kgamma import KGammaFit, SmallSampleWarning, _finite_scalar, make_rng
 __all__ = ["fit_moments", "fit_mle", "fit_lsq", "fit_kgamma"]
 
 _ERRORS = ("asymptotic", "bootstrap")
-#: the range of max |x| the fits accept (the covariance of theta ~ x^2 stays representable)
+#: the range of max |x - loc| the fits accept (variances ~ x^2 stay representable)
 MAGNITUDE = (1e-140, 1e140)
 
 
@@ -37,13 +37,6 @@ def _check_sample(x, loc, *, free_loc_ok=True):
         raise FitError(f"a k-gamma fit needs at least 3 values, got {x.size}; collect more data")
     if np.ptp(x) == 0:
         raise FitError("all values are equal (zero variance): k and theta are undefined")
-    top = np.abs(x).max()
-    if not MAGNITUDE[0] < top < MAGNITUDE[1]:
-        raise InvalidInputError(f"x's magnitude (max |x| = {top:.1e}) lies outside "
-                                f"({MAGNITUDE[0]:.0e}, {MAGNITUDE[1]:.0e}), where the fits' "
-                                "covariances (x^2) and moments (x^4) cannot be represented; fit "
-                                "x / c for a c of the data's order and multiply theta, loc and "
-                                "their errors by c")
     if loc is None:
         if not free_loc_ok:
             raise InvalidInputError("this fit needs a known loc; use fit_mle(x, loc=None) to fit loc")
@@ -51,6 +44,13 @@ def _check_sample(x, loc, *, free_loc_ok=True):
         loc = _finite_scalar(loc, "loc")
         if loc >= x.min():
             raise FitError(f"loc={loc!r} must be below min(x)={float(x.min())!r}; lower loc or fit it (loc=None)")
+    top = np.abs(x if loc is None else x - loc).max()
+    if not MAGNITUDE[0] < top < MAGNITUDE[1]:
+        raise InvalidInputError(f"the data's magnitude (max |x - loc| = {top:.1e}) lies outside "
+                                f"({MAGNITUDE[0]:.0e}, {MAGNITUDE[1]:.0e}), where the fits' "
+                                "variances (x^2) cannot be represented; fit x / c (and loc / c) "
+                                "for a c of the data's order and multiply theta, loc and their "
+                                "errors by c")
     if x.size < 50:
         warnings.warn(f"only {x.size} values (< 50): k-gamma error bars unreliable",
                       SmallSampleWarning, stacklevel=3)

@@ -60,7 +60,9 @@ class ColumnCache:
         self.slot_of = np.full(z, -1, dtype=np.int64)      # filled slot, or -1 (the kernel's)
         self.used = 0
         self.groups = []       # contacts per fill_contacts call, in slot order (refill replays them)
-        self.fills, self.fill_seconds = 0, 0.0             # column fills (not part of the state)
+        # column fills and their seconds under this metric, by every chain that shares it (not
+        # part of the state)
+        self.fills, self.fill_seconds = 0, 0.0
 
     @property
     def room(self):
