@@ -81,6 +81,26 @@ def _start(model, pilot, chain, method, k, fmax, alpha):
     return x
 
 
+def _run_chunk(cone, local, moves, x, out, thin, fmax, anchor, coordinate, p_block):
+    """Advance the chain at ``x`` (in place) by len(out) stored points, ``thin`` moves apart,
+    into ``out``, with the kernel of its kind; returns its stuck moves. ``p_block``: the slice
+    kernel's values of p for these rows (empty during burn-in), None for the other kernels."""
+    directions, rates, pweights = moves
+    size, width = len(out), max(cone.d - 1, 1)
+    if local is not None:
+        return run_local_chain(x, local.cptr, local.con, local.blk, local.rates, directions,
+                               rates, cone.z, width, cone.mu, fmax, size, thin, cone.null, anchor,
+                               pweights, out)
+    if len(directions) == 0:   # dof 1: the slice is one point
+        out[:] = x
+        return 0
+    if p_block is not None:
+        return run_slice_chain(x, directions, cone.z, width, cone.mu, size, thin, cone.null,
+                               pweights, p_block, out)
+    return run_chain(x, directions, rates, cone.z, width, cone.mu, fmax, size, thin, coordinate,
+                     cone.null, anchor, pweights, out)
+
+
 def sample(model, method, alpha, n, chains, ss, setup_seed, chain_seeds, thin, burn, progress,
            total_pressure, options):
     """Kernel chains of ``method`` (factorised, rounded, plain, or local on a dense cluster).
@@ -118,21 +138,12 @@ def sample(model, method, alpha, n, chains, ss, setup_seed, chain_seeds, thin, b
         todo = [(None, burn)] + [(i, min(_CHUNK, per_chain - i)) for i in range(0, per_chain, _CHUNK)]
         for start, size in todo:
             out = np.empty((size, cone.m)) if start is None else block[start:start + size]
-            if local is not None:
-                stuck += run_local_chain(x, local.cptr, local.con, local.blk, local.rates,
-                                         directions, rates, cone.z, max(cone.d - 1, 1), cone.mu,
-                                         fmax, size, thin, cone.null, anchor, pweights, out)
-            elif len(directions) == 0:   # dof 1: the slice is one point
-                out[:] = x
-            elif slice_kernel:
+            p_block = None
+            if slice_kernel:
                 lo_row = c * per_chain + (0 if start is None else start)
-                stuck += run_slice_chain(x, directions, cone.z, max(cone.d - 1, 1), cone.mu, size,
-                                         thin, cone.null, pweights,
-                                         no_scale if start is None else p[lo_row:lo_row + size], out)
-            else:
-                stuck += run_chain(x, directions, rates, cone.z, max(cone.d - 1, 1), cone.mu,
-                                   fmax, size, thin, options.direction == "coordinate", cone.null,
-                                   anchor, pweights, out)
+                p_block = no_scale if start is None else p[lo_row:lo_row + size]
+            stuck += _run_chunk(cone, local, (directions, rates, pweights), x, out, thin, fmax,
+                                anchor, options.direction == "coordinate", p_block)
             if start is not None:
                 bar.update(size)
     bar.close()
