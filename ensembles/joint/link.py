@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..stats.classes import values_and_classes
 from ..stats.lines import LineFit, linear_fit  # noqa: F401  (their home is stats; kept importable here)
 
 
@@ -16,12 +17,7 @@ def class_means(values, classes, min_count: int = 1):
     """Per class: (class values, means, standard errors of the mean, counts); classes with fewer
     than ``min_count`` members are left out (they are reported by ``counts`` of the caller). A
     class of one member has no standard error: NaN (not 0, which would weigh it infinitely)."""
-    v = np.asarray(values, dtype=float)
-    c = np.asarray(classes)
-    if v.ndim != 1 or v.shape != c.shape:
-        raise InvalidInputError(f"values and classes must be 1D of one length, got {v.shape}, {c.shape}")
-    if not np.all(np.isfinite(v)):
-        raise InvalidInputError("values contain NaN or inf; drop those grains first")
+    v, c = values_and_classes(values, classes)
     keys, inv, counts = np.unique(c, return_inverse=True, return_counts=True)
     means = np.bincount(inv, weights=v) / counts
     sq = np.bincount(inv, weights=v ** 2) / counts

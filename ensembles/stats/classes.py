@@ -70,6 +70,18 @@ class ClassFits:
         return rows
 
 
+def values_and_classes(values, classes):
+    """``values`` as finite floats and ``classes`` beside them, both 1D of one length (the input
+    check of every per-class computation); InvalidInputError otherwise."""
+    v = np.asarray(values, dtype=float)
+    c = np.asarray(classes)
+    if v.ndim != 1 or v.shape != c.shape:
+        raise InvalidInputError(f"values and classes must be 1D of one length, got {v.shape}, {c.shape}")
+    if not np.all(np.isfinite(v)):
+        raise InvalidInputError("values contain NaN or inf; drop those grains first")
+    return v, c
+
+
 def _integer_labels(c):
     """The class labels as integers (face or contact counts); anything else is refused, so that
     labels 4.2 and 4.7 are never merged into class 4."""
@@ -92,12 +104,7 @@ def fit_by_class(values, classes, *, methods=("moments", "mle", "lsq"), min_coun
     k = (mean - k v_min)^2 / var self-consistently, and the MLE/LSQ fits use the moments' k for
     the location.
     """
-    v = np.asarray(values, dtype=float)
-    c = np.asarray(classes)
-    if v.ndim != 1 or v.shape != c.shape:
-        raise InvalidInputError(f"values and classes must be 1D of one length, got {v.shape}, {c.shape}")
-    if not np.all(np.isfinite(v)):
-        raise InvalidInputError("values contain NaN or inf; drop those grains first")
+    v, c = values_and_classes(values, classes)
     c = _integer_labels(c)
     min_count = count(min_count, "min_count", 3)
     if isinstance(methods, str):
