@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import dem_reference
+from dem_reference import gates
 from ensembles.errors import InvalidInputError
 
 
@@ -112,3 +113,24 @@ def test_reference_refuses_what_it_would_misread():
         with pytest.raises(InvalidInputError, match=match):
             dem_reference.reference(*args, **kw)
     assert dem_reference.reference("55.5") == dem_reference.reference(55.5)
+
+
+def test_paper_size_reference_is_what_its_readme_says():
+    """N = 80000 at 55.5 Pa, the tilted periodic box (2 ranks): every gate recomputed from the
+    shipped dumps passes, and equals what the run recorded in run.json from its full dumps (the
+    shipped dumps keep only the columns the analysis reads); tilt strains stay under 1e-4."""
+    folder = dem_reference.reference(55.5, grains=80000, boundary="periodic_tilt")
+    rec = json.loads((folder / "run.json").read_text())
+    assert rec["grains"] == 80000 and rec["ranks"] == 2 and rec["status"] == "converged"
+    pk = dem_reference.load(folder)
+    assert pk.n_grains == 80000 and np.asarray(pk.periodic).all()
+    block = gates.evaluate(pk)
+    assert block["failed"] == []
+    recorded = rec["final"]["gates"]["gates"]
+    for name in ("interior_stress", "q_over_p"):
+        assert block["gates"][name]["value"] == pytest.approx(recorded[name]["value"], rel=1e-9)
+    assert block["gates"]["quarters"]["deviation"] == pytest.approx(recorded["quarters"]["deviation"], rel=1e-9)
+    assert abs(block["gates"]["interior_stress"]["value"] - 1) < 1e-3
+    assert block["gates"]["q_over_p"]["value"] < 2e-3
+    side = np.diff(np.asarray(rec["final"]["box"]), axis=1).ravel()
+    assert np.max(np.abs(pk.tilt)) / side.min() < 1e-4
