@@ -6,6 +6,10 @@ with those --out folders). For the 9-shell cluster's inner non-rattler grains, p
 and per depth in the 9-shell cluster (contact steps to its boundary, 1, 2, 3, 4+): the sampled k
 in the 9-shell cluster and in the 13-shell one, over the DEM's whole-packing k. The grains are
 the same; only their distance from the free boundary differs (about 4 steps more in the larger).
+The checkpoints hold the billiard's points on the slice c . x = 1; the study's samples are those
+times a total pressure drawn from a Gamma law of shape dof (``to_force_units``), whose spread
+lowers a pooled k by ~1/dof relative: hence the 0.1-0.4% between the first two lines printed and
+the records' k. The ratios below use the slice's points in both clusters.
 
 Run from the repository root:
     python records/studies/cluster_depth_nested_N80000_2026-12-25/nested.py
