@@ -14,7 +14,8 @@ keeps only run.json, its deck and relaxed.restart: the runner then treats it as 
 other pressures start from its relaxed state. ``ship`` copies every converged run that is not
 shipped yet into ``dem_reference/packings/P<P>/``: its final dumps gzip -9 (the atom and contact
 dumps with only the columns the analysis reads, :mod:`dem_reference.slim`), run.json, the deck
-and a log excerpt (head of the first log, tail of the last).
+and a log excerpt (head of the first log, tail of the last; a stash keeps that head in
+``log_head.txt``, so a run resumed on another machine ships it too).
 """
 from __future__ import annotations
 
@@ -47,6 +48,21 @@ def _gunzip(src: Path, dst: Path) -> None:
         shutil.copyfileobj(fi, fo)
 
 
+#: lines of the first invocation's log kept as the head of a shipped run's log excerpt
+HEAD_LINES = 30
+#: where a stash (and a restored run) keeps that head: a restored run has only its later logs
+LOG_HEAD = "log_head.txt"
+
+
+def _log_head(run: Path) -> list[str]:
+    """The first lines of the run's first log: the kept head of a restored run, else its first
+    log's (by name: log.001 is the first invocation's)."""
+    if (run / LOG_HEAD).exists():
+        return (run / LOG_HEAD).read_text(errors="replace").splitlines()
+    logs = sorted((run / "logs").glob("log.*"))
+    return logs[0].read_text(errors="replace").splitlines()[:HEAD_LINES] if logs else []
+
+
 def save(runs: Path, to: Path) -> list[str]:
     saved = []
     for run in sorted(p for p in runs.glob("P*") if (p / "run.json").exists()):
@@ -69,6 +85,9 @@ def save(runs: Path, to: Path) -> list[str]:
         if logs and not finished:
             tail = logs[-1].read_text(errors="replace").splitlines()[-200:]
             (dst / "log_tail.txt").write_text("\n".join(tail) + "\n")
+        head = _log_head(run)
+        if head:
+            (dst / LOG_HEAD).write_text("\n".join(head) + "\n")
         saved.append(run.name)
     return saved
 
@@ -80,7 +99,7 @@ def restore(runs: Path, src: Path) -> list[str]:
         if dst.exists() and (checkpoints(dst) or (dst / "final").exists() and any((dst / "final").iterdir())):
             continue          # a local run is further along (or as far): keep it
         dst.mkdir(parents=True, exist_ok=True)
-        for name in KEEP:
+        for name in (*KEEP, LOG_HEAD):
             if (run / name).exists():
                 shutil.copy2(run / name, dst / name)
         if (run / "stl").is_dir():
@@ -124,9 +143,8 @@ def ship(runs: Path, to: Path) -> list[str]:
             if (run / name).exists():
                 shutil.copy2(run / name, dst / name)
         logs = sorted((run / "logs").glob("log.*"))
-        head = logs[0].read_text(errors="replace").splitlines()[:30]
         tail = logs[-1].read_text(errors="replace").splitlines()[-60:]
-        (dst / "log_excerpt.txt").write_text("\n".join(head + ["..."] + tail) + "\n")
+        (dst / "log_excerpt.txt").write_text("\n".join(_log_head(run) + ["..."] + tail) + "\n")
         shipped.append(run.name)
     return shipped
 

@@ -72,6 +72,27 @@ def test_save_then_restore_round_trip(tmp_path, monkeypatch):
 
 
 
+def test_a_restored_run_ships_the_head_of_its_first_log(tmp_path):
+    """A run stashed, restored elsewhere (its logs stay behind) and resumed there ships the head
+    of its first invocation's log, not of the resumed one's."""
+    runs, repo, back, packings = (tmp_path / d for d in ("runs", "repo", "back", "packings"))
+    fake_run(runs, "P55.5", "running", step=1000)
+    stash.save(runs, repo)
+    assert (repo / "P55.5" / stash.LOG_HEAD).read_text().splitlines() == [f"line {i}" for i in range(30)]
+    stash.restore(back, repo)
+    run = back / "P55.5"
+    assert not list((run / "logs").glob("log.*"))
+    (run / "logs" / "log.002.lammps").write_text("\n".join(f"resumed {i}" for i in range(100)))
+    stash.save(back, repo)                      # a second stash keeps the first log's head
+    assert (repo / "P55.5" / stash.LOG_HEAD).read_text().startswith("line 0\n")
+    write_final(run / "final", synthetic_packing(40, 0.5, seed=2))
+    (run / "run.json").write_text(json.dumps({"status": "converged"}))
+    assert stash.ship(back, packings) == ["P55.5"]
+    excerpt = (packings / "P55.5" / "log_excerpt.txt").read_text().splitlines()
+    assert excerpt[:2] == ["line 0", "line 1"] and excerpt[30] == "..." and excerpt[-1] == "resumed 99"
+    assert not (packings / "P55.5" / stash.LOG_HEAD).exists()
+
+
 def test_shipped_run_records_hold_no_machine_paths():
     """run.json of the shipped packings: paths relative to the run directory, executables by name."""
     import re
