@@ -15,7 +15,10 @@ their error bars do (issue #18: the global k of 55.5 Pa is 2.26 by moments, 1.81
   and moments on p divided by the local mean pressure (the grains of each of ``cells``^3 cells of
   the interior box, times the global mean): how much of k_f(z) is the unevenness of the field;
 - s(z) slope, k_v(s) slope (V_min = 1.325 v_grain) and chi per s class (inverse-variance mean, in
-  d^3).
+  d^3);
+- the k_f(z) and k_v(s) slopes again over the same classes for every packing (z = 3..6, s =
+  13..17, ``COMMON_Z`` / ``COMMON_S``): a larger packing fits more classes, and both laws bend at
+  the ends of their range, so the all-class slopes of different N are not like for like.
 
 Every weighted line and mean carries its chi^2/dof, and its error is Birge-scaled where that
 exceeds 1 (``ensembles.stats.lines``). Writes finite_size.json (with provenance) and
@@ -31,6 +34,7 @@ import warnings
 import numpy as np
 from dem_reference import gates
 from dem_reference.analysis import VMIN_OVER_VGRAIN
+from ensembles.errors import FitError
 from ensembles.provenance import provenance, write_json_atomic
 from ensembles.stats import fit_by_class, fit_lsq, fit_mle, fit_moments
 
@@ -40,6 +44,11 @@ from .link import laws
 
 MIN_COUNT = 100
 METHODS = ("moments", "mle", "lsq")
+#: classes every reference here fits (>= MIN_COUNT grains from N = 5000 up): the k_f(z) and k_v(s)
+#: slopes over them compare packings of different N like for like (a larger packing fits more
+#: classes, and the laws bend at the ends: records/dem/finite_size_tilt_N80000_2026-12-25)
+COMMON_Z = (3, 6)
+COMMON_S = (13, 17)
 
 
 def _value(value, err=None, fit=None):
@@ -83,6 +92,15 @@ def _global_fits(p):
     return out
 
 
+def _common(fits, between):
+    """The moments line over the classes ``between`` (None where fewer than two are fitted)."""
+    try:
+        line = fits.line("moments", between=between)
+    except FitError:
+        return None
+    return _value(line.slope, line.slope_err, line)
+
+
 def _kf_lines(p, z, p_local, min_count):
     out = {}
     with warnings.catch_warnings():
@@ -93,6 +111,7 @@ def _kf_lines(p, z, p_local, min_count):
                                ("moments_local_mean", loc, "moments")):
         line = fits.line(method)
         out[name] = _value(line.slope, line.slope_err, line)
+    out["moments_common"] = _common(raw, COMMON_Z)
     return out
 
 
@@ -123,6 +142,7 @@ def row(folder, cells=4, min_count=MIN_COUNT) -> dict:
         "k_f_of_z_slope": _kf_lines(p, z, p_local, min_count),
         "s_of_z_slope": _value(s_line.slope, s_line.slope_err, s_line),
         "k_v_of_s_slope": _value(kv.slope, kv.slope_err, kv),
+        "k_v_of_s_slope_common": _common(kv_fits, COMMON_S),
         "chi_per_s_over_d3": _value(chi.value / d3, chi.err / d3, chi),
         "local_mean_cells": cells,
     }
@@ -142,7 +162,8 @@ def _f(x, fmt):
 def markdown(rows) -> list:
     head = ["packing", "N", "boundary", "p_int/P", "max quarter dev", "q/p", "phi_int", "mean z",
             "k (mom / MLE / LSQ)", "alpha^-1 mN (mom)", "k_f(z) slope (mom / LSQ / local mean)",
-            "s(z) slope", "k_v(s) slope", "chi per s / d^3"]
+            f"k_f(z) slope z = {COMMON_Z[0]}..{COMMON_Z[1]}", "s(z) slope", "k_v(s) slope",
+            f"k_v(s) slope s = {COMMON_S[0]}..{COMMON_S[1]}", "chi per s / d^3"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         gl, kf = r["global"], r["k_f_of_z_slope"]
@@ -153,7 +174,8 @@ def markdown(rows) -> list:
             _f(r["quarters_max_deviation"], ".3f"), _f(r["q_over_p"], ".3f"), f"{r['interior_phi']:.4f}",
             f"{r['mean_z']:.3f}", " / ".join(_v(gl[m]["k"]) for m in METHODS), _v(ainv, 3),
             " / ".join(_v(kf[m]) for m in ("moments", "lsq", "moments_local_mean")),
-            _v(r["s_of_z_slope"], 3), _v(r["k_v_of_s_slope"]), _v(r["chi_per_s_over_d3"], 4)]) + " |")
+            _v(kf.get("moments_common")), _v(r["s_of_z_slope"], 3), _v(r["k_v_of_s_slope"]),
+            _v(r.get("k_v_of_s_slope_common")), _v(r["chi_per_s_over_d3"], 4)]) + " |")
     lines.append("")
     lines.append("Errors 1 sigma; [chi^2/dof] of each weighted line or mean, whose error is "
                  "Birge-scaled where chi^2/dof > 1. Gates: " + gates.SOURCE + ".")

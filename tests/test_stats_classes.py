@@ -69,3 +69,29 @@ def test_asking_for_a_method_that_was_not_fitted():
     for call in (lambda: cf.line("mle"), lambda: cf.weighted_theta("foo")):
         with pytest.raises(InvalidInputError, match="refit with methods"):
             call()
+
+
+def test_line_between_takes_only_those_classes():
+    """``line(between=(lo, hi))`` is the weighted line through the fitted classes lo..hi, and a
+    law that bends outside them does not move it; bad ranges are typed errors."""
+    from ensembles.errors import FitError
+    from ensembles.stats.lines import linear_fit
+    rng = np.random.default_rng(3)
+    v, s = synthetic(rng, sizes={11: 3000, 12: 3000, 13: 3000, 14: 3000, 15: 3000, 16: 3000})
+    bent = v.copy()                                   # class 11 off the line: k 40, not 12.9
+    bent[s == 11] = KGamma(40.0, 0.0085, 40.0 * 0.1).rvs(int((s == 11).sum()), rng)
+    fits = fit_by_class(bent, s, methods=("moments",), min_count=50, loc_per_unit_k=0.1)
+    x, k, e = fits.column("moments", "k")
+    keep = (x >= 12) & (x <= 15)
+    ref = linear_fit(x[keep], k[keep], e[keep])
+    mid = fits.line("moments", between=(12, 15))
+    assert (mid.slope, mid.slope_err, mid.chi2) == (ref.slope, ref.slope_err, ref.chi2)
+    assert abs(mid.slope - 2.9) < 5 * mid.slope_err                 # the bent class 11 left out
+    full = fits.line("moments")                       # through class 11 too: off, and it says so
+    assert full.chi2 / full.dof > 50 and abs(full.slope - mid.slope) > 1
+    with pytest.raises(FitError, match="only 1 fitted class"):
+        fits.line("moments", between=(16, 20))
+    with pytest.raises(InvalidInputError, match="lo must not exceed hi"):
+        fits.line("moments", between=(15, 12))
+    with pytest.raises(InvalidInputError, match="pair"):
+        fits.line("moments", between=12)

@@ -44,6 +44,13 @@ def test_row_of_the_shipped_packing_joins_its_pieces():
     assert set(r["gates_failed"]) == {"interior_stress", "quarters", "q_over_p"}   # issue #18's table
     for line in (*r["k_f_of_z_slope"].values(), r["s_of_z_slope"], r["k_v_of_s_slope"]):
         assert line["err"] > 0 and line["birge"] == pytest.approx(max(1.0, np.sqrt(line["chi2"] / line["dof"])))
+    # the like-for-like slopes: the same per-class moments fits, only the common classes
+    from ensembles.stats import fit_by_class
+    kf = fit_by_class(g.pressure, g.contacts, methods=("moments",), min_count=finite_size.MIN_COUNT)
+    assert r["k_f_of_z_slope"]["moments_common"]["value"] == pytest.approx(
+        kf.line("moments", between=finite_size.COMMON_Z).slope, rel=1e-12)
+    assert r["k_f_of_z_slope"]["moments_common"]["dof"] == finite_size.COMMON_Z[1] - finite_size.COMMON_Z[0] - 1
+    assert r["k_v_of_s_slope_common"]["dof"] == finite_size.COMMON_S[1] - finite_size.COMMON_S[0] - 1
 
 
 def test_command_writes_the_table(tmp_path):

@@ -43,10 +43,24 @@ class ClassFits:
         errs = np.array([getattr(self.fits[method][s], f"{name}_err") for s in labels])
         return np.array(labels, dtype=float), vals, errs
 
-    def line(self, method="moments"):
+    def line(self, method="moments", between=None):
         """Weighted line k = a label + b through the fitted classes (a :class:`.lines.LineFit`,
-        errors Birge-scaled when the classes scatter beyond their errors)."""
+        errors Birge-scaled when the classes scatter beyond their errors). ``between=(lo, hi)``:
+        through the fitted classes lo <= label <= hi only, so that packings of different sizes
+        (more classes pass ``min_count`` in a larger one) are compared over the same classes."""
         x, k, e = self.column(method, "k")
+        if between is not None:
+            try:
+                lo, hi = (float(b) for b in between)
+            except (TypeError, ValueError):
+                raise InvalidInputError(f"between must be a pair (lo, hi) of class labels, got {between!r}") from None
+            if not lo <= hi:
+                raise InvalidInputError(f"between = {between!r}: lo must not exceed hi")
+            keep = (x >= lo) & (x <= hi)
+            if keep.sum() < 2:
+                raise FitError(f"only {int(keep.sum())} fitted class(es) in {lo:g}..{hi:g} (fitted: "
+                               f"{[int(v) for v in x]}); widen the range or lower min_count")
+            x, k, e = x[keep], k[keep], e[keep]
         return linear_fit(x, k, e)
 
     def weighted_theta(self, method="moments"):
