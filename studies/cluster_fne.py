@@ -57,6 +57,17 @@ DEPTH_BINS, DEPTH_MIN_GRAINS = 4, 20
 LONG_SAMPLES, LOCAL_SAMPLES = 400, 4000
 
 
+def inner_nonrattlers(cl, table):
+    """(mask over the cluster's grains, their rows in ``table``): the inner grains (no contact
+    leaving the cluster) that are not rattlers, the grains compared with the DEM."""
+    cc = cl.contacts
+    inner = np.ones(cl.n_grains, bool)
+    inner[cc.a[cc.boundary]] = False
+    rows = {int(i): k for k, i in enumerate(table.id)}
+    trow = np.array([rows[int(i)] for i in cl.grain_ids])
+    return inner & ~table.rattler[trow], trow
+
+
 def centre_grain(pk, table):
     """Id of the interior non-rattler grain nearest the packing's centre."""
     ids = table.select(interior=True, rattler=False).id
@@ -210,12 +221,7 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     cl, s, samples = sample_cluster(pk, ids, boundary, alpha, samples, seed, chains, method, burn,
                                     checkpoint_dir, cache_bytes,
                                     tag="interior" if shells is None else shells)
-    cc = cl.contacts
-    inner = np.ones(cl.n_grains, bool)
-    inner[cc.a[cc.boundary]] = False
-    rows = {int(i): k for k, i in enumerate(table.id)}
-    trow = np.array([rows[int(i)] for i in cl.grain_ids])
-    ok = inner & ~table.rattler[trow]
+    ok, trow = inner_nonrattlers(cl, table)
     p_s, z_in, dem_p = s.grain_pressure[:, ok], table.contacts[trow][ok], table.pressure[trow][ok]
     sampled = pooled_class_fits(p_s, z_in, chains)
     dem_same = fit_by_class(dem_p, z_in, methods=("moments",), min_count=DEM_SAME_MIN)

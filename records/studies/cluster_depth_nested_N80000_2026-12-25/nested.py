@@ -18,7 +18,7 @@ import numpy as np
 
 from ensembles.forces import Cluster
 from ensembles.forces.contact_network import select_shells
-from ensembles.stats import fit_by_class, fit_moments, weighted_mean
+from ensembles.stats import fit_by_class, weighted_mean
 from studies import cluster_fne as cf, data
 
 FOLDER = "data/packings/P55.5_N80000_tilt"
@@ -29,18 +29,13 @@ pk, table = data.analysed(FOLDER)
 interior = table.select(interior=True, rattler=False)
 dem = fit_by_class(interior.pressure, interior.contacts, methods=("moments",), min_count=100).fits["moments"]
 c0 = cf.centre_grain(pk, table)
-rows = {int(i): k for k, i in enumerate(table.id)}
 got = {}
 for shells, out in RUNS.items():
     cl = Cluster.from_packing(pk, grains=select_shells(pk, c0, shells), mu=pk.mu, boundary="free", basis="sparse")
     x = np.load(f"{out}/checkpoint_P55.5_free_{shells}_billiard_n1000_seed1.npz")["stored"]
     f, _ = cl.cone.split(x)
     p = cl.grain_pressures(f)                       # (samples, grains), the stored units
-    cc = cl.contacts
-    inner = np.ones(cl.n_grains, bool)
-    inner[cc.a[cc.boundary]] = False
-    trow = np.array([rows[int(i)] for i in cl.grain_ids])
-    ok = inner & ~table.rattler[trow]
+    ok, trow = cf.inner_nonrattlers(cl, table)
     got[shells] = {"ids": np.asarray(cl.grain_ids)[ok], "p": p[:, ok], "z": table.contacts[trow][ok],
                    "depth": cf.boundary_depth(cl)[ok]}
     fits = cf.pooled_class_fits(p[:, ok], table.contacts[trow][ok], chains=2)
