@@ -76,7 +76,7 @@ def test_help_lists_the_study_commands_without_loading_them():
                           "print(json.dumps(sorted(sys.modules)))"],
                          cwd=ROOT, capture_output=True, text=True, timeout=120, check=True)
     for name in ("grain", "analyse", "scan", "reproduce", "volumes", "forces", "link", "entropy",
-                 "cluster"):
+                 "cluster", "cluster-tiles"):
         assert f"    {name} " in run.stderr, f"{name!r} not in --help (reinstall: pip install -e .)"
     mods = json.loads(run.stdout.strip().splitlines()[-1])
     assert _under(mods, *HEAVY) == [] and [m for m in mods if m.startswith("studies.")] == []

@@ -38,17 +38,30 @@ class ClusterContacts:
 def select_shells(packing, seed_grain: int, shells: int) -> np.ndarray:
     """Atom ids of ``seed_grain`` and the grains within ``shells`` contact steps of it."""
     seed_grain, shells = count(seed_grain, "seed_grain", 0), count(shells, "shells", 0)
-    ids = set([int(seed_grain)])
     if int(seed_grain) not in set(packing.ids.tolist()):
         raise InvalidInputError(f"seed_grain {seed_grain} is not a grain id of this packing")
-    pairs = packing.pairs
-    frontier = set(ids)
+    return grow_shells(packing, [int(seed_grain)], shells)
+
+
+def grow_shells(packing, ids, shells: int, within=None) -> np.ndarray:
+    """Sorted atom ids of the grains ``ids`` and of every grain within ``shells`` contact steps
+    of one of them; with ``within`` (atom ids), the steps go through those grains only (and the
+    result keeps only those, besides ``ids``)."""
+    shells = count(shells, "shells", 0)
+    pairs = np.asarray(packing.pairs)
+    if within is not None:
+        keep = np.isin(pairs, np.asarray(within)).all(axis=1)
+        pairs = pairs[keep]
+    have = np.unique(np.asarray(ids, dtype=np.int64))
+    frontier = have
     for _ in range(int(shells)):
-        touch = np.isin(pairs[:, 0], list(frontier)) | np.isin(pairs[:, 1], list(frontier))
-        new = set(pairs[touch].ravel().tolist()) - ids
-        ids |= new
+        touch = np.isin(pairs, frontier).any(axis=1)
+        new = np.setdiff1d(pairs[touch].ravel(), have)
+        if new.size == 0:
+            break
+        have = np.union1d(have, new)
         frontier = new
-    return np.array(sorted(ids))
+    return have
 
 
 def select_box(packing, box) -> np.ndarray:

@@ -1,0 +1,249 @@
+"""Per-grain force statistics of a whole packing from buffered tiles of the cluster FNE.
+
+    python -m studies.cluster_tiles --packing DIR --out results/tiles [--core-grains 125]
+                                    [--buffer 4] [--samples 1200] [--burn 100] [--seed 1]
+                                    [--cache-gb G] [--tiles K]
+
+One free-boundary cluster of the whole packing costs ~grains^2 per effective sample (the
+billiard's O(m) reflections times its O(dof) reflections a path; records/benchmarks/RESULTS.md),
+so at 80000 grains it is out of reach. The statistics the studies compare with the DEM are
+per-grain marginals pooled by contact class, and a grain's marginal depends on the network only
+within a few contact steps of it (the nested clusters of records/studies/cluster_depth_nested_*:
+four more steps to the free boundary moved a grain's sampled k by <= 0.06, within errors). So:
+the target grains (interior non-rattlers) are cut into spatial blocks of ~``core_grains``; each
+block (its core) plus every target grain within ``buffer`` contact steps of it is one tile, a
+free-boundary cluster sampled by the billiard at the DEM's alpha, and only its core grains'
+samples are kept. Each kept grain lies >= ``buffer`` contact steps inside its tile's free
+boundary; the cost is linear in the grains at a fixed tile size. What the cut costs in accuracy
+is measured against one whole-interior cluster (records/studies/cluster_tiles_*).
+
+Tiles run one after another (the chains of a tile on two threads), each written to
+``OUT/tiles/tile_NNNNN.npz`` when done: rerun the same command to resume. Writes
+cluster_tiles.json and cluster_tiles.md (per class: sampled k beside the DEM's; ESS and R-hat of
+the shares p_i / P_tile over every kept grain).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from dem_reference.checks import count
+from ensembles.errors import InvalidInputError
+from ensembles.forces import Cluster
+from ensembles.forces.contact_network import grow_shells
+from ensembles.provenance import provenance, write_json_atomic
+from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat
+
+from . import data
+from .args import at_least, packing_folder
+from .cluster_fne import (DEM_ALL_MIN, _class_fits, _line, billiard_options, boundary_depth,
+                          inner_nonrattlers, pooled_class_fits)
+
+CHAINS = 2
+
+
+@dataclass(frozen=True)
+class Tile:
+    """One tile: ``core`` (atom ids whose samples are kept) and ``grains`` (the cluster sampled:
+    the core and the target grains within the buffer's contact steps of it)."""
+    core: np.ndarray
+    grains: np.ndarray
+
+
+def plan_tiles(packing, targets, core_grains: int, buffer: int) -> list[Tile]:
+    """The tiles covering ``targets`` (atom ids): spatial blocks of ~``core_grains`` target
+    grains (a grid over the targets' bounding box, cells as near cubic as the box allows), each
+    with a halo of ``buffer`` contact steps through the targets. Empty blocks give no tile."""
+    core_grains, buffer = count(core_grains, "core_grains", 1), count(buffer, "buffer", 0)
+    targets = np.unique(np.asarray(targets, dtype=np.int64))
+    if targets.size == 0:
+        raise InvalidInputError("no target grains to tile: the packing has no interior non-rattlers")
+    pos = np.asarray(packing.positions, float)[packing.rows(targets)]
+    lo, hi = pos.min(axis=0), pos.max(axis=0)
+    extent = np.maximum(hi - lo, 1e-12)
+    side = (np.prod(extent) * core_grains / targets.size) ** (1.0 / 3.0)
+    nb = np.maximum(1, np.round(extent / side)).astype(int)
+    cell = np.minimum((((pos - lo) / extent) * nb).astype(int), nb - 1)
+    key = np.ravel_multi_index(cell.T, nb)
+    tiles = []
+    for k in np.unique(key):
+        core = targets[key == k]
+        tiles.append(Tile(core=core, grains=grow_shells(packing, core, buffer, within=targets)))
+    return tiles
+
+
+def tile_seed(seed: int, index: int) -> int:
+    """The sampler's seed of tile ``index`` (distinct streams for distinct tiles)."""
+    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0])
+
+
+def sample_tile(pk, table, tile, alpha, samples, seed, burn=None, cache_bytes=None) -> dict:
+    """Sample one tile (free boundary, billiard, two chains sharing a metric) and return its kept
+    grains' samples: the core grains that are inner non-rattlers of the tile (no contact leaving
+    it: as ``studies.cluster_fne`` compares only those, a grain at the packing's interior edge or
+    beside a rattler is not kept), their ids, p (samples, grains) as float32, the ESS and split
+    R-hat of their shares p_i / P_tile, their depth below the tile's boundary, and the tile's
+    sizes and times; ``dropped``: the core grains not kept."""
+    cl = Cluster.from_packing(pk, grains=tile.grains, mu=pk.mu, boundary="free", basis="sparse")
+    s = cl.sample(alpha, samples, seed=seed, chains=CHAINS, method="billiard", burn=burn,
+                  options=billiard_options(cl, cache_bytes, CHAINS))
+    ok, _ = inner_nonrattlers(cl, table)
+    cols = np.flatnonzero(ok & np.isin(cl.grain_ids, tile.core))
+    kept = np.asarray(cl.grain_ids)[cols].astype(np.int64)
+    mix = cl.mixing_values(s)[:, cols]
+    return {"ids": kept, "p": s.grain_pressure[:, cols].astype(np.float32),
+            "ess": np.array([_ess(s.per_chain(mix[:, j])) for j in range(cols.size)]),
+            "rhat": np.array([split_rhat(s.per_chain(mix[:, j])) for j in range(cols.size)]),
+            "depth": boundary_depth(cl)[cols],
+            "dropped": np.setdiff1d(tile.core, kept), "grains": cl.n_grains, "dof": cl.dof,
+            "setup_s": cl.setup_seconds, "sample_s": s.seconds}
+
+
+def _save_npz(path, result):
+    tmp = path + ".tmp.npz"
+    np.savez(tmp, **{k: np.asarray(v) for k, v in result.items()})
+    os.replace(tmp, path)
+
+
+def run_tiles(folder, out, core_grains=125, buffer=4, samples=1200, burn=100, seed=1,
+              cache_bytes=None, max_tiles=None, progress=True) -> dict:
+    """Tile the interior non-rattlers of packing ``folder``, sample every tile (resuming those
+    already in ``out/tiles``) and return the pooled results (module docstring); arrays under keys
+    starting with _."""
+    pk, table = data.analysed(folder)
+    interior = table.select(interior=True, rattler=False)
+    alpha = 1.0 / fit_moments(interior.pressure, 0.0).theta
+    tiles = plan_tiles(pk, interior.id, core_grains, buffer)
+    plan = {"folder": data.label(folder), "core_grains": core_grains, "buffer": buffer,
+            "samples": samples, "burn": burn, "seed": seed, "tiles": len(tiles)}
+    tdir = os.path.join(out, "tiles")
+    os.makedirs(tdir, exist_ok=True)
+    plan_path = os.path.join(tdir, "plan.json")
+    if os.path.exists(plan_path):
+        with open(plan_path) as fh:
+            had = json.load(fh)
+        if had != plan:
+            raise InvalidInputError(f"{tdir} holds tiles of another plan ({had}); this run's is "
+                                    f"{plan}: use another --out or remove that folder")
+    else:
+        write_json_atomic(plan_path, plan)
+    todo = range(len(tiles) if max_tiles is None else min(max_tiles, len(tiles)))
+    parts, t0 = [], time.perf_counter()
+    for i in tqdm(todo, disable=not progress, desc="tiles", unit="tile"):
+        path = os.path.join(tdir, f"tile_{i:05d}.npz")
+        if not os.path.exists(path):
+            _save_npz(path, sample_tile(pk, table, tiles[i], alpha, samples, tile_seed(seed, i), burn,
+                                        cache_bytes))
+        with np.load(path) as z:
+            parts.append({k: z[k] for k in z.files})
+    return pooled(parts, pk, table, interior, alpha, plan, time.perf_counter() - t0)
+
+
+def pooled(parts, pk, table, interior, alpha, plan, wall_s) -> dict:
+    """The tiles' kept grains together: per-class fits beside the DEM's, mixing, sizes, times."""
+    ids = np.concatenate([q["ids"] for q in parts])
+    p = np.concatenate([q["p"] for q in parts], axis=1).astype(float)
+    rows = pk.rows(ids)                     # the table's rows are the packing's
+    z, dem_p = table.contacts[rows], table.pressure[rows]
+    ess = np.concatenate([q["ess"] for q in parts])
+    rhat = np.concatenate([q["rhat"] for q in parts])
+    depth = np.concatenate([q["depth"] for q in parts])
+    sampled = pooled_class_fits(p, z, CHAINS)
+    dem_all = fit_by_class(interior.pressure, interior.contacts, methods=("moments",),
+                           min_count=DEM_ALL_MIN)
+    dem = _class_fits(dem_all)
+    res = dict(plan, alpha=alpha, tiles_run=len(parts), kept_grains=int(ids.size),
+               target_grains=int(interior.id.size),
+               dropped=int(sum(q["dropped"].size for q in parts)),
+               tile_grains={"median": float(np.median([q["grains"] for q in parts])),
+                            "max": int(max(q["grains"] for q in parts))},
+               tile_dof_median=float(np.median([q["dof"] for q in parts])),
+               min_depth=int(depth.min()), setup_s=float(sum(q["setup_s"] for q in parts)),
+               sample_s=float(sum(q["sample_s"] for q in parts)), wall_s=wall_s,
+               ess_worst=float(ess.min()), ess_median=float(np.median(ess)),
+               rhat_median=float(np.median(rhat)), rhat_max=float(rhat.max()),
+               sampled=sampled, dem_interior=dem,
+               k_over_dem={c: sampled[c]["k"] / dem[c]["k"] for c in sampled if c in dem},
+               corr_dem_p_vs_sampled_mean=float(np.corrcoef(dem_p, p.mean(axis=0))[0, 1]))
+    res["k_f_of_z_dem"] = dem_all.line("moments").as_dict()
+    same = [c for c in sampled if c in dem]
+    if len(same) >= 2:
+        res["k_f_of_z_sampled"] = _line(sampled, same)
+    res["_ids"], res["_p"] = ids, p
+    return res
+
+
+def report_lines(r) -> list[str]:
+    """cluster_tiles.md: the run's sizes, mixing and times, then the classes."""
+    lines = [f"# Buffered tiles of the cluster FNE: {r['folder']}", "",
+             f"{r['tiles_run']} of {r['tiles']} tiles, core ~{r['core_grains']} grains, buffer "
+             f"{r['buffer']} contact steps (kept grains' depth >= {r['min_depth']}); tile grains "
+             f"median {r['tile_grains']['median']:.0f}, max {r['tile_grains']['max']}; kept "
+             f"{r['kept_grains']} of {r['target_grains']} target grains ({r['dropped']} core grains not kept: "
+             f"at the interior's edge, beside a rattler or dropped by the cut).",
+             f"{r['samples']} paths a tile (burn-in {r['burn']}), {CHAINS} chains; set-up "
+             f"{r['setup_s']:.0f} s, sampling {r['sample_s']:.0f} s, wall {r['wall_s']:.0f} s; "
+             f"share ESS worst / median {r['ess_worst']:.0f} / {r['ess_median']:.0f}, split R-hat "
+             f"median / max {r['rhat_median']:.3f} / {r['rhat_max']:.3f}.", "",
+             "| z | kept grains | sampled k | DEM k (interior) | ratio |", "|---|---|---|---|---|"]
+    for c, f in sorted(r["sampled"].items()):
+        d = r["dem_interior"].get(c)
+        lines.append(f"| {c} | {f['grains']} | {f['k']:.3f}({f['k_err']:.3f}) | "
+                     + (f"{d['k']:.3f}({d['k_err']:.3f}) | {f['k'] / d['k']:.3f} |" if d else "- | - |"))
+    for key, name in (("k_f_of_z_sampled", "sampled"), ("k_f_of_z_dem", "DEM")):
+        if key in r:
+            ln = r[key]
+            lines.append(f"\nk_f(z) slope, {name}: {ln['slope']:.3f}({ln['slope_err']:.3f}) "
+                         f"[chi^2/dof {ln['chi2']:.1f}/{ln['dof']}]")
+    return lines
+
+
+def parser():
+    ap = argparse.ArgumentParser(prog="granular-ensembles cluster-tiles", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--packing", required=True, type=packing_folder, help="packing folder")
+    ap.add_argument("--out", default="results/cluster_tiles", help="output folder (default: %(default)s)")
+    ap.add_argument("--core-grains", type=at_least(1, "core grains"), default=125,
+                    help="target grains per tile's core (default: %(default)s)")
+    ap.add_argument("--buffer", type=at_least(0, "buffer contact steps"), default=4,
+                    help="contact steps of halo around each core (default: %(default)s)")
+    ap.add_argument("--samples", type=at_least(2 * CHAINS * 10), default=1200,
+                    help="billiard paths a tile, both chains (default: %(default)s)")
+    ap.add_argument("--burn", type=at_least(0), default=100, help="burn-in per chain (default: %(default)s)")
+    ap.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
+    ap.add_argument("--cache-gb", type=float, default=None,
+                    help="a tile's column cache (default: a quarter of the memory)")
+    ap.add_argument("--tiles", type=at_least(1, "tiles"), default=None,
+                    help="run only the first K tiles (a trial; default: all)")
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = parser()
+    args = ap.parse_args(argv)
+    if args.cache_gb is not None and not args.cache_gb > 0:
+        ap.error("--cache-gb must be > 0")
+    cache_bytes = None if args.cache_gb is None else int(args.cache_gb * 1e9)
+    os.makedirs(args.out, exist_ok=True)
+    r = run_tiles(args.packing, args.out, args.core_grains, args.buffer, args.samples, args.burn,
+                  args.seed, cache_bytes, args.tiles)
+    lines = report_lines(r)
+    with open(os.path.join(args.out, "cluster_tiles.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    np.savez_compressed(os.path.join(args.out, "cluster_tiles_samples.npz"), ids=r["_ids"],
+                        p=r["_p"].astype(np.float32))
+    write_json_atomic(os.path.join(args.out, "cluster_tiles.json"),
+                      {"result": {k: v for k, v in r.items() if not k.startswith("_")},
+                       "provenance": provenance(**vars(args))})
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
