@@ -7,15 +7,16 @@
 One free-boundary cluster of the whole packing costs ~grains^2 per effective sample (the
 billiard's O(m) reflections times its O(dof) reflections a path; records/benchmarks/RESULTS.md),
 so at 80000 grains it is out of reach. The statistics the studies compare with the DEM are
-per-grain marginals pooled by contact class, and a grain's marginal depends on the network only
-within a few contact steps of it (the nested clusters of records/studies/cluster_depth_nested_*:
-four more steps to the free boundary moved a grain's sampled k by <= 0.06, within errors). So:
-the target grains (interior non-rattlers) are cut into spatial blocks of ~``core_grains``; each
-block (its core) plus every target grain within ``buffer`` contact steps of it is one tile, a
-free-boundary cluster sampled by the billiard at the DEM's alpha, and only its core grains'
-samples are kept. Each kept grain lies >= ``buffer`` contact steps inside its tile's free
-boundary; the cost is linear in the grains at a fixed tile size. What the cut costs in accuracy
-is measured against one whole-interior cluster (records/studies/cluster_tiles_*).
+per-grain marginals pooled by contact class, so: the target grains (interior non-rattlers) are
+cut into spatial blocks of ~``core_grains``; each block (its core) plus every target grain within
+``buffer`` contact steps of it is one tile, a free-boundary cluster sampled by the billiard at
+the DEM's alpha, and only its core grains that are inner non-rattlers of the tile are kept. Each
+kept grain lies >= ``buffer`` contact steps inside its tile's cut; the cost is linear in the
+grains at a fixed tile size. The price, measured against one cluster of the whole walled
+10000-grain interior on the same grains (records/studies/cluster_tiles_N10000_2026-12-25): the
+sampled k per class is 10-16% high one contact step inside the cut and still 3-8% high four
+steps inside, and a tile's pressure scale at the same alpha is 1.2-1.9x the whole cluster's,
+differing from tile to tile (divide it out before pooling tiles' pressures).
 
 Tiles run one after another (the chains of a tile on two threads), each written to
 ``OUT/tiles/tile_NNNNN.npz`` when done: rerun the same command to resume. Writes
@@ -145,10 +146,22 @@ def run_tiles(folder, out, core_grains=125, buffer=4, samples=1200, burn=100, se
     return pooled(parts, pk, table, interior, alpha, plan, time.perf_counter() - t0)
 
 
+def scale_removed(ps):
+    """The tiles' kept grains' samples [(samples, grains) per tile] side by side, each tile's
+    divided by its own mean and multiplied by the mean over all tiles, and each tile's mean over
+    that overall mean (its scale). A tile's pressure scale at a given alpha is its own (its free
+    boundary's freedom sets it, 1.2-1.9x the whole cluster's on the same grains: module
+    docstring), so pooled fits of raw pressures would mix tiles' scales into the shapes."""
+    means = np.array([q.mean() for q in ps], float)
+    overall = float(np.average(means, weights=[q.shape[1] for q in ps]))
+    return np.concatenate([q.astype(float) * (overall / m) for q, m in zip(ps, means)],
+                          axis=1), means / overall
+
+
 def pooled(parts, pk, table, interior, alpha, plan, wall_s) -> dict:
     """The tiles' kept grains together: per-class fits beside the DEM's, mixing, sizes, times."""
     ids = np.concatenate([q["ids"] for q in parts])
-    p = np.concatenate([q["p"] for q in parts], axis=1).astype(float)
+    p, scale = scale_removed([q["p"] for q in parts])
     rows = pk.rows(ids)                     # the table's rows are the packing's
     z, dem_p = table.contacts[rows], table.pressure[rows]
     ess = np.concatenate([q["ess"] for q in parts])
@@ -168,6 +181,8 @@ def pooled(parts, pk, table, interior, alpha, plan, wall_s) -> dict:
                sample_s=float(sum(q["sample_s"] for q in parts)), wall_s=wall_s,
                ess_worst=float(ess.min()), ess_median=float(np.median(ess)),
                rhat_median=float(np.median(rhat)), rhat_max=float(rhat.max()),
+               tile_scale={"min": float(scale.min()), "median": float(np.median(scale)),
+                           "max": float(scale.max())},
                sampled=sampled, dem_interior=dem,
                k_over_dem={c: sampled[c]["k"] / dem[c]["k"] for c in sampled if c in dem},
                corr_dem_p_vs_sampled_mean=float(np.corrcoef(dem_p, p.mean(axis=0))[0, 1]))
@@ -190,7 +205,10 @@ def report_lines(r) -> list[str]:
              f"{r['samples']} paths a tile (burn-in {r['burn']}), {CHAINS} chains; set-up "
              f"{r['setup_s']:.0f} s, sampling {r['sample_s']:.0f} s, wall {r['wall_s']:.0f} s; "
              f"share ESS worst / median {r['ess_worst']:.0f} / {r['ess_median']:.0f}, split R-hat "
-             f"median / max {r['rhat_median']:.3f} / {r['rhat_max']:.3f}.", "",
+             f"median / max {r['rhat_median']:.3f} / {r['rhat_max']:.3f}.",
+             f"Each tile's pressures divided by their mean before pooling (tile scale over the "
+             f"overall mean {r['tile_scale']['min']:.2f}-{r['tile_scale']['max']:.2f}); the "
+             f"DEM's are its own.", "",
              "| z | kept grains | sampled k | DEM k (interior) | ratio |", "|---|---|---|---|---|"]
     for c, f in sorted(r["sampled"].items()):
         d = r["dem_interior"].get(c)

@@ -100,3 +100,16 @@ def test_a_run_resumes_its_tiles_and_refuses_another_plan(tmp_path):
     assert "Buffered tiles" in (tmp_path / "cluster_tiles.md").read_text()
     with pytest.raises(InvalidInputError, match="another plan"):
         cluster_tiles.main(argv[:7] + ["2"] + argv[8:])
+
+
+def test_pooling_divides_out_each_tile_s_scale():
+    """Two tiles drawing one law at scales 1 and 3: pooled, the shape is the law's (k = 4), not
+    the mixture's (k ~ 2.1), and the scales are reported."""
+    from studies.cluster_fne import pooled_class_fits
+    rng = np.random.default_rng(3)
+    a, b = rng.gamma(4.0, 1.0, size=(2000, 50)), 3.0 * rng.gamma(4.0, 1.0, size=(2000, 50))
+    p, scale = cluster_tiles.scale_removed([a, b])
+    fit = pooled_class_fits(p, np.full(100, 4), chains=2)[4]
+    raw = pooled_class_fits(np.concatenate([a, b], axis=1), np.full(100, 4), chains=2)[4]
+    assert abs(fit["k"] - 4.0) < 5 * fit["k_err"] and raw["k"] < 2.5
+    assert scale == pytest.approx([0.5, 1.5], rel=0.02)
