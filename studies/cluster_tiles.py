@@ -13,19 +13,24 @@ cut into spatial blocks of ~``core_grains``; each block (its core) plus every ta
 the DEM's alpha, and only its core grains that are inner non-rattlers of the tile are kept. Each
 kept grain lies >= ``buffer`` contact steps inside its tile's cut; the cost is linear in the
 grains at a fixed tile size. The price, measured against one cluster of the whole walled
-10000-grain interior on the same grains (records/studies/cluster_tiles_N10000_2026-12-25): the
-sampled k per class is 10-16% high one contact step inside the cut and still 3-8% high four
-steps inside, and a tile's pressure scale at the same alpha is 1.2-1.9x the whole cluster's,
-differing from tile to tile (divide it out before pooling tiles' pressures).
+10000-grain interior on its 2508 inner grains (records/studies/cluster_tiles_N10000_2026-12-25;
+core blocks of ~125 grains, so a kept grain lies from ``buffer`` to a few more steps inside the
+cut): with each block's mean divided out on both sides, the sampled k per class is 9-16% high at
+a buffer of 1 and still 3-7% high at a buffer of 4; a tile's pressure scale at the same alpha is
+1.2-1.9x the whole cluster's, differing from tile to tile, so the tiles' pressures are compared
+block-normalised (``block_normalised``) with the DEM's normalised alike.
 
 Tiles run one after another (the chains of a tile on two threads), each written to
-``OUT/tiles/tile_NNNNN.npz`` when done: rerun the same command to resume. Writes
-cluster_tiles.json and cluster_tiles.md (per class: sampled k beside the DEM's; ESS and R-hat of
-the shares p_i / P_tile over every kept grain).
+``OUT/tiles/tile_NNNNN.npz`` when done: rerun the same command to resume (a folder of another
+plan, i.e. other targets, alpha or settings, is refused). Writes cluster_tiles.json and
+cluster_tiles.md (per class: the block-normalised sampled k beside the DEM's of the same grains
+normalised alike, and both raw; ESS and R-hat of the shares p_i / P_tile over every kept grain)
+and cluster_tiles_samples.npz (the kept grains' ids, their raw samples, their tile).
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import time
@@ -43,8 +48,8 @@ from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat
 
 from . import data
 from .args import at_least, packing_folder
-from .cluster_fne import (DEM_ALL_MIN, _class_fits, _line, billiard_options, boundary_depth,
-                          inner_nonrattlers, pooled_class_fits)
+from .cluster_fne import (BATCHES, DEM_ALL_MIN, DEM_SAME_MIN, MIN_PLOT_GRAINS, _class_fits, _line,
+                          billiard_options, boundary_depth, inner_nonrattlers, pooled_class_fits)
 
 CHAINS = 2
 
@@ -120,9 +125,13 @@ def run_tiles(folder, out, core_grains=125, buffer=4, samples=1200, burn=100, se
     pk, table = data.analysed(folder)
     interior = table.select(interior=True, rattler=False)
     alpha = 1.0 / fit_moments(interior.pressure, 0.0).theta
+    if samples % (CHAINS * BATCHES):
+        raise InvalidInputError(f"samples must be a multiple of {CHAINS * BATCHES} ({CHAINS} chains x "
+                                f"{BATCHES} batches for the per-class errors), got {samples}")
     tiles = plan_tiles(pk, interior.id, core_grains, buffer)
     plan = {"folder": data.label(folder), "core_grains": core_grains, "buffer": buffer,
-            "samples": samples, "burn": burn, "seed": seed, "tiles": len(tiles)}
+            "samples": samples, "burn": burn, "seed": seed, "tiles": len(tiles), "alpha": alpha,
+            "targets_sha1": hashlib.sha1(np.sort(interior.id).astype(np.int64).tobytes()).hexdigest()}
     tdir = os.path.join(out, "tiles")
     os.makedirs(tdir, exist_ok=True)
     plan_path = os.path.join(tdir, "plan.json")
@@ -146,12 +155,14 @@ def run_tiles(folder, out, core_grains=125, buffer=4, samples=1200, burn=100, se
     return pooled(parts, pk, table, interior, alpha, plan, time.perf_counter() - t0)
 
 
-def scale_removed(ps):
-    """The tiles' kept grains' samples [(samples, grains) per tile] side by side, each tile's
-    divided by its own mean and multiplied by the mean over all tiles, and each tile's mean over
-    that overall mean (its scale). A tile's pressure scale at a given alpha is its own (its free
-    boundary's freedom sets it, 1.2-1.9x the whole cluster's on the same grains: module
-    docstring), so pooled fits of raw pressures would mix tiles' scales into the shapes."""
+def block_normalised(ps):
+    """Per-tile arrays [(rows, grains) each] side by side, each divided by its own mean and
+    multiplied by the mean over all of them (grain-weighted), and each one's mean over that
+    overall mean (its scale). Applied to the tiles' samples and, like for like, to the DEM's
+    pressures of the same grains: a tile's pressure scale at a given alpha is its own (1.2-1.9x
+    the whole cluster's on the same grains, differing from tile to tile: module docstring), so
+    raw pooling would mix the tiles' scales into the shapes; dividing out block means on both
+    sides compares shapes within blocks."""
     means = np.array([q.mean() for q in ps], float)
     overall = float(np.average(means, weights=[q.shape[1] for q in ps]))
     return np.concatenate([q.astype(float) * (overall / m) for q, m in zip(ps, means)],
@@ -159,19 +170,31 @@ def scale_removed(ps):
 
 
 def pooled(parts, pk, table, interior, alpha, plan, wall_s) -> dict:
-    """The tiles' kept grains together: per-class fits beside the DEM's, mixing, sizes, times."""
+    """The tiles' kept grains together: per-class fits of the block-normalised samples beside
+    the DEM's block-normalised pressures of the same grains (and the raw ones of both), mixing,
+    sizes, times. Tiles that kept no grain (e.g. a block of interior-edge grains) are left out."""
+    ran = len(parts)
+    parts = [q for q in parts if q["ids"].size]
+    if not parts:
+        raise InvalidInputError(f"none of the {ran} tiles run kept a grain (every core grain at "
+                                f"the interior's edge or beside a rattler): run more tiles or "
+                                f"larger cores (--tiles, --core-grains)")
     ids = np.concatenate([q["ids"] for q in parts])
-    p, scale = scale_removed([q["p"] for q in parts])
+    raw = np.concatenate([q["p"] for q in parts], axis=1).astype(float)
     rows = pk.rows(ids)                     # the table's rows are the packing's
     z, dem_p = table.contacts[rows], table.pressure[rows]
+    p, scale = block_normalised([q["p"] for q in parts])
+    cuts = np.cumsum([0] + [q["ids"].size for q in parts])
+    dem_n, _ = block_normalised([dem_p[None, a:b] for a, b in zip(cuts[:-1], cuts[1:])])
     ess = np.concatenate([q["ess"] for q in parts])
     rhat = np.concatenate([q["rhat"] for q in parts])
     depth = np.concatenate([q["depth"] for q in parts])
-    sampled = pooled_class_fits(p, z, CHAINS)
+    sampled, sampled_raw = pooled_class_fits(p, z, CHAINS), pooled_class_fits(raw, z, CHAINS)
+    dem_fit = fit_by_class(dem_n[0], z, methods=("moments",), min_count=DEM_SAME_MIN)
     dem_all = fit_by_class(interior.pressure, interior.contacts, methods=("moments",),
                            min_count=DEM_ALL_MIN)
-    dem = _class_fits(dem_all)
-    res = dict(plan, alpha=alpha, tiles_run=len(parts), kept_grains=int(ids.size),
+    dem, dem_interior = _class_fits(dem_fit), _class_fits(dem_all)
+    res = dict(plan, tiles_run=ran, tiles_kept=len(parts), kept_grains=int(ids.size),
                target_grains=int(interior.id.size),
                dropped=int(sum(q["dropped"].size for q in parts)),
                tile_grains={"median": float(np.median([q["grains"] for q in parts])),
@@ -181,16 +204,16 @@ def pooled(parts, pk, table, interior, alpha, plan, wall_s) -> dict:
                sample_s=float(sum(q["sample_s"] for q in parts)), wall_s=wall_s,
                ess_worst=float(ess.min()), ess_median=float(np.median(ess)),
                rhat_median=float(np.median(rhat)), rhat_max=float(rhat.max()),
-               tile_scale={"min": float(scale.min()), "median": float(np.median(scale)),
-                           "max": float(scale.max())},
-               sampled=sampled, dem_interior=dem,
+               tile_scale_over_tiles_mean={"min": float(scale.min()), "median": float(np.median(scale)),
+                                           "max": float(scale.max())},
+               sampled=sampled, dem_kept=dem, sampled_raw=sampled_raw, dem_interior=dem_interior,
                k_over_dem={c: sampled[c]["k"] / dem[c]["k"] for c in sampled if c in dem},
-               corr_dem_p_vs_sampled_mean=float(np.corrcoef(dem_p, p.mean(axis=0))[0, 1]))
-    res["k_f_of_z_dem"] = dem_all.line("moments").as_dict()
-    same = [c for c in sampled if c in dem]
-    if len(same) >= 2:
-        res["k_f_of_z_sampled"] = _line(sampled, same)
-    res["_ids"], res["_p"] = ids, p
+               corr_dem_p_vs_sampled_mean=float(np.corrcoef(dem_p, raw.mean(axis=0))[0, 1]))
+    drawn = [c for c in sampled if c in dem and sampled[c]["grains"] >= MIN_PLOT_GRAINS]
+    if len(drawn) >= 2:
+        res["k_f_of_z_sampled"] = _line(sampled, drawn)
+        res["k_f_of_z_dem_kept"] = dem_fit.line("moments").as_dict()
+    res["_ids"], res["_p"], res["_tile"] = ids, raw, np.repeat(np.arange(len(parts)), np.diff(cuts))
     return res
 
 
@@ -206,19 +229,23 @@ def report_lines(r) -> list[str]:
              f"{r['setup_s']:.0f} s, sampling {r['sample_s']:.0f} s, wall {r['wall_s']:.0f} s; "
              f"share ESS worst / median {r['ess_worst']:.0f} / {r['ess_median']:.0f}, split R-hat "
              f"median / max {r['rhat_median']:.3f} / {r['rhat_max']:.3f}.",
-             f"Each tile's pressures divided by their mean before pooling (tile scale over the "
-             f"overall mean {r['tile_scale']['min']:.2f}-{r['tile_scale']['max']:.2f}); the "
-             f"DEM's are its own.", "",
-             "| z | kept grains | sampled k | DEM k (interior) | ratio |", "|---|---|---|---|---|"]
+             f"Block-normalised: each tile's samples, and the DEM's pressures of the same grains, "
+             f"divided by their own mean (tiles' scales over their mean "
+             f"{r['tile_scale_over_tiles_mean']['min']:.2f}-{r['tile_scale_over_tiles_mean']['max']:.2f}); "
+             f"raw: as sampled, and the DEM's whole interior.", "",
+             "| z | kept grains | sampled k | DEM k (same grains) | ratio | sampled k, raw | DEM k, interior |",
+             "|---|---|---|---|---|---|---|"]
+    fmt = lambda f: f"{f['k']:.3f}({f['k_err']:.3f})" if f else "-"  # noqa: E731
     for c, f in sorted(r["sampled"].items()):
-        d = r["dem_interior"].get(c)
-        lines.append(f"| {c} | {f['grains']} | {f['k']:.3f}({f['k_err']:.3f}) | "
-                     + (f"{d['k']:.3f}({d['k_err']:.3f}) | {f['k'] / d['k']:.3f} |" if d else "- | - |"))
-    for key, name in (("k_f_of_z_sampled", "sampled"), ("k_f_of_z_dem", "DEM")):
+        d = r["dem_kept"].get(c)
+        lines.append(f"| {c} | {f['grains']} | {fmt(f)} | {fmt(d)} | "
+                     + (f"{f['k'] / d['k']:.3f}" if d else "-")
+                     + f" | {fmt(r['sampled_raw'].get(c))} | {fmt(r['dem_interior'].get(c))} |")
+    for key, name in (("k_f_of_z_sampled", "sampled"), ("k_f_of_z_dem_kept", "DEM, same grains")):
         if key in r:
             ln = r[key]
-            lines.append(f"\nk_f(z) slope, {name}: {ln['slope']:.3f}({ln['slope_err']:.3f}) "
-                         f"[chi^2/dof {ln['chi2']:.1f}/{ln['dof']}]")
+            lines.append(f"\nk_f(z) slope, {name} (block-normalised): {ln['slope']:.3f}"
+                         f"({ln['slope_err']:.3f}) [chi^2/dof {ln['chi2']:.1f}/{ln['dof']}]")
     return lines
 
 
@@ -255,7 +282,7 @@ def main(argv=None) -> int:
     with open(os.path.join(args.out, "cluster_tiles.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     np.savez_compressed(os.path.join(args.out, "cluster_tiles_samples.npz"), ids=r["_ids"],
-                        p=r["_p"].astype(np.float32))
+                        p=r["_p"].astype(np.float32), tile=r["_tile"])
     write_json_atomic(os.path.join(args.out, "cluster_tiles.json"),
                       {"result": {k: v for k, v in r.items() if not k.startswith("_")},
                        "provenance": provenance(**vars(args))})

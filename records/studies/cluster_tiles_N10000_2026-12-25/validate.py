@@ -14,6 +14,7 @@ noise); and the sampling seconds of each. Resumable: rerun the same command.
 import argparse
 import json
 import os
+import re
 import sys
 import time
 
@@ -61,8 +62,11 @@ def tile_parts(out):
     """Per kept grain of a tiles run: its tile's index, grains and dof (from the tile files)."""
     tdir = os.path.join(out, "tiles")
     idx, grains, dof = [], [], []
-    for k, name in enumerate(sorted(f for f in os.listdir(tdir) if f.endswith(".npz"))):
+    names = sorted(f for f in os.listdir(tdir) if re.fullmatch(r"tile_\d{5}\.npz", f))
+    for k, name in enumerate(names):
         with np.load(os.path.join(tdir, name)) as z:
+            if not z["ids"].size:        # pooled() leaves tiles without kept grains out
+                continue
             n = z["ids"].size
             idx += [k] * n
             grains += [int(z["grains"])] * n
