@@ -134,3 +134,19 @@ def test_paper_size_reference_is_what_its_readme_says():
     assert block["gates"]["q_over_p"]["value"] < 2e-3
     side = np.diff(np.asarray(rec["final"]["box"]), axis=1).ravel()
     assert np.max(np.abs(pk.tilt)) / side.min() < 1e-4
+
+
+def test_tilted_5000_reference_is_what_its_readme_says():
+    """N = 5000 at 55.5 Pa, tilted periodic box (item 5's smallest): the gates recomputed from
+    the shipped dumps equal run.json's, and fail only the quarters (0.059, chance at this size)."""
+    folder = dem_reference.reference(55.5, grains=5000, boundary="periodic_tilt")
+    rec = json.loads((folder / "run.json").read_text())
+    assert rec["grains"] == 5000 and rec["status"] == "converged_gates_failed: quarters"
+    block = gates.evaluate(dem_reference.load(folder))
+    assert block["failed"] == ["quarters"]
+    recorded = rec["final"]["gates"]["gates"]
+    for name in ("interior_stress", "q_over_p"):
+        assert block["gates"][name]["value"] == pytest.approx(recorded[name]["value"], rel=1e-9)
+    assert block["gates"]["quarters"]["deviation"] == pytest.approx(0.0585, abs=5e-4)
+    assert round(block["gates"]["interior_stress"]["value"], 4) == 0.9998
+    assert round(block["gates"]["q_over_p"]["value"], 4) == 0.0049
