@@ -150,3 +150,20 @@ def test_tilted_5000_reference_is_what_its_readme_says():
     assert block["gates"]["quarters"]["deviation"] == pytest.approx(0.0585, abs=5e-4)
     assert round(block["gates"]["interior_stress"]["value"], 4) == 0.9998
     assert round(block["gates"]["q_over_p"]["value"], 4) == 0.0049
+
+
+def test_walled_5000_reference_is_what_its_readme_says():
+    """N = 5000 at 55.5 Pa with walls (item 5's smallest walled box): the gates recomputed from
+    the shipped dumps equal run.json's, and all three fail (interior p/P 0.669, quarters 0.249,
+    q/p 0.101), as the README says."""
+    folder = dem_reference.reference(55.5, grains=5000)
+    rec = json.loads((folder / "run.json").read_text())
+    assert rec["grains"] == 5000 and rec["boundary"] == "walls"
+    block = gates.evaluate(dem_reference.load(folder))
+    assert block["failed"] == ["interior_stress", "quarters", "q_over_p"]
+    recorded = rec["final"]["gates"]["gates"]
+    for name in ("interior_stress", "q_over_p"):
+        assert block["gates"][name]["value"] == pytest.approx(recorded[name]["value"], rel=1e-9)
+    assert round(block["gates"]["interior_stress"]["value"], 3) == 0.669
+    assert round(block["gates"]["quarters"]["deviation"], 3) == 0.249
+    assert round(block["gates"]["q_over_p"]["value"], 3) == 0.101
