@@ -68,6 +68,15 @@ def inner_nonrattlers(cl, table):
     return inner & ~table.rattler[trow], trow
 
 
+def share_mixing(s, mix, cols, chains):
+    """Per column of ``mix`` in ``cols`` (the values the chains move, ``Cluster.mixing_values``):
+    ESS and split R-hat over the chains of samples ``s`` (R-hat NaN with one chain)."""
+    ess = np.array([_ess(s.per_chain(mix[:, j])) for j in cols])
+    rhat = (np.array([split_rhat(s.per_chain(mix[:, j])) for j in cols]) if chains > 1
+            else np.full(len(cols), np.nan))
+    return ess, rhat
+
+
 def centre_grain(pk, table):
     """Id of the interior non-rattler grain nearest the packing's centre."""
     ids = table.select(interior=True, rattler=False).id
@@ -179,7 +188,7 @@ def billiard_options(cl, cache_bytes, chains):
 
 
 def sample_cluster(pk, ids, boundary, alpha, samples, seed, chains=2, method="auto", burn=None,
-                   checkpoint_dir=None, cache_bytes=None, tag="interior"):
+                   checkpoint_dir=None, cache_bytes=None, tag="interior", progress=True):
     """The cluster of grains ``ids`` of packing ``pk`` and its samples at ``alpha``:
     (cluster, samples, number of samples). Long runs (rhmc, billiard) show progress and
     checkpoint in ``checkpoint_dir`` (a file named by pressure, boundary, ``tag``, method,
@@ -192,7 +201,7 @@ def sample_cluster(pk, ids, boundary, alpha, samples, seed, chains=2, method="au
         samples = LONG_SAMPLES if long_run else LOCAL_SAMPLES
     kw = {}
     if long_run:              # progress bar, and a checkpoint to resume from
-        kw = {"progress": True}
+        kw = {"progress": progress}
         if chosen == "billiard":
             kw["options"] = billiard_options(cl, cache_bytes, chains)
         if checkpoint_dir is not None:
@@ -230,8 +239,7 @@ def run_cluster(folder, shells, boundary, samples, seed, chains=2, method="auto"
     mean_sampled = p_s.mean(axis=0)
     scale = float(dem_p.mean() / mean_sampled.mean())      # free: alpha_mean = alpha / scale
     mix = cl.mixing_values(s)      # shares p_i / P with free boundaries (see its docstring)
-    ess = [_ess(s.per_chain(mix[:, j])) for j in np.flatnonzero(ok)]
-    rhat = [split_rhat(s.per_chain(mix[:, j])) for j in np.flatnonzero(ok)] if chains > 1 else [np.nan]
+    ess, rhat = share_mixing(s, mix, np.flatnonzero(ok), chains)
     res = {"folder": data.label(folder), "P_wall": pk.meta.get("pressure"), "boundary": boundary,
            "shells": shells, "grains": cl.n_grains, "inner_grains": int(ok.sum()),
            "contacts": cl.cone.z, "dof": cl.dof, "dropped": len(cl.dropped),

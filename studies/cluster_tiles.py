@@ -41,15 +41,15 @@ from tqdm.auto import tqdm
 
 from dem_reference.checks import count
 from ensembles.errors import InvalidInputError
-from ensembles.forces import Cluster
 from ensembles.forces.contact_network import grow_shells
 from ensembles.provenance import provenance, write_json_atomic
-from ensembles.stats import ess as _ess, fit_by_class, fit_moments, split_rhat
+from ensembles.stats import fit_by_class, fit_moments
 
 from . import data
 from .args import at_least, packing_folder
 from .cluster_fne import (BATCHES, DEM_ALL_MIN, DEM_SAME_MIN, MIN_PLOT_GRAINS, _class_fits, _line,
-                          billiard_options, boundary_depth, inner_nonrattlers, pooled_class_fits)
+                          boundary_depth, inner_nonrattlers, pooled_class_fits, sample_cluster,
+                          share_mixing)
 
 CHAINS = 2
 
@@ -96,16 +96,13 @@ def sample_tile(pk, table, tile, alpha, samples, seed, burn=None, cache_bytes=No
     beside a rattler is not kept), their ids, p (samples, grains) as float32, the ESS and split
     R-hat of their shares p_i / P_tile, their depth below the tile's boundary, and the tile's
     sizes and times; ``dropped``: the core grains not kept."""
-    cl = Cluster.from_packing(pk, grains=tile.grains, mu=pk.mu, boundary="free", basis="sparse")
-    s = cl.sample(alpha, samples, seed=seed, chains=CHAINS, method="billiard", burn=burn,
-                  options=billiard_options(cl, cache_bytes, CHAINS))
+    cl, s, _ = sample_cluster(pk, tile.grains, "free", alpha, samples, seed, CHAINS, "billiard",
+                              burn, cache_bytes=cache_bytes, progress=False)
     ok, _ = inner_nonrattlers(cl, table)
     cols = np.flatnonzero(ok & np.isin(cl.grain_ids, tile.core))
     kept = np.asarray(cl.grain_ids)[cols].astype(np.int64)
-    mix = cl.mixing_values(s)[:, cols]
-    return {"ids": kept, "p": s.grain_pressure[:, cols].astype(np.float32),
-            "ess": np.array([_ess(s.per_chain(mix[:, j])) for j in range(cols.size)]),
-            "rhat": np.array([split_rhat(s.per_chain(mix[:, j])) for j in range(cols.size)]),
+    ess, rhat = share_mixing(s, cl.mixing_values(s), cols, CHAINS)
+    return {"ids": kept, "p": s.grain_pressure[:, cols].astype(np.float32), "ess": ess, "rhat": rhat,
             "depth": boundary_depth(cl)[cols],
             "dropped": np.setdiff1d(tile.core, kept), "grains": cl.n_grains, "dof": cl.dof,
             "setup_s": cl.setup_seconds, "sample_s": s.seconds}
@@ -151,7 +148,7 @@ def run_tiles(folder, out, core_grains=125, buffer=4, samples=1200, burn=100, se
             _save_npz(path, sample_tile(pk, table, tiles[i], alpha, samples, tile_seed(seed, i), burn,
                                         cache_bytes))
         with np.load(path) as z:
-            parts.append({k: z[k] for k in z.files})
+            parts.append({k: z[k] for k in z.files} | {"index": i})
     return pooled(parts, pk, table, interior, alpha, plan, time.perf_counter() - t0)
 
 
@@ -213,7 +210,8 @@ def pooled(parts, pk, table, interior, alpha, plan, wall_s) -> dict:
     if len(drawn) >= 2:
         res["k_f_of_z_sampled"] = _line(sampled, drawn)
         res["k_f_of_z_dem_kept"] = dem_fit.line("moments").as_dict()
-    res["_ids"], res["_p"], res["_tile"] = ids, raw, np.repeat(np.arange(len(parts)), np.diff(cuts))
+    res["_ids"], res["_p"] = ids, raw
+    res["_tile"] = np.repeat([q.get("index", k) for k, q in enumerate(parts)], np.diff(cuts))
     return res
 
 

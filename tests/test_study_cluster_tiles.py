@@ -68,8 +68,8 @@ def test_bad_tiling_arguments_are_refused(packed, kw, match):
 
 
 def test_a_tile_keeps_its_core_s_inner_grains_with_their_own_samples(packed):
-    """A tile's kept grains are inner non-rattlers of its core, and their samples are those of
-    the same grains in the same cluster sampled directly with the same seed (no column mixed up);
+    """A tile's kept grains are inner non-rattlers of its core, and their samples are the
+    columns of exactly those grains in the tile's cluster sampled directly (no column mixed up);
     the sampled mean pressure follows the DEM's grain by grain."""
     pk, table = packed
     from studies.cluster_fne import inner_nonrattlers, sample_cluster
@@ -130,3 +130,9 @@ def test_samples_that_do_not_split_into_batches_and_tiles_without_grains_are_ref
     empty = {"ids": np.zeros(0, np.int64), "p": np.zeros((200, 0), np.float32)}
     with pytest.raises(InvalidInputError, match="none of the 2 tiles run kept a grain"):
         cluster_tiles.pooled([empty, empty], pk, table, table, 1.0, {}, 0.0)
+
+
+def test_a_cache_size_that_is_not_positive_is_refused(capsys):
+    with pytest.raises(SystemExit):
+        cluster_tiles.main(["--packing", str(dem_reference.reference(55.5)), "--cache-gb", "0"])
+    assert "--cache-gb must be > 0" in capsys.readouterr().err
