@@ -152,6 +152,25 @@ def test_tilted_5000_reference_is_what_its_readme_says():
     assert round(block["gates"]["q_over_p"]["value"], 4) == 0.0049
 
 
+def test_tilted_20000_reference_passes_every_gate_as_recorded():
+    """N = 20000 at 55.5 Pa, tilted periodic box (item 5): the gates recomputed from the shipped
+    dumps equal run.json's and all pass (p/P 1.0000, quarters 0.035, q/p 0.0026), as its README
+    says; the run was resumed from a checkpoint, so this also checks the resumed state."""
+    folder = dem_reference.reference(55.5, grains=20000, boundary="periodic_tilt")
+    rec = json.loads((folder / "run.json").read_text())
+    assert rec["grains"] == 20000 and rec["status"] == "converged"
+    assert rec["invocations"][-1]["resume_file"] == "restart/ckpt.1700000.restart"
+    block = gates.evaluate(dem_reference.load(folder))
+    assert block["failed"] == [] and block["passed"]
+    recorded = rec["final"]["gates"]["gates"]
+    for name in ("interior_stress", "q_over_p"):
+        assert block["gates"][name]["value"] == pytest.approx(recorded[name]["value"], rel=1e-9)
+    assert block["gates"]["quarters"]["deviation"] == pytest.approx(
+        recorded["quarters"]["deviation"], rel=1e-9)
+    assert round(block["gates"]["quarters"]["deviation"], 3) == 0.035
+    assert round(block["gates"]["q_over_p"]["value"], 4) == 0.0026
+
+
 def test_walled_5000_reference_is_what_its_readme_says():
     """N = 5000 at 55.5 Pa with walls (item 5's smallest walled box): the gates recomputed from
     the shipped dumps equal run.json's, and all three fail (interior p/P 0.669, quarters 0.249,
