@@ -15,7 +15,6 @@ missing dimension / dof.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np
