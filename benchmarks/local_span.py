@@ -10,7 +10,7 @@ squares (LSQR) on the local vectors; the mean unexplained fraction of |y|^2 esti
 missing dimension / dof.
 
     python benchmarks/local_span.py --packing data/packings/P55.5_N5000_tilt --radii 1 2 3 \
-        --json records/benchmarks/local_span_N5000_tilt.json
+        --json records/benchmarks/local_span_N5000_tilt_2026-12-25.json
 """
 from __future__ import annotations
 
@@ -38,6 +38,16 @@ def region_variables(contacts: np.ndarray, n_contacts: int) -> np.ndarray:
     return np.concatenate([contacts, tau.ravel()])
 
 
+def mean_support(w) -> float:
+    """Mean number of contacts a column of w (``local_vectors``) touches."""
+    n_contacts = w.shape[0] // 3
+    if w.shape[1] == 0:
+        return 0.0
+    rows = np.where(w.indices < n_contacts, w.indices, (w.indices - n_contacts) // 2)
+    return float(np.mean([np.unique(rows[w.indptr[k]:w.indptr[k + 1]]).size
+                          for k in range(w.shape[1])]))
+
+
 def local_vectors(a_csc, ends_a, ends_b, n_grains, radius):
     """The regions' null vectors as columns of a sparse matrix, and the null dimension of each
     distinct region."""
@@ -46,7 +56,7 @@ def local_vectors(a_csc, ends_a, ends_b, n_grains, radius):
     seen = set()
     for contacts in regions(ends_a, ends_b, n_grains, radius):
         key = contacts.tobytes()
-        if contacts.size == 0 or key in seen:
+        if contacts.size == 0 or contacts.size == n_contacts or key in seen:   # empty, all, a repeat
             continue
         seen.add(key)
         var = region_variables(contacts, n_contacts)
@@ -92,28 +102,31 @@ def main(argv=None):
         ids = select_shells(pk, centre_grain(pk, table), args.shells)
     grain_rows, cc = cluster_contacts(pk, ids)
     a = balance_matrix(cc, len(grain_rows), 0.5, tangent_basis(cc.normal)).tocsc()
-    dof = NullProjector(a, np.ones(a.shape[1])).dim
-    rng = np.random.default_rng(1)
     proj = NullProjector(a, np.ones(a.shape[1]))
+    dof = proj.dim
+    rng = np.random.default_rng(1)
     probes = [proj.project(rng.standard_normal(a.shape[1])) for _ in range(args.probes)]
     out = dict(packing=args.packing, shells=args.shells, grains=int(len(grain_rows)),
                contacts=int(len(cc.a)), boundary_contacts=int(cc.boundary.sum()), dof=int(dof),
-               radii=[], provenance=provenance())
+               radii=[], provenance=provenance(**vars(args)))
     print(f"{out['grains']} grains, {out['contacts']} contacts ({out['boundary_contacts']} leave "
           f"the set), dof {dof}", flush=True)
     for r in args.radii:
         t0 = time.perf_counter()
         w, dims = local_vectors(a, cc.a, cc.b, len(grain_rows), r)
         t1 = time.perf_counter()
-        unexplained = []
+        unexplained, stops = [], []
         for y in probes:
-            coef = lsqr(w, y, atol=1e-12, btol=1e-12, iter_lim=50000)[0] if w.shape[1] else 0.0
-            res = y - (w @ coef if w.shape[1] else 0.0)
+            if w.shape[1]:
+                fit = lsqr(w, y, atol=1e-12, btol=1e-12, iter_lim=50000)
+                res, stops = y - w @ fit[0], stops + [dict(istop=int(fit[1]), iterations=int(fit[2]))]
+            else:
+                res = y
             unexplained.append(float(res @ res / (y @ y)))
         row = dict(radius=r, regions=int(len(dims)), regions_with_freedom=int((dims > 0).sum()),
                    vectors=int(w.shape[1]),
-                   mean_support_contacts=float(w.nnz / 3 / w.shape[1]) if w.shape[1] else 0.0,
-                   unexplained_fraction=unexplained,
+                   mean_support_contacts=mean_support(w),
+                   unexplained_fraction=unexplained, lsqr=stops,
                    missing_dims_estimate=float(np.mean(unexplained) * dof),
                    build_s=t1 - t0, lsqr_s=time.perf_counter() - t1)
         out["radii"].append(row)

@@ -158,10 +158,15 @@ def test_tilted_20000_reference_passes_every_gate_as_recorded():
     says; the run was resumed from a checkpoint, so this also checks the resumed state."""
     folder = dem_reference.reference(55.5, grains=20000, boundary="periodic_tilt")
     rec = json.loads((folder / "run.json").read_text())
-    assert rec["grains"] == 20000 and rec["status"] == "converged"
+    assert rec["grains"] == 20000 and rec["ranks"] == 2 and rec["status"] == "converged"
     assert rec["invocations"][-1]["resume_file"] == "restart/ckpt.1700000.restart"
-    block = gates.evaluate(dem_reference.load(folder))
+    pk = dem_reference.load(folder)
+    assert pk.n_grains == 20000 and np.asarray(pk.periodic).all()
+    side = np.diff(np.asarray(rec["final"]["box"]), axis=1).ravel()
+    assert np.max(np.abs(pk.tilt)) / side.min() < 1e-4
+    block = gates.evaluate(pk)
     assert block["failed"] == [] and block["passed"]
+    assert round(block["gates"]["interior_stress"]["value"], 4) == 1.0000
     recorded = rec["final"]["gates"]["gates"]
     for name in ("interior_stress", "q_over_p"):
         assert block["gates"][name]["value"] == pytest.approx(recorded[name]["value"], rel=1e-9)
