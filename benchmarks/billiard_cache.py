@@ -1,7 +1,7 @@
 """The billiard's reflections with and without the projector's cached columns, side by side.
 
     python benchmarks/billiard_cache.py --packing dem_reference/packings/P55.5 --size 1000 --paths 30
-    python benchmarks/billiard_cache.py --packing data/packings/P55.5_N20000 --size interior \
+    python benchmarks/billiard_cache.py --packing data/packings/mechanisms/P55.5_N20000_overlap --size interior \
         --modes cache --repeat 1 --paths 20 --seconds 2400     # cost per path where the cache is short
     python benchmarks/billiard_cache.py --packing dem_reference/packings/P55.5 --size 1000 \
         --modes --fractions 0.25 0.35 0.5 1 --repeat 1 --paths 60   # cost against cache size

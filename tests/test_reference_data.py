@@ -31,12 +31,14 @@ def test_unknown_pressure_is_a_clear_error():
         dem_reference.reference(55.5, grains=5)
 
 
-def test_larger_packing_is_what_its_readme_says():
-    """N = 20000 at 55.5 Pa (2 ranks): a real static state (force balance, contacts = overlaps are
-    checked as for every run), but shear-locked: the walls' normal stresses are isotropic to
-    q/p 6e-3 while the full contact stress, shear included, has q/p 0.22 (packings/README.md)."""
+def test_old_larger_packing_is_what_its_readme_says():
+    """The old N = 20000 at 55.5 Pa (2 ranks, the faulty insertion flag; mechanisms/): a real
+    static state (force balance, contacts = overlaps are checked as for every run), but
+    shear-locked: the walls' normal stresses are isotropic to q/p 6e-3 while the full contact
+    stress, shear included, has q/p 0.22 (data/packings/README.md)."""
     from dem_reference.stress import stress
-    folder = dem_reference.reference(55.5, grains=20000)
+    from dem_reference.reference import REPOSITORY_DATA
+    folder = REPOSITORY_DATA / "mechanisms" / "P55.5_N20000_overlap"
     rec = json.loads((folder / "run.json").read_text())
     assert rec["grains"] == 20000 and rec["ranks"] == 2 and rec["status"] == "converged"
     assert 55.5 in dem_reference.available() and len(dem_reference.available()) == len(set(dem_reference.available()))
@@ -52,7 +54,8 @@ def test_stress_profile_averages_to_the_contact_pressure_and_shows_the_gradient(
     p_contacts = stress(pk, walls=False)["p"]
     for axis in "xyz":
         assert np.mean(prof[axis]) == pytest.approx(p_contacts, rel=1e-12)
-    x = stress_profile(dem_reference.load(dem_reference.reference(55.5, grains=20000)))["x"]
+    from dem_reference.reference import REPOSITORY_DATA
+    x = stress_profile(dem_reference.load(REPOSITORY_DATA / "mechanisms" / "P55.5_N20000_overlap"))["x"]
     assert np.all(np.diff(x) > 0) and x[-1] > 1.5 * x[0]      # graded: 39 ... 71 Pa
 
 
@@ -174,6 +177,28 @@ def test_tilted_20000_reference_passes_every_gate_as_recorded():
         recorded["quarters"]["deviation"], rel=1e-9)
     assert round(block["gates"]["quarters"]["deviation"], 3) == 0.035
     assert round(block["gates"]["q_over_p"]["value"], 4) == 0.0026
+
+
+def test_walled_20000_remake_is_what_its_readme_says():
+    """N = 20000 at 55.5 Pa with walls, remade with the fixed insertion flag (item 1): all 20000
+    grains, stages 1-3 on 1 rank, the gates recomputed from the shipped dumps equal run.json's and
+    all three fail (interior p/P 0.732, quarters 0.180, q/p 0.0169) - not the old packing's frozen
+    shear (q/p 0.323, now mechanisms/P55.5_N20000_overlap)."""
+    folder = dem_reference.reference(55.5, grains=20000)
+    rec = json.loads((folder / "run.json").read_text())
+    assert rec["grains"] == 20000 and rec["boundary"] == "walls" and rec["ranks"] == 2
+    assert rec["insertion"]["atoms"] == 20000 and rec["insertion"]["ok"]
+    assert rec["invocations"][0]["ranks"] == 1
+    pk = dem_reference.load(folder)
+    assert pk.n_grains == 20000
+    block = gates.evaluate(pk)
+    assert block["failed"] == ["interior_stress", "quarters", "q_over_p"]
+    recorded = rec["final"]["gates"]["gates"]
+    for name in ("interior_stress", "q_over_p"):
+        assert block["gates"][name]["value"] == pytest.approx(recorded[name]["value"], rel=1e-9)
+    assert round(block["gates"]["interior_stress"]["value"], 3) == 0.732
+    assert round(block["gates"]["quarters"]["deviation"], 3) == 0.180
+    assert round(block["gates"]["q_over_p"]["value"], 4) == 0.0169
 
 
 def test_walled_5000_reference_is_what_its_readme_says():

@@ -36,7 +36,7 @@ class BilliardOptions:
       ``admit_after``-th reflection under the metric (before that it reflects with one
       projection), so the slots go to the contacts hit most: reflections are concentrated (on
       1184 grains the most-hit 18% of the contacts take 60% of them, 41% take 90%), and on the
-      8780-grain interior of P55.5_N20000, whose cache holds 18% of its contacts, first-come
+      8780-grain interior of the old P55.5_N20000 (mechanisms/P55.5_N20000_overlap), whose cache holds 18% of its contacts, first-come
       slots served only 39%.
     - ``restore_above``: a kept point whose residual |A x| / (|A| |x|) exceeds this is projected
       back onto the slice.
