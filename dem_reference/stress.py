@@ -124,7 +124,7 @@ def stress_profile(packing: Packing, bins: int = 6, region=None) -> dict:
     """Mean stress p (Pa) of the grain-grain contacts in ``bins`` equal slabs of the box (or of
     the (3, 2) box ``region``, e.g. the interior) along each axis (midpoint convention, walls left
     out): {"x": [...], "y": [...], "z": [...]}. A packing compressed evenly from six walls has a
-    symmetric profile; a graded one (the N = 20000 packing: 39 to 71 Pa along x) shows it here.
+    symmetric profile; a graded one (the old N = 20000 packing, mechanisms/P55.5_N20000_overlap: 39 to 71 Pa along x) shows it here.
     The slabs' mean is the contact p of the box (of ``region``) exactly."""
     box = np.asarray(packing.box if region is None else region, float)
     if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 1:

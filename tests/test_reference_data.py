@@ -188,14 +188,21 @@ def test_walled_20000_remake_is_what_its_readme_says():
     rec = json.loads((folder / "run.json").read_text())
     assert rec["grains"] == 20000 and rec["boundary"] == "walls" and rec["ranks"] == 2
     assert rec["insertion"]["atoms"] == 20000 and rec["insertion"]["ok"]
-    assert rec["invocations"][0]["ranks"] == 1
+    assert rec["invocations"][0]["ranks"] == 1 and rec["invocations"][0]["stages"] == [1, 2, 3]
+    flags = [line.split("check_dist_from_subdomain_border")[1].split()[0]
+             for line in (folder / "compress.in").read_text().splitlines()
+             if "check_dist_from_subdomain_border" in line and not line.lstrip().startswith("#")]
+    assert flags == ["yes"]                     # the fixed insertion flag (item 1)
     pk = dem_reference.load(folder)
     assert pk.n_grains == 20000
     block = gates.evaluate(pk)
     assert block["failed"] == ["interior_stress", "quarters", "q_over_p"]
+    assert rec["final"]["gates"]["failed"] == block["failed"]
     recorded = rec["final"]["gates"]["gates"]
     for name in ("interior_stress", "q_over_p"):
         assert block["gates"][name]["value"] == pytest.approx(recorded[name]["value"], rel=1e-9)
+    assert block["gates"]["quarters"]["deviation"] == pytest.approx(
+        recorded["quarters"]["deviation"], rel=1e-9)
     assert round(block["gates"]["interior_stress"]["value"], 3) == 0.732
     assert round(block["gates"]["quarters"]["deviation"], 3) == 0.180
     assert round(block["gates"]["q_over_p"]["value"], 4) == 0.0169

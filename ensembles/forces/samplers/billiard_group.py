@@ -9,7 +9,7 @@ covariance per contact (with two chains, twice the paths per estimate, and the s
 the chains counts), one metric is set, its columns filled once, and every chain goes on with it.
 After burn-in the metric is frozen and the chains are independent, as before.
 
-A cache too small for every contact (the 20000-grain interior: ~60% of its contacts in 10 GB of
+A cache too small for every contact (the old 20000-grain packing's 8780-grain interior: ~60% of its contacts in 10 GB of
 float32) is shared too, and which contacts it holds never depends on the threads' timing: each
 chain counts its reflections per contact in its window; while the cache has room, the burn-in
 runs in lockstep one path at a time and after each the free slots go to the uncached contacts
