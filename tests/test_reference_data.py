@@ -155,6 +155,20 @@ def test_tilted_5000_reference_is_what_its_readme_says():
     assert round(block["gates"]["q_over_p"]["value"], 4) == 0.0049
 
 
+def gates_as_recorded(pk, rec):
+    """The gates recomputed from a shipped packing's dumps, checked equal (1e-9) to the ones its
+    run recorded from the full dumps: the failed list, each value and the quarters' deviation."""
+    block = gates.evaluate(pk)
+    recorded = rec["final"]["gates"]
+    assert block["failed"] == recorded["failed"]
+    for name in ("interior_stress", "q_over_p"):
+        assert block["gates"][name]["value"] == pytest.approx(
+            recorded["gates"][name]["value"], rel=1e-9)
+    assert block["gates"]["quarters"]["deviation"] == pytest.approx(
+        recorded["gates"]["quarters"]["deviation"], rel=1e-9)
+    return block
+
+
 def test_tilted_20000_reference_passes_every_gate_as_recorded():
     """N = 20000 at 55.5 Pa, tilted periodic box (item 5): the gates recomputed from the shipped
     dumps equal run.json's and all pass (p/P 1.0000, quarters 0.035, q/p 0.0026), as its README
@@ -167,14 +181,9 @@ def test_tilted_20000_reference_passes_every_gate_as_recorded():
     assert pk.n_grains == 20000 and np.asarray(pk.periodic).all()
     side = np.diff(np.asarray(rec["final"]["box"]), axis=1).ravel()
     assert np.max(np.abs(pk.tilt)) / side.min() < 1e-4
-    block = gates.evaluate(pk)
+    block = gates_as_recorded(pk, rec)
     assert block["failed"] == [] and block["passed"]
     assert round(block["gates"]["interior_stress"]["value"], 4) == 1.0000
-    recorded = rec["final"]["gates"]["gates"]
-    for name in ("interior_stress", "q_over_p"):
-        assert block["gates"][name]["value"] == pytest.approx(recorded[name]["value"], rel=1e-9)
-    assert block["gates"]["quarters"]["deviation"] == pytest.approx(
-        recorded["quarters"]["deviation"], rel=1e-9)
     assert round(block["gates"]["quarters"]["deviation"], 3) == 0.035
     assert round(block["gates"]["q_over_p"]["value"], 4) == 0.0026
 
@@ -195,14 +204,8 @@ def test_walled_20000_remake_is_what_its_readme_says():
     assert flags == ["yes"]                     # the fixed insertion flag (item 1)
     pk = dem_reference.load(folder)
     assert pk.n_grains == 20000
-    block = gates.evaluate(pk)
+    block = gates_as_recorded(pk, rec)
     assert block["failed"] == ["interior_stress", "quarters", "q_over_p"]
-    assert rec["final"]["gates"]["failed"] == block["failed"]
-    recorded = rec["final"]["gates"]["gates"]
-    for name in ("interior_stress", "q_over_p"):
-        assert block["gates"][name]["value"] == pytest.approx(recorded[name]["value"], rel=1e-9)
-    assert block["gates"]["quarters"]["deviation"] == pytest.approx(
-        recorded["quarters"]["deviation"], rel=1e-9)
     assert round(block["gates"]["interior_stress"]["value"], 3) == 0.732
     assert round(block["gates"]["quarters"]["deviation"], 3) == 0.180
     assert round(block["gates"]["q_over_p"]["value"], 4) == 0.0169
