@@ -48,6 +48,25 @@ def mean_support(w) -> float:
                           for k in range(w.shape[1])]))
 
 
+def region_grains(ends_a, ends_b, n_grains, radius, every=7):
+    """Mean number of grains within ``radius`` contact steps of a grain, and of grains the
+    region's contacts touch (those plus their outside neighbours), over every ``every``-th grain."""
+    nbr = [[] for _ in range(n_grains)]
+    for a, b in zip(ends_a, ends_b):
+        if b >= 0:
+            nbr[a].append(b)
+            nbr[b].append(a)
+    inside, touched = [], []
+    for g in range(0, n_grains, every):
+        seen, frontier = {g}, {g}
+        for _ in range(radius):
+            frontier = {h for f in frontier for h in nbr[f]} - seen
+            seen |= frontier
+        inside.append(len(seen))
+        touched.append(len(seen | {h for f in seen for h in nbr[f]}))
+    return float(np.mean(inside)), float(np.mean(touched))
+
+
 def local_vectors(a_csc, ends_a, ends_b, n_grains, radius):
     """The regions' null vectors as columns of a sparse matrix, and the null dimension of each
     distinct region."""
@@ -85,7 +104,7 @@ def local_vectors(a_csc, ends_a, ends_b, n_grains, radius):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--packing", required=True)
+    ap.add_argument("--packing", required=True)   # balance rows with friction (mu = 0.5)
     ap.add_argument("--radii", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--shells", type=int, default=None,
                     help="a free-boundary cluster of this many shells around the centre grain "
@@ -123,14 +142,16 @@ def main(argv=None):
             else:
                 res = y
             unexplained.append(float(res @ res / (y @ y)))
-        row = dict(radius=r, regions=int(len(dims)), regions_with_freedom=int((dims > 0).sum()),
+        inside, touched = region_grains(cc.a, cc.b, len(grain_rows), r)
+        row = dict(radius=r, region_grains=inside, grains_touched=touched, regions=int(len(dims)), regions_with_freedom=int((dims > 0).sum()),
                    vectors=int(w.shape[1]),
                    mean_support_contacts=mean_support(w),
                    unexplained_fraction=unexplained, lsqr=stops,
                    missing_dims_estimate=float(np.mean(unexplained) * dof),
                    build_s=t1 - t0, lsqr_s=time.perf_counter() - t1)
         out["radii"].append(row)
-        print(f"radius {r}: {row['regions']} regions, {row['regions_with_freedom']} with any freedom, "
+        print(f"radius {r}: {row['regions']} regions of {inside:.0f} grains (contacts touching "
+              f"{touched:.0f}), {row['regions_with_freedom']} with any freedom, "
               f"{row['vectors']} vectors (mean support {row['mean_support_contacts']:.0f} contacts); "
               f"unexplained {np.round(unexplained, 4)} of |y|^2 -> ~{row['missing_dims_estimate']:.0f} "
               f"of {dof} dims missing; {row['build_s']:.0f} s + {row['lsqr_s']:.0f} s", flush=True)
